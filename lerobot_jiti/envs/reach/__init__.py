@@ -1,0 +1,1 @@
+"""`jiti_reach`: a tiny, fast, render-it-yourself reaching task in LeRobot's LIBERO observation layout."""

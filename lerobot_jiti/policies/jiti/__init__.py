@@ -1,0 +1,1 @@
+"""The `jiti` policy type: configuration_, modeling_ and processor_ modules, LeRobot's naming."""

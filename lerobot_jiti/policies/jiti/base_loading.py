@@ -1,0 +1,112 @@
+"""Resolve, load and freeze the base policy, and its saved processors, the way LeRobot resolves `--policy.path`."""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+
+from huggingface_hub import snapshot_download
+from huggingface_hub.errors import HFValidationError, HfHubHTTPError, LocalEntryNotFoundError
+from lerobot.configs import PreTrainedConfig
+from lerobot.policies import PreTrainedPolicy
+from lerobot.policies.factory import get_policy_class
+from lerobot.processor import PolicyProcessorPipeline
+from lerobot.processor.converters import (
+    batch_to_transition,
+    policy_action_to_transition,
+    transition_to_batch,
+    transition_to_policy_action,
+)
+
+logger = logging.getLogger(__name__)
+
+PREPROCESSOR_FILE = "policy_preprocessor.json"
+POSTPROCESSOR_FILE = "policy_postprocessor.json"
+EMBEDDED_BASE_DIR = "base_policy"
+
+
+def resolve_checkpoint_folder(path_or_repo_id: str, revision: str | None = None, what: str = "checkpoint") -> Path:
+    """A local folder for `path_or_repo_id`: the folder itself, or a Hub snapshot (cached by huggingface_hub).
+
+    Raises:
+        FileNotFoundError: neither a local folder nor a reachable Hub repository, with what to do.
+    """
+    local = Path(path_or_repo_id).expanduser()
+    if local.is_dir():
+        return local.resolve()
+    if local.exists():
+        raise FileNotFoundError(f"{what} {path_or_repo_id!r} is a file; pass the checkpoint folder instead")
+    try:
+        return Path(snapshot_download(repo_id=str(path_or_repo_id), revision=revision))
+    except (HFValidationError, HfHubHTTPError, LocalEntryNotFoundError, OSError, ValueError) as err:
+        raise FileNotFoundError(
+            f"{what} {path_or_repo_id!r} is not a local folder and could not be fetched from the Hugging Face "
+            f"Hub ({type(err).__name__}: {err}). Pass an existing checkpoint folder (the one holding "
+            "config.json and model.safetensors) or a Hub repo id you can reach."
+        ) from err
+
+
+def load_base_policy(path_or_repo_id: str, revision: str | None, device: str) -> PreTrainedPolicy:
+    """Load the base policy with its own class, on `device`, frozen and in eval mode."""
+    folder = resolve_checkpoint_folder(path_or_repo_id, revision, what="base policy")
+    if not (folder / "config.json").is_file():
+        raise FileNotFoundError(
+            f"base policy folder {folder} has no config.json: it is not a LeRobot policy checkpoint "
+            "(expected the `pretrained_model` folder written by lerobot-train or save_pretrained)"
+        )
+    try:
+        base_config = PreTrainedConfig.from_pretrained(folder)
+    except (ValueError, json.JSONDecodeError) as err:
+        raise ValueError(f"cannot read the base policy config in {folder}: {err}") from err
+    if base_config.type == "jiti":
+        raise ValueError(
+            f"{folder} is itself a jiti checkpoint; pass it as --policy.path (or --policy.critic_path), "
+            "and give --policy.base_policy_path the policy it wraps"
+        )
+    base_config.device = device
+    policy_cls = get_policy_class(base_config.type)
+    try:
+        base = policy_cls.from_pretrained(folder, config=base_config)
+    except Exception as err:  # safetensors/torch errors are opaque: say which file and what to do
+        raise ValueError(
+            f"cannot load the {base_config.type} base policy weights from {folder}: {type(err).__name__}: {err}"
+        ) from err
+    base.eval()
+    for param in base.parameters():
+        param.requires_grad_(False)
+    return base
+
+
+def load_processors(
+    folder: Path, device: str | None
+) -> tuple[PolicyProcessorPipeline, PolicyProcessorPipeline]:
+    """The pre/post-processor pipelines saved in a checkpoint folder, with the device step set to `device`."""
+    for name in (PREPROCESSOR_FILE, POSTPROCESSOR_FILE):
+        if not (folder / name).is_file():
+            raise FileNotFoundError(
+                f"{folder} has no {name}: the base policy checkpoint must include the processors written by "
+                "lerobot-train (its normalization is what jiti reuses)"
+            )
+    overrides = {}
+    if device is not None and _has_step(folder / PREPROCESSOR_FILE, "device_processor"):
+        overrides = {"device_processor": {"device": device}}
+    preprocessor = PolicyProcessorPipeline.from_pretrained(
+        folder,
+        config_filename=PREPROCESSOR_FILE,
+        overrides=overrides,
+        to_transition=batch_to_transition,
+        to_output=transition_to_batch,
+    )
+    postprocessor = PolicyProcessorPipeline.from_pretrained(
+        folder,
+        config_filename=POSTPROCESSOR_FILE,
+        to_transition=policy_action_to_transition,
+        to_output=transition_to_policy_action,
+    )
+    return preprocessor, postprocessor
+
+
+def _has_step(pipeline_file: Path, registry_name: str) -> bool:
+    steps = json.loads(pipeline_file.read_text()).get("steps", [])
+    return any(step.get("registry_name") == registry_name for step in steps)

@@ -1,0 +1,223 @@
+"""Configuration of the `jiti` policy: a frozen base policy, an Elegance Critic and the JITI rule.
+
+Every field carries a comment; `lerobot-train/-eval/-rollout --help` shows them as `--policy.<field>`.
+Settings that contradict each other (or would be silently ignored) are refused in `__post_init__`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from lerobot.configs import PreTrainedConfig
+from lerobot.optim import AdamWConfig
+
+from lerobot_jiti.intervention import JitiMode, SelectionRule
+
+SAMPLER_CHOICES = ("auto", "shared_prefix", "naive", "diffusion", "perturbation")
+FEATURE_SOURCES = ("auto", "base", "observation")
+REFINEMENT_HEADS = ("mlp", "vlm")
+
+
+@PreTrainedConfig.register_subclass("jiti")
+@dataclass
+class JitiConfig(PreTrainedConfig):
+    """Wraps any LeRobot policy with critic-guided Just-in-Time Intervention.
+
+    The base policy is loaded from `base_policy_path`, frozen and never retrained. At every new-chunk
+    decision the critic scores the base's default chunk; when its value fluctuates (mode `jiti`), or at
+    every decision (mode `full`), N candidate chunks are sampled and one is chosen by `selection`.
+    """
+
+    # --- Base policy -------------------------------------------------------------------------------
+    # Local folder or Hugging Face Hub repo id of the base policy checkpoint (what you would pass to
+    # `--policy.path`); resolved by LeRobot's own loader with the class registered for its type.
+    base_policy_path: str | None = None
+    # Hub revision (branch, tag or commit) of `base_policy_path`; ignored for local folders.
+    base_policy_revision: str | None = None
+    # When saving, also copy the base policy's files into `<checkpoint>/base_policy/` so the checkpoint
+    # (and a Hub push of it) is self-contained. When false, the checkpoint only references the base.
+    embed_base_policy: bool = False
+
+    # --- Critic weights ----------------------------------------------------------------------------
+    # Optional jiti checkpoint (local folder or Hub repo id) whose critic weights are loaded at start-up,
+    # e.g. a critic trained with `lerobot-train --policy.type=jiti`. Its K, action dimension and feature
+    # size must match this base. Without it (and without `--policy.path`) the critic is randomly
+    # initialised: selection is then no better than chance, and a warning says so.
+    critic_path: str | None = None
+
+    # --- Critic architecture -----------------------------------------------------------------------
+    # K, the number of leading rows of each chunk the critic scores (the paper uses 10). Must not exceed
+    # the base's `n_action_steps`: the critic scores only rows that will actually execute.
+    critic_chunk_length: int = 10
+    # State features fed to the critic: "base" = the frozen base policy's own features (VLM prefix hidden
+    # states for SmolVLA, the observation encoding for diffusion; refused for bases that expose none),
+    # "observation" = a fixed summary of the observation (state vectors + pooled images), "auto" = "base"
+    # when the sampler exposes features, else "observation".
+    critic_feature_source: str = "auto"
+    # Refinement head over the state features: "mlp", or "vlm" (a small language model fed with a linear
+    # projection of the features, as in the paper; set `critic_refinement_model`).
+    critic_refinement: str = "mlp"
+    # Local folder or Hub id of the refinement language model when `critic_refinement="vlm"`
+    # (the paper: HuggingFaceTB/SmolVLM2-256M-Video-Instruct for a SmolVLA base).
+    critic_refinement_model: str | None = None
+    # Number of tokens the feature vector is projected into for the "vlm" refinement head.
+    critic_refinement_tokens: int = 4
+    # Width of the state embedding produced by the "mlp" refinement head.
+    critic_state_embedding_dim: int = 256
+    # Hidden layer sizes of each Q head (input: state embedding + flattened K x D chunk).
+    critic_hidden_dims: tuple[int, ...] = (256, 256)
+    # Number of Q heads (twin Q = 2); selection uses their minimum, a pessimistic estimate.
+    critic_ensemble_size: int = 2
+    # LayerNorm in the Q heads (stabilises offline Q-learning).
+    critic_layer_norm: bool = True
+    # Size of the state features, filled in from the base at construction and checked when loading a
+    # critic; leave unset.
+    critic_feature_dim: int | None = None
+    # Action dimension D the critic was built for, filled in from the base; leave unset.
+    critic_action_dim: int | None = None
+
+    # --- Candidate sampling ------------------------------------------------------------------------
+    # How candidates are drawn: "auto" picks the base's native sampler (shared prefix for SmolVLA,
+    # shared encoding for diffusion, noise replication for other flow-matching VLAs such as pi0/pi0.5)
+    # and the perturbation fallback for deterministic policies when allowed. "naive" replicates the
+    # observation N times (the slow reference; for benchmarks).
+    sampler: str = "auto"
+    # Allow the perturbation fallback for bases with no stochastic sampler (ACT, VQ-BeT, ...): candidate 0
+    # is the base chunk, the others add Gaussian noise of `perturbation_scale` (normalized action units).
+    allow_fallback_sampler: bool = True
+    # Standard deviation of the fallback perturbation, in normalized action units.
+    perturbation_scale: float = 0.05
+    # N, the number of candidate chunks sampled when intervening (candidate 0 = the base's own chunk).
+    num_candidates: int = 8
+
+    # --- Just-in-Time Intervention -----------------------------------------------------------------
+    # "off": base policy only; "full": select among N candidates at every decision (Full-Guidance);
+    # "jiti": select only when |q - mean(last k q)| > tau.
+    mode: str = "jiti"
+    # k, how many past decisions the moving mean of q covers.
+    history_window: int = 5
+    # tau, the fluctuation threshold (in critic value units) above which JITI intervenes.
+    threshold: float = 0.1
+    # Which candidate to execute when intervening: "best" (argmax Q), "median", "worst" (case study) or
+    # "random" (uniform, ignores Q: the random-choice baseline).
+    selection: str = "best"
+    # Seed of the candidate noise and of random selection. None: draw from torch's global RNG, so
+    # `lerobot-eval --seed` governs reproducibility; an int: a private generator seeded at construction
+    # (reseeded at every `reset()` with seed + episode batch index), independent of other RNG use.
+    seed: int | None = None
+    # Folder where per-episode JITI statistics (decisions, interventions, q/dq traces, chosen indices)
+    # are appended as JSON lines (`jiti_episodes.jsonl`) at every reset and at exit; typically the same
+    # folder as lerobot-eval's `--output_dir`. None keeps them in memory only (`policy.episode_statistics`).
+    stats_dir: str | None = None
+
+    # --- Training (the critic only; the base stays frozen) -----------------------------------------
+    # Learning rate of the critic (refinement head and Q heads).
+    optimizer_lr: float = 1e-5
+    # AdamW weight decay of the critic.
+    optimizer_weight_decay: float = 0.0
+    # Gradient-norm clip applied by lerobot-train.
+    optimizer_grad_clip_norm: float = 0.5
+    # Discount per environment step; across a K-step chunk transition the discount is gamma ** K.
+    discount: float = 0.98
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self.validate_settings()
+
+    def validate_settings(self) -> None:
+        """Refuse contradictory settings with a message that says what to change."""
+        if self.mode not in JitiMode._value2member_map_:
+            raise ValueError(f"--policy.mode={self.mode!r} is not one of {[m.value for m in JitiMode]}")
+        if self.selection not in SelectionRule._value2member_map_:
+            raise ValueError(
+                f"--policy.selection={self.selection!r} is not one of {[s.value for s in SelectionRule]}"
+            )
+        if self.sampler not in SAMPLER_CHOICES:
+            raise ValueError(f"--policy.sampler={self.sampler!r} is not one of {list(SAMPLER_CHOICES)}")
+        if self.critic_feature_source not in FEATURE_SOURCES:
+            raise ValueError(
+                f"--policy.critic_feature_source={self.critic_feature_source!r} is not one of "
+                f"{list(FEATURE_SOURCES)}"
+            )
+        if self.critic_refinement not in REFINEMENT_HEADS:
+            raise ValueError(
+                f"--policy.critic_refinement={self.critic_refinement!r} is not one of {list(REFINEMENT_HEADS)}"
+            )
+        if self.critic_refinement == "vlm" and not self.critic_refinement_model:
+            raise ValueError(
+                "--policy.critic_refinement=vlm needs --policy.critic_refinement_model=<local folder or Hub id> "
+                "(e.g. HuggingFaceTB/SmolVLM2-256M-Video-Instruct)"
+            )
+        if self.critic_refinement != "vlm" and self.critic_refinement_model:
+            raise ValueError(
+                "--policy.critic_refinement_model is only used with --policy.critic_refinement=vlm; "
+                "set both or neither"
+            )
+        if self.num_candidates < 1:
+            raise ValueError(f"--policy.num_candidates must be >= 1, got {self.num_candidates}")
+        if self.mode == JitiMode.OFF and self.num_candidates > 1:
+            raise ValueError(
+                f"--policy.mode=off never samples candidates, so --policy.num_candidates={self.num_candidates} "
+                "would be silently ignored: use --policy.num_candidates=1 with mode off, or mode full/jiti"
+            )
+        if self.mode != JitiMode.OFF and self.num_candidates < 2:
+            raise ValueError(
+                f"--policy.mode={self.mode} selects among candidates and needs --policy.num_candidates >= 2 "
+                "(or use --policy.mode=off to run the base policy alone)"
+            )
+        if self.mode == JitiMode.OFF and self.selection != SelectionRule.BEST:
+            raise ValueError(
+                f"--policy.selection={self.selection} has no effect with --policy.mode=off; remove it"
+            )
+        if self.critic_chunk_length < 1:
+            raise ValueError(f"--policy.critic_chunk_length (K) must be >= 1, got {self.critic_chunk_length}")
+        if self.history_window < 1:
+            raise ValueError(f"--policy.history_window (k) must be >= 1, got {self.history_window}")
+        if self.threshold < 0:
+            raise ValueError(f"--policy.threshold (tau) must be >= 0, got {self.threshold}")
+        if self.critic_ensemble_size < 1:
+            raise ValueError(f"--policy.critic_ensemble_size must be >= 1, got {self.critic_ensemble_size}")
+        if not self.critic_hidden_dims or any(d < 1 for d in self.critic_hidden_dims):
+            raise ValueError(f"--policy.critic_hidden_dims must be positive sizes, got {self.critic_hidden_dims}")
+        if self.perturbation_scale <= 0:
+            raise ValueError(f"--policy.perturbation_scale must be > 0, got {self.perturbation_scale}")
+        if self.sampler == "perturbation" and not self.allow_fallback_sampler:
+            raise ValueError(
+                "--policy.sampler=perturbation contradicts --policy.allow_fallback_sampler=false"
+            )
+        if not 0.0 < self.discount <= 1.0:
+            raise ValueError(f"--policy.discount must be in (0, 1], got {self.discount}")
+
+    # --- LeRobot PreTrainedConfig interface ----------------------------------------------------------
+    @property
+    def observation_delta_indices(self) -> list[int]:
+        """s_t and s_{t+K}: the two ends of a chunk transition for critic training."""
+        return [0, self.critic_chunk_length]
+
+    @property
+    def action_delta_indices(self) -> list[int]:
+        """The K actions of the chunk A_t = a[t .. t+K-1]."""
+        return list(range(self.critic_chunk_length))
+
+    @property
+    def reward_delta_indices(self) -> list[int]:
+        """The K rewards r[t .. t+K-1] summed (discounted) into the chunk reward R_t."""
+        return list(range(self.critic_chunk_length))
+
+    def get_optimizer_preset(self) -> AdamWConfig:
+        return AdamWConfig(
+            lr=self.optimizer_lr,
+            weight_decay=self.optimizer_weight_decay,
+            grad_clip_norm=self.optimizer_grad_clip_norm,
+        )
+
+    def get_scheduler_preset(self) -> None:
+        return None
+
+    def validate_features(self) -> None:
+        """Features come from the base policy; the jiti config accepts whatever the env/dataset gives."""
+        if not self.base_policy_path:
+            raise ValueError(
+                "--policy.base_policy_path is required: the local folder or Hub repo id of the LeRobot policy "
+                "to wrap (e.g. lerobot/smolvla_libero or outputs/train/my_policy/checkpoints/last/pretrained_model)"
+            )

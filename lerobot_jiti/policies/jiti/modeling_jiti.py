@@ -1,0 +1,399 @@
+"""`JitiPolicy`: a frozen LeRobot base policy + an Elegance Critic + Just-in-Time Intervention.
+
+Paper: "Beyond Success: Refining Elegant Robot Manipulation from Mixed-Quality Data via Just-in-Time
+Intervention" (CVPR 2026).
+
+At every new-chunk decision (the base's action queue is empty):
+
+    encoding = sampler.encode(obs)                       # VLM prefix / observation encoding, ONCE
+    A_0      = sampler.decode(encoding, noise[:, :1])    # the base's own chunk (B, 1, H, D)
+    q_0      = critic(features, A_0[:, :, :K])           # jiti mode only
+    intervene = controller.decide(q_0)                   # |q_0 - mean(last k)| > tau, or always (full)
+    if any(intervene): A_1..A_{N-1} = sampler.decode(encoding, noise[:, 1:]); pick by `selection`
+
+then the chosen chunk's H = n_action_steps rows are queued and executed one per `select_action`, exactly
+like the base would. The base is never part of this module's parameters or state dict: it is loaded from
+`base_policy_path`, frozen, kept in eval mode, and moved with the wrapper by `_apply`.
+"""
+
+from __future__ import annotations
+
+import atexit
+import json
+import logging
+import shutil
+import weakref
+from collections import deque
+from pathlib import Path
+from typing import Any
+
+import torch
+from huggingface_hub.constants import SAFETENSORS_SINGLE_FILE
+from lerobot.configs import PreTrainedConfig
+from lerobot.policies import PreTrainedPolicy
+from lerobot.utils.constants import ACTION
+from safetensors import safe_open
+from safetensors.torch import load_file
+from torch import Tensor
+
+from lerobot_jiti.critic.networks import EleganceCritic
+from lerobot_jiti.intervention import InterventionController, JitiMode, SelectionRule, select_candidates
+from lerobot_jiti.policies.jiti.base_loading import (
+    EMBEDDED_BASE_DIR,
+    load_base_policy,
+    load_processors,
+    resolve_checkpoint_folder,
+)
+from lerobot_jiti.policies.jiti.configuration_jiti import JitiConfig
+from lerobot_jiti.sampling import CandidateSampler, make_sampler
+from lerobot_jiti.sampling.observation_features import ObservationSummary
+
+logger = logging.getLogger(__name__)
+
+STATS_FILE = "jiti_episodes.jsonl"
+
+
+class JitiPolicy(PreTrainedPolicy):
+    """Critic-guided Just-in-Time Intervention around any LeRobot policy."""
+
+    config_class = JitiConfig
+    name = "jiti"
+
+    def __init__(self, config: JitiConfig, dataset_stats: dict | None = None, dataset_meta: Any = None, **kwargs):
+        super().__init__(config)
+        config.validate_features()
+        self.config: JitiConfig = config
+        config.base_policy_path = _absolute_if_local(config.base_policy_path)
+        base = load_base_policy(config.base_policy_path, config.base_policy_revision, str(config.device))
+        # Not an nn.Module attribute on purpose: the base is frozen and referenced, never saved or trained.
+        object.__setattr__(self, "_base", base)
+        self.sampler: CandidateSampler = make_sampler(
+            base, config.sampler, config.allow_fallback_sampler, config.perturbation_scale
+        )
+        self._observation_summary = self._make_observation_summary(base)
+        feature_dim = self.sampler.feature_dim if self._observation_summary is None else self._observation_summary.feature_dim
+        self._check_compatible(feature_dim, self.sampler.action_dim)
+        config.critic_feature_dim = feature_dim
+        config.critic_action_dim = self.sampler.action_dim
+        self.critic = EleganceCritic(
+            feature_dim=feature_dim,
+            action_dim=self.sampler.action_dim,
+            chunk_length=config.critic_chunk_length,
+            hidden_dims=config.critic_hidden_dims,
+            ensemble_size=config.critic_ensemble_size,
+            layer_norm=config.critic_layer_norm,
+            refinement=config.critic_refinement,
+            state_embedding_dim=config.critic_state_embedding_dim,
+            refinement_model=config.critic_refinement_model,
+            refinement_tokens=config.critic_refinement_tokens,
+        )
+        if config.critic_path:
+            self._load_critic_weights(config.critic_path)
+        elif config.pretrained_path is None and config.mode != JitiMode.OFF and config.selection != SelectionRule.RANDOM:
+            logger.warning(
+                "No --policy.critic_path and no --policy.path: the Elegance Critic is randomly initialised, so "
+                "its choices are no better than chance. Train one with `lerobot-train --policy.type=jiti`."
+            )
+        self.controller = InterventionController(
+            JitiMode(config.mode), config.history_window, config.threshold
+        )
+        self._generator = None if config.seed is None else torch.Generator().manual_seed(config.seed)
+        self._finished_episodes: list[dict] = []
+        self._episode_batch_index = -1
+        self._warned: set[str] = set()
+        self.reset()
+        atexit.register(_flush_at_exit, weakref.ref(self))
+
+    # --- construction helpers ------------------------------------------------------------------------
+    @property
+    def base(self) -> PreTrainedPolicy:
+        """The frozen base policy."""
+        return self._base
+
+    def _make_observation_summary(self, base: PreTrainedPolicy) -> ObservationSummary | None:
+        source = self.config.critic_feature_source
+        if source == "base" and not self.sampler.provides_features:
+            raise ValueError(
+                f"--policy.critic_feature_source=base, but the {self.sampler.name} sampler of a "
+                f"{base.config.type} base exposes no features; use critic_feature_source=observation or auto"
+            )
+        if source == "observation" or (source == "auto" and not self.sampler.provides_features):
+            return ObservationSummary(base.config.input_features)
+        return None
+
+    def _check_compatible(self, feature_dim: int, action_dim: int) -> None:
+        config = self.config
+        n_action_steps = self.sampler.n_action_steps
+        if config.critic_chunk_length > n_action_steps:
+            raise ValueError(
+                f"--policy.critic_chunk_length (K={config.critic_chunk_length}) exceeds the base policy's "
+                f"n_action_steps ({n_action_steps}): the critic would score rows that never execute. Use "
+                f"K <= {n_action_steps}, or a base with n_action_steps >= K."
+            )
+        for name, expected, actual in (
+            ("critic_action_dim", config.critic_action_dim, action_dim),
+            ("critic_feature_dim", config.critic_feature_dim, feature_dim),
+        ):
+            if expected is not None and expected != actual:
+                raise ValueError(
+                    f"this jiti checkpoint's critic was built for {name}={expected}, but the base policy "
+                    f"{config.base_policy_path!r} gives {actual}: the critic was trained on another base. "
+                    "Use the base it was trained with, or train a critic for this base."
+                )
+
+    def _load_critic_weights(self, critic_path: str) -> None:
+        """Load the critic of another jiti checkpoint, after checking it fits this base."""
+        folder = resolve_checkpoint_folder(critic_path, what="critic checkpoint")
+        critic_config = _read_jiti_config(folder)
+        mismatches = [
+            f"{field}: critic {getattr(critic_config, field)} vs this policy {getattr(self.config, field)}"
+            for field in ("critic_chunk_length", "critic_action_dim", "critic_feature_dim", "critic_refinement")
+            if getattr(critic_config, field) != getattr(self.config, field)
+        ]
+        if mismatches:
+            raise ValueError(
+                f"critic checkpoint {critic_path!r} does not match this base policy ({'; '.join(mismatches)}). "
+                "Train a critic for this base, or use the base and K it was trained with."
+            )
+        state = _read_safetensors(folder / SAFETENSORS_SINGLE_FILE)
+        critic_state = {k.removeprefix("critic."): v for k, v in state.items() if k.startswith("critic.")}
+        self.critic.load_state_dict(critic_state, strict=True)
+
+    # --- nn.Module plumbing --------------------------------------------------------------------------
+    def _apply(self, fn, recurse: bool = True):
+        """Move/cast the frozen base together with the critic (`.to(device)`, `.float()`, ...)."""
+        super()._apply(fn, recurse)
+        self._base._apply(fn, recurse)
+        return self
+
+    def train(self, mode: bool = True) -> JitiPolicy:
+        """Only the critic trains; the base stays in eval mode (lerobot-train calls .train() every step)."""
+        super().train(mode)
+        self._base.eval()
+        return self
+
+    def get_optim_params(self) -> list[dict]:
+        return [{"params": [p for p in self.critic.parameters() if p.requires_grad]}]
+
+    # --- episodes and statistics ---------------------------------------------------------------------
+    def reset(self) -> None:
+        """Start new episodes: clear action queue, observation history, q history and statistics."""
+        if self._episode_batch_index >= 0:
+            self._finish_episodes()
+        self._episode_batch_index += 1
+        self._action_queue: deque[Tensor] = deque()
+        self._step = 0
+        self.sampler.reset()
+        self.controller.reset()
+        if self.config.seed is not None:
+            self._generator.manual_seed(self.config.seed + self._episode_batch_index)
+
+    def _finish_episodes(self) -> None:
+        rows = [
+            {"episode_batch": self._episode_batch_index, "row": row, **stats.to_dict()}
+            for row, stats in enumerate(self.controller.episodes)
+        ]
+        self.controller.reset()
+        if not rows:
+            return
+        self._finished_episodes.extend(rows)
+        if self.config.stats_dir:
+            path = Path(self.config.stats_dir)
+            path.mkdir(parents=True, exist_ok=True)
+            with open(path / STATS_FILE, "a") as f:
+                for row in rows:
+                    f.write(json.dumps(row) + "\n")
+
+    @property
+    def episode_statistics(self) -> list[dict]:
+        """Per-episode JITI statistics: finished episodes, then the ones in progress."""
+        current = [
+            {"episode_batch": self._episode_batch_index, "row": row, **stats.to_dict()}
+            for row, stats in enumerate(self.controller.episodes)
+        ]
+        return self._finished_episodes + current
+
+    # --- inference -------------------------------------------------------------------------------------
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, Any], **kwargs: Any) -> Tensor:
+        """One action per call, re-deciding (and possibly intervening) whenever the chunk is used up."""
+        self._reject_kwargs(kwargs)
+        self.eval()
+        batch = self.sampler.observe(_without_action(batch))
+        if not self._action_queue:
+            chunk = self._decide(batch)
+            self._action_queue.extend(chunk.transpose(0, 1))
+        self._step += 1
+        return self._action_queue.popleft()
+
+    @torch.no_grad()
+    def predict_action_chunk(self, batch: dict[str, Any], **kwargs: Any) -> Tensor:
+        """The chunk JITI would execute now: (B, H, D) normalized actions (makes one decision)."""
+        self._reject_kwargs(kwargs)
+        self.eval()
+        batch = self.sampler.observe(_without_action(batch))
+        return self._decide(batch)
+
+    def _reject_kwargs(self, kwargs: dict) -> None:
+        if kwargs.get("noise") is not None:
+            raise ValueError(
+                "jiti draws its own candidate noise (seeded by --policy.seed or torch's RNG); do not pass noise"
+            )
+        rtc_keys = {"inference_delay", "prev_chunk_left_over", "execution_horizon"} & kwargs.keys()
+        if rtc_keys:
+            raise ValueError(
+                "the jiti policy does not support real-time chunking (RTC) yet; run lerobot-rollout with the "
+                "synchronous inference engine (drop --inference.type=rtc)"
+            )
+
+    def _decide(self, batch: dict[str, Any]) -> Tensor:
+        """One new-chunk decision for every batch row: (B, H, D) chunk to execute."""
+        config = self.config
+        encoding = self.sampler.encode(batch)
+        batch_size = encoding.batch_size
+        device = torch.device(config.device)
+        noise = self.sampler.draw_noise(batch_size, config.num_candidates, device, self._generator)
+        default = self.sampler.decode(encoding, noise[:, :1])  # (B, 1, H, D)
+        mode = self.controller.mode
+        features = None if mode is JitiMode.OFF else self._features(encoding, batch)
+
+        q_default = None
+        if self.controller.needs_critic:
+            q_default = self._score(features, default)
+            q_default = None if q_default is None else q_default[:, 0]
+            if q_default is None:
+                q_default = torch.full((batch_size,), torch.nan)
+        intervene, dq = self.controller.decide(q_default, batch_size)
+        chosen = default[:, 0]
+        chosen_index = torch.zeros(batch_size, dtype=torch.long)
+        chosen_q = q_default
+        if bool(intervene.any()):
+            others = self.sampler.decode(encoding, noise[:, 1:])
+            candidates = torch.cat([default, others], dim=1)  # (B, N, H, D)
+            scores = self._score(features, candidates)
+            if scores is None:
+                scores = torch.full((batch_size, candidates.shape[1]), torch.nan, device=candidates.device)
+            index, fell_back = select_candidates(scores, SelectionRule(config.selection), self._generator)
+            if bool(fell_back[intervene.to(fell_back.device)].any()):
+                self._warn_once(
+                    "nonfinite",
+                    "critic scores were all non-finite for some rows; executing the base policy's own chunk",
+                )
+            index = torch.where(intervene.to(index.device), index, torch.zeros_like(index))
+            chosen = candidates[torch.arange(batch_size, device=candidates.device), index]
+            chosen_index = index.cpu()
+            chosen_q = scores.gather(1, index.unsqueeze(1)).squeeze(1)
+            if q_default is None:
+                q_default = scores[:, 0]
+        self.controller.record(self._step, q_default, dq, intervene, chosen_index, chosen_q)
+        return chosen
+
+    def _features(self, encoding, batch: dict[str, Any]) -> Tensor:
+        if self._observation_summary is not None:
+            return self._observation_summary(batch)
+        return encoding.features
+
+    def _score(self, features: Tensor, candidates: Tensor) -> Tensor | None:
+        """(B, N) min-ensemble critic values, or None if the critic raised (logged once)."""
+        try:
+            scores = self.critic.score(features, candidates)
+        except Exception as err:  # a critic failure must never stop the robot: fall back to the base chunk
+            self._warn_once("critic_error", f"critic failed ({type(err).__name__}: {err}); executing base chunks")
+            return None
+        if not bool(torch.isfinite(scores).all()):
+            self._warn_once("nonfinite_q", "critic returned non-finite values; those candidates are never chosen")
+        return scores
+
+    def _warn_once(self, key: str, message: str) -> None:
+        if key not in self._warned:
+            self._warned.add(key)
+            logger.warning(message)
+
+    # --- training (the critic's Cal-QL loss) -----------------------------------------------------------
+    def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
+        raise NotImplementedError(
+            "critic training with Cal-QL (lerobot-train --policy.type=jiti) is not available in this version "
+            "of lerobot-jiti; load a trained critic with --policy.critic_path"
+        )
+
+    # --- save / load -----------------------------------------------------------------------------------
+    def _save_pretrained(self, save_directory: Path, state_dict: dict[str, Tensor] | None = None) -> None:
+        """Config + critic weights + the base's processors; with `embed_base_policy`, the base too."""
+        super()._save_pretrained(save_directory, state_dict=state_dict)
+        base_folder = resolve_checkpoint_folder(self.config.base_policy_path, self.config.base_policy_revision)
+        preprocessor, postprocessor = load_processors(base_folder, device=None)
+        preprocessor.save_pretrained(save_directory)
+        postprocessor.save_pretrained(save_directory)
+        if self.config.embed_base_policy:
+            target = save_directory / EMBEDDED_BASE_DIR
+            if target.resolve() != base_folder.resolve():
+                shutil.rmtree(target, ignore_errors=True)
+                shutil.copytree(base_folder, target, ignore=shutil.ignore_patterns("README.md", ".cache"))
+
+    @classmethod
+    def from_pretrained(cls, pretrained_name_or_path: str | Path, *, config: PreTrainedConfig | None = None, **kwargs):
+        """Load a jiti checkpoint (local folder or Hub id); an embedded base policy takes precedence."""
+        revision = kwargs.get("revision")
+        folder = resolve_checkpoint_folder(str(pretrained_name_or_path), revision, what="jiti checkpoint")
+        if config is None:
+            config = _read_jiti_config(folder)
+        weights = folder / SAFETENSORS_SINGLE_FILE
+        _read_safetensors(weights)  # a clear error for missing/corrupt weights before building anything
+        if (folder / EMBEDDED_BASE_DIR).is_dir():
+            config.base_policy_path = str(folder / EMBEDDED_BASE_DIR)
+        kwargs = {k: v for k, v in kwargs.items() if k not in ("revision", "pretrained_name_or_path")}
+        return super().from_pretrained(folder, config=config, strict=True, **kwargs)
+
+    @classmethod
+    def _load_as_safetensor(cls, model, model_file: str, map_location: str, strict: bool):
+        state = _read_safetensors(Path(model_file))
+        critic_state = {k.removeprefix("critic."): v for k, v in state.items() if k.startswith("critic.")}
+        try:
+            model.critic.load_state_dict(critic_state, strict=True)
+        except RuntimeError as err:
+            raise ValueError(
+                f"critic weights in {model_file} do not fit the critic this config builds: {err}"
+            ) from err
+        return model
+
+
+def _without_action(batch: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in batch.items() if k != ACTION}
+
+
+def _absolute_if_local(path: str | None) -> str | None:
+    if path is not None and Path(path).expanduser().exists():
+        return str(Path(path).expanduser().resolve())
+    return path
+
+
+def _read_jiti_config(folder: Path) -> JitiConfig:
+    if not (folder / "config.json").is_file():
+        raise FileNotFoundError(f"{folder} has no config.json: not a jiti checkpoint folder")
+    try:
+        config = PreTrainedConfig.from_pretrained(folder)
+    except (ValueError, json.JSONDecodeError) as err:
+        raise ValueError(f"cannot read the jiti config in {folder}: {err}") from err
+    if not isinstance(config, JitiConfig):
+        raise ValueError(f"{folder} holds a {config.type!r} policy, not a jiti checkpoint")
+    return config
+
+
+def _read_safetensors(path: Path) -> dict[str, Tensor]:
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} is missing: the checkpoint has no weights file")
+    try:
+        with safe_open(str(path), framework="pt"):
+            pass
+        return load_file(str(path))
+    except Exception as err:  # safetensors raises its own opaque error types
+        raise ValueError(
+            f"cannot read {path} ({type(err).__name__}: {err}); the file is corrupt or truncated: "
+            "re-download or re-save the checkpoint"
+        ) from err
+
+
+def _flush_at_exit(ref: weakref.ReferenceType) -> None:
+    policy = ref()
+    if policy is not None:
+        policy._finish_episodes()

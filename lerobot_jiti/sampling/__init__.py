@@ -1,0 +1,70 @@
+"""Candidate samplers: a registry keyed by base policy type, one interface returning (B, N, H, D) chunks."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+
+from lerobot.policies import PreTrainedPolicy
+
+from lerobot_jiti.sampling.base import CandidateSampler, Encoding
+
+logger = logging.getLogger(__name__)
+
+
+
+def _make_shared_prefix(base: PreTrainedPolicy) -> CandidateSampler:
+    from lerobot_jiti.sampling.flow_matching import SmolVLASharedPrefixSampler
+
+    return SmolVLASharedPrefixSampler(base)
+
+
+def _make_naive(base: PreTrainedPolicy) -> CandidateSampler:
+    from lerobot_jiti.sampling.flow_matching import NaiveReplicationSampler
+
+    return NaiveReplicationSampler(base)
+
+
+def _make_diffusion(base: PreTrainedPolicy) -> CandidateSampler:
+    from lerobot_jiti.sampling.diffusion import DiffusionSampler
+
+    return DiffusionSampler(base)
+
+
+NATIVE_SAMPLERS: dict[str, dict[str, Callable[[PreTrainedPolicy], CandidateSampler]]] = {
+    "smolvla": {"shared_prefix": _make_shared_prefix, "naive": _make_naive},
+    "pi0": {"naive": _make_naive},
+    "pi05": {"naive": _make_naive},
+    "diffusion": {"diffusion": _make_diffusion},
+}
+
+
+def make_sampler(
+    base: PreTrainedPolicy, choice: str, allow_fallback: bool, perturbation_scale: float
+) -> CandidateSampler:
+    """Build the sampler for `base` (see `JitiConfig.sampler`), refusing combinations that cannot work."""
+    from lerobot_jiti.sampling.fallback import PerturbationSampler
+
+    base_type = base.config.type
+    native = NATIVE_SAMPLERS.get(base_type, {})
+    if choice == "perturbation":
+        return PerturbationSampler(base, perturbation_scale)
+    if choice == "auto":
+        if native:
+            return next(iter(native.values()))(base)
+        if not allow_fallback:
+            raise ValueError(
+                f"base policy type {base_type!r} has no candidate sampler (native ones: "
+                f"{sorted(NATIVE_SAMPLERS)}) and --policy.allow_fallback_sampler=false. Allow the perturbation "
+                "fallback (--policy.allow_fallback_sampler=true) or wrap a stochastic policy."
+            )
+        return PerturbationSampler(base, perturbation_scale)
+    if choice not in native:
+        raise ValueError(
+            f"--policy.sampler={choice} does not apply to base policy type {base_type!r}; "
+            f"available for it: {['auto', *native, 'perturbation']}"
+        )
+    return native[choice](base)
+
+
+__all__ = ["CandidateSampler", "Encoding", "NATIVE_SAMPLERS", "make_sampler"]

@@ -1,0 +1,147 @@
+"""Flow-matching VLA samplers (SmolVLA; pi0 / pi0.5 through noise replication).
+
+Shared prefix (SmolVLA): the VLM prefix (images, language, state) is encoded ONCE and its KV cache is
+expanded across the N noises (`DynamicCache.batch_repeat_interleave`); only the action expert's Euler loop
+runs N times wider. The prefix hidden states of that same pass, mean-pooled over valid tokens, are the
+critic's state features: no extra forward pass.
+
+Naive replication (any base whose `predict_action_chunk` takes `noise=`, e.g. pi0, pi0.5): the observation
+is repeated N times and the base samples all N in one batched call. It is the reference the shared-prefix
+sampler must match, and the benchmark's baseline.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import torch
+from lerobot.policies.common.flow_matching import euler_integrate
+from lerobot.policies.smolvla.modeling_smolvla import SmolVLAPolicy, make_att_2d_masks
+from lerobot.utils.constants import OBS_LANGUAGE_ATTENTION_MASK, OBS_LANGUAGE_TOKENS
+from torch import Tensor
+
+from lerobot_jiti.sampling.base import CandidateSampler, Encoding, repeat_batch
+
+
+class NaiveReplicationSampler(CandidateSampler):
+    """Repeat the observation N times and call the base's own `predict_action_chunk(batch, noise=...)`."""
+
+    name = "naive"
+
+    @property
+    def noise_shape(self) -> tuple[int, int]:
+        config = self.base.config
+        horizon = getattr(config, "chunk_size", None) or getattr(config, "horizon")
+        action_dim = getattr(config, "max_action_dim", None) or self.action_dim
+        return int(horizon), int(action_dim)
+
+    def encode(self, batch: dict[str, Any]) -> Encoding:
+        batch_size = _batch_size(batch)
+        return Encoding(batch_size=batch_size, features=None, state={"batch": batch})
+
+    def decode(self, encoding: Encoding, noise: Tensor) -> Tensor:
+        self._check_noise(encoding, noise)
+        batch_size, num = noise.shape[:2]
+        repeated = repeat_batch(encoding.state["batch"], num)
+        chunks = self.base.predict_action_chunk(repeated, noise=noise.flatten(0, 1))
+        chunks = chunks[:, : self.n_action_steps]
+        return chunks.reshape(batch_size, num, *chunks.shape[1:])
+
+
+class SmolVLASharedPrefixSampler(CandidateSampler):
+    """SmolVLA: one prefix pass per decision, N noises denoised against the expanded KV cache."""
+
+    name = "shared_prefix"
+    provides_features = True
+
+    def __init__(self, base: SmolVLAPolicy):
+        super().__init__(base)
+        if not base.config.use_cache:
+            raise ValueError(
+                "the shared-prefix sampler needs the SmolVLA KV cache (base config use_cache=true); "
+                "use --policy.sampler=naive for a base saved with use_cache=false"
+            )
+
+    @property
+    def noise_shape(self) -> tuple[int, int]:
+        return int(self.base.config.chunk_size), int(self.base.config.max_action_dim)
+
+    @property
+    def feature_dim(self) -> int:
+        return int(self.base.model.vlm_with_expert.config.text_config.hidden_size)
+
+    def encode(self, batch: dict[str, Any]) -> Encoding:
+        policy: SmolVLAPolicy = self.base
+        model = policy.model
+        batch = policy._prepare_batch(dict(batch))
+        images, img_masks = policy.prepare_images(batch)
+        state = policy.prepare_state(batch)
+        lang_tokens = batch[OBS_LANGUAGE_TOKENS]
+        lang_masks = batch[OBS_LANGUAGE_ATTENTION_MASK]
+        prefix_embs, prefix_pad_masks, prefix_att_masks = model.embed_prefix(
+            images, img_masks, lang_tokens, lang_masks, state=state
+        )
+        prefix_att_2d_masks = make_att_2d_masks(prefix_pad_masks, prefix_att_masks)
+        prefix_position_ids = torch.cumsum(prefix_pad_masks, dim=1) - 1
+        (prefix_out, _), past_key_values = model.vlm_with_expert.forward(
+            attention_mask=prefix_att_2d_masks,
+            position_ids=prefix_position_ids,
+            past_key_values=None,
+            inputs_embeds=[prefix_embs, None],
+            use_cache=True,
+        )
+        valid = prefix_pad_masks.unsqueeze(-1).to(prefix_out.dtype)
+        features = (prefix_out * valid).sum(dim=1) / valid.sum(dim=1).clamp(min=1.0)
+        return Encoding(
+            batch_size=state.shape[0],
+            features=features.float(),
+            state={"pad_masks": prefix_pad_masks, "cache": past_key_values},
+        )
+
+    def decode(self, encoding: Encoding, noise: Tensor) -> Tensor:
+        self._check_noise(encoding, noise)
+        policy: SmolVLAPolicy = self.base
+        model = policy.model
+        batch_size, num = noise.shape[:2]
+        pad_masks = encoding.state["pad_masks"]
+        cache = encoding.state["cache"]
+        prefix_len = pad_masks.shape[1]
+        if num > 1:
+            cache = _repeat_cache(cache, num)
+            pad_masks = pad_masks.repeat_interleave(num, dim=0)
+        try:
+            actions = euler_integrate(
+                lambda x_t, t: model.denoise_step(
+                    prefix_pad_masks=pad_masks, past_key_values=cache, x_t=x_t, timestep=t
+                ),
+                noise.flatten(0, 1).to(pad_masks.device),
+                model.config.num_steps,
+            )
+        finally:
+            # denoise_step crops the cache back to the prefix; make sure a failed call leaves it clean too.
+            cache.crop(prefix_len)
+        actions = actions[:, : self.n_action_steps, : self.action_dim]
+        if policy.config.adapt_to_pi_aloha:
+            actions = policy._pi_aloha_encode_actions(actions)
+        return actions.reshape(batch_size, num, *actions.shape[1:])
+
+
+def _repeat_cache(cache: Any, repeats: int) -> Any:
+    """A copy of a transformers DynamicCache, every layer repeated `repeats` times along the batch.
+
+    The layers are shallow-copied before `batch_repeat_interleave` (which rebinds, not mutates, the
+    tensors), so the B-row cache stays intact for decoding the default chunk of later calls.
+    """
+    expanded = copy.copy(cache)
+    expanded.layers = [copy.copy(layer) for layer in cache.layers]
+    for layer in expanded.layers:
+        layer.batch_repeat_interleave(repeats)
+    return expanded
+
+
+def _batch_size(batch: dict[str, Any]) -> int:
+    for value in batch.values():
+        if isinstance(value, Tensor) and value.ndim > 0:
+            return int(value.shape[0])
+    raise ValueError("the observation batch holds no tensor; cannot infer its batch size")

@@ -1,0 +1,224 @@
+"""Build a tiny, fully offline SmolVLA checkpoint (random weights) for tests, benchmarks and the quickstart.
+
+The Hugging Face Hub is not always reachable (CI, air-gapped robots), yet SmolVLA needs a VLM folder
+(config, tokenizer, processor) to exist. This module writes a miniature SmolVLM folder (llama text model,
+SigLIP-style vision tower, byte-level BPE tokenizer with SmolVLA's named special tokens), then a SmolVLA
+policy built on it with ``load_vlm_weights=False``, saved with its pre/post-processors exactly as
+``lerobot-train`` would save them. The resulting folder loads with ``--policy.path`` / ``base_policy_path``.
+
+The token count per camera is ``(image_size / patch_size / scale_factor) ** 2``: the defaults give 16;
+``--image-size 128 --patch-size 16 --scale-factor 1`` gives the 64 tokens per camera of the benchmark.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+from pathlib import Path
+
+import torch
+
+logger = logging.getLogger(__name__)
+
+SPECIAL_TOKENS = {
+    "fake_image_token": "<fake_token_around_image>",
+    "global_image_token": "<global-img>",
+    "image_token": "<image>",
+}
+
+
+def build_tiny_smolvlm(
+    output_dir: Path,
+    *,
+    hidden_size: int = 64,
+    num_layers: int = 4,
+    vision_hidden_size: int = 32,
+    vision_layers: int = 2,
+    image_size: int = 64,
+    patch_size: int = 16,
+    scale_factor: int = 2,
+) -> Path:
+    """Write a miniature SmolVLM folder (config, tokenizer, processor) usable as `vlm_model_name`."""
+    from tokenizers import Tokenizer, decoders, models, pre_tokenizers, trainers
+    from transformers import PreTrainedTokenizerFast, SmolVLMConfig
+    from transformers.models.smolvlm import SmolVLMImageProcessor, SmolVLMProcessor, SmolVLMVideoProcessor
+
+    output_dir = Path(output_dir)
+    output_dir.mkdir(parents=True, exist_ok=True)
+
+    raw = Tokenizer(models.BPE(unk_token=None))
+    raw.pre_tokenizer = pre_tokenizers.ByteLevel(add_prefix_space=False)
+    raw.decoder = decoders.ByteLevel()
+    corpus = [
+        "pick up the ketchup and place it in the basket",
+        "put the bowl on the plate",
+        "reach the red target",
+        "push the plate to the front of the stove",
+    ]
+    special = ["<|endoftext|>", "<pad>", *SPECIAL_TOKENS.values(), "<end_of_utterance>"]
+    trainer = trainers.BpeTrainer(
+        vocab_size=512,
+        special_tokens=special,
+        initial_alphabet=pre_tokenizers.ByteLevel.alphabet(),
+        show_progress=False,
+    )
+    raw.train_from_iterator(corpus, trainer=trainer)
+    tokenizer = PreTrainedTokenizerFast(
+        tokenizer_object=raw,
+        bos_token="<|endoftext|>",
+        eos_token="<|endoftext|>",
+        pad_token="<pad>",
+        extra_special_tokens=dict(SPECIAL_TOKENS),
+    )
+    vocab_size = len(tokenizer)
+
+    num_heads = max(1, hidden_size // 16)
+    config = SmolVLMConfig(
+        text_config={
+            "model_type": "llama",
+            "hidden_size": hidden_size,
+            "intermediate_size": hidden_size * 2,
+            "num_hidden_layers": num_layers,
+            "num_attention_heads": num_heads,
+            "num_key_value_heads": num_heads,
+            "head_dim": hidden_size // num_heads,
+            "vocab_size": vocab_size,
+            "max_position_embeddings": 2048,
+            "pad_token_id": tokenizer.pad_token_id,
+        },
+        vision_config={
+            "hidden_size": vision_hidden_size,
+            "intermediate_size": vision_hidden_size * 2,
+            "num_hidden_layers": vision_layers,
+            "num_attention_heads": max(1, vision_hidden_size // 16),
+            "image_size": image_size,
+            "patch_size": patch_size,
+        },
+        scale_factor=scale_factor,
+        image_token_id=tokenizer.convert_tokens_to_ids(SPECIAL_TOKENS["image_token"]),
+        vocab_size=vocab_size,
+    )
+    config.save_pretrained(output_dir)
+    image_processor = SmolVLMImageProcessor(
+        do_resize=False, do_image_splitting=False, max_image_size={"longest_edge": image_size}
+    )
+    image_seq_len = (image_size // patch_size // scale_factor) ** 2
+    processor = SmolVLMProcessor(
+        image_processor=image_processor,
+        tokenizer=tokenizer,
+        video_processor=SmolVLMVideoProcessor(),
+        image_seq_len=image_seq_len,
+    )
+    processor.save_pretrained(output_dir)
+    return output_dir
+
+
+def build_tiny_smolvla(
+    output_dir: Path,
+    *,
+    state_dim: int = 8,
+    action_dim: int = 7,
+    camera_names: tuple[str, ...] = ("image", "image2"),
+    image_size: int = 64,
+    patch_size: int = 16,
+    scale_factor: int = 2,
+    chunk_size: int = 10,
+    n_action_steps: int = 10,
+    num_steps: int = 10,
+    seed: int = 0,
+) -> Path:
+    """Write a tiny random-weight SmolVLA checkpoint (config, weights, processors) to `output_dir`.
+
+    The policy takes ``observation.state`` (state_dim), one RGB camera per name in ``camera_names``
+    (``observation.images.<name>``, image_size x image_size) and a task string; it outputs ``action``
+    (action_dim). Normalizer statistics are unit (mean 0, std 1) so the checkpoint is self-consistent.
+    """
+    from lerobot.configs.types import FeatureType, NormalizationMode, PolicyFeature
+    from lerobot.policies.smolvla.configuration_smolvla import SmolVLAConfig
+    from lerobot.policies.smolvla.modeling_smolvla import SmolVLAPolicy
+    from lerobot.policies.smolvla.processor_smolvla import make_smolvla_pre_post_processors
+
+    output_dir = Path(output_dir)
+    vlm_dir = build_tiny_smolvlm(
+        output_dir / "tiny_smolvlm", image_size=image_size, patch_size=patch_size, scale_factor=scale_factor
+    )
+    input_features = {"observation.state": PolicyFeature(type=FeatureType.STATE, shape=(state_dim,))}
+    for name in camera_names:
+        input_features[f"observation.images.{name}"] = PolicyFeature(
+            type=FeatureType.VISUAL, shape=(3, image_size, image_size)
+        )
+    output_features = {"action": PolicyFeature(type=FeatureType.ACTION, shape=(action_dim,))}
+    config = SmolVLAConfig(
+        vlm_model_name=str(vlm_dir.resolve()),
+        load_vlm_weights=False,
+        input_features=input_features,
+        output_features=output_features,
+        chunk_size=chunk_size,
+        n_action_steps=n_action_steps,
+        num_steps=num_steps,
+        resize_imgs_with_padding=(image_size, image_size),
+        tokenizer_max_length=16,
+        normalization_mapping={
+            "VISUAL": NormalizationMode.IDENTITY,
+            "STATE": NormalizationMode.MEAN_STD,
+            "ACTION": NormalizationMode.MEAN_STD,
+        },
+        device="cpu",
+        push_to_hub=False,
+    )
+    torch.manual_seed(seed)
+    policy = SmolVLAPolicy(config)
+    stats = {
+        "observation.state": {"mean": torch.zeros(state_dim), "std": torch.ones(state_dim)},
+        "action": {"mean": torch.zeros(action_dim), "std": torch.ones(action_dim)},
+    }
+    preprocessor, postprocessor = make_smolvla_pre_post_processors(config, dataset_stats=stats)
+    policy.save_pretrained(output_dir)
+    preprocessor.save_pretrained(output_dir)
+    postprocessor.save_pretrained(output_dir)
+    num_params = sum(p.numel() for p in policy.parameters())
+    (output_dir / "tiny_model_info.json").write_text(json.dumps({"num_params": num_params}, indent=2))
+    logger.info("Tiny SmolVLA (%d parameters) written to %s", num_params, output_dir)
+    return output_dir
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(
+        prog="lerobot-jiti-make-tiny-smolvla",
+        description="Write a tiny random-weight SmolVLA checkpoint that works fully offline "
+        "(for tests, benchmarks and trying lerobot-jiti without downloading a VLA).",
+    )
+    parser.add_argument("output_dir", type=Path, help="folder to write the checkpoint into")
+    parser.add_argument("--state-dim", type=int, default=8, help="size of observation.state (default 8)")
+    parser.add_argument("--action-dim", type=int, default=7, help="size of the action (default 7)")
+    parser.add_argument(
+        "--cameras",
+        default="image,image2",
+        help="comma-separated camera names, each becomes observation.images.<name> (default image,image2)",
+    )
+    parser.add_argument("--image-size", type=int, default=64, help="square image side in pixels")
+    parser.add_argument("--patch-size", type=int, default=16, help="vision patch size in pixels")
+    parser.add_argument("--scale-factor", type=int, default=2, help="SmolVLM pixel-shuffle factor")
+    parser.add_argument("--chunk-size", type=int, default=10, help="action chunk length predicted")
+    parser.add_argument("--n-action-steps", type=int, default=10, help="actions executed per chunk")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the random weights")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO)
+    build_tiny_smolvla(
+        args.output_dir,
+        state_dim=args.state_dim,
+        action_dim=args.action_dim,
+        camera_names=tuple(name for name in args.cameras.split(",") if name),
+        image_size=args.image_size,
+        patch_size=args.patch_size,
+        scale_factor=args.scale_factor,
+        chunk_size=args.chunk_size,
+        n_action_steps=args.n_action_steps,
+        seed=args.seed,
+    )
+    print(args.output_dir)
+
+
+if __name__ == "__main__":
+    main()
