@@ -22,7 +22,6 @@ import atexit
 import json
 import logging
 import shutil
-import weakref
 from collections import deque
 from pathlib import Path
 from typing import Any
@@ -98,11 +97,12 @@ class JitiPolicy(PreTrainedPolicy):
             JitiMode(config.mode), config.history_window, config.threshold
         )
         self._generator = None if config.seed is None else torch.Generator().manual_seed(config.seed)
-        self._finished_episodes: list[dict] = []
-        self._episode_batch_index = -1
+        self._episode_log = EpisodeLog(config.stats_dir)
         self._warned: set[str] = set()
         self.reset()
-        atexit.register(_flush_at_exit, weakref.ref(self))
+        # lerobot-eval never resets after its last rollout: write the episodes still open at exit. The
+        # callback holds only the small log and controller, not the model.
+        atexit.register(self._episode_log.close_batch, self.controller)
 
     # --- construction helpers ------------------------------------------------------------------------
     @property
@@ -178,40 +178,17 @@ class JitiPolicy(PreTrainedPolicy):
     # --- episodes and statistics ---------------------------------------------------------------------
     def reset(self) -> None:
         """Start new episodes: clear action queue, observation history, q history and statistics."""
-        if self._episode_batch_index >= 0:
-            self._finish_episodes()
-        self._episode_batch_index += 1
+        self._episode_log.close_batch(self.controller)
         self._action_queue: deque[Tensor] = deque()
         self._step = 0
         self.sampler.reset()
-        self.controller.reset()
         if self.config.seed is not None:
-            self._generator.manual_seed(self.config.seed + self._episode_batch_index)
-
-    def _finish_episodes(self) -> None:
-        rows = [
-            {"episode_batch": self._episode_batch_index, "row": row, **stats.to_dict()}
-            for row, stats in enumerate(self.controller.episodes)
-        ]
-        self.controller.reset()
-        if not rows:
-            return
-        self._finished_episodes.extend(rows)
-        if self.config.stats_dir:
-            path = Path(self.config.stats_dir)
-            path.mkdir(parents=True, exist_ok=True)
-            with open(path / STATS_FILE, "a") as f:
-                for row in rows:
-                    f.write(json.dumps(row) + "\n")
+            self._generator.manual_seed(self.config.seed + self._episode_log.batch_index)
 
     @property
     def episode_statistics(self) -> list[dict]:
         """Per-episode JITI statistics: finished episodes, then the ones in progress."""
-        current = [
-            {"episode_batch": self._episode_batch_index, "row": row, **stats.to_dict()}
-            for row, stats in enumerate(self.controller.episodes)
-        ]
-        return self._finished_episodes + current
+        return self._episode_log.finished + self._episode_log.rows(self.controller)
 
     # --- inference -------------------------------------------------------------------------------------
     @torch.no_grad()
@@ -393,7 +370,34 @@ def _read_safetensors(path: Path) -> dict[str, Tensor]:
         ) from err
 
 
-def _flush_at_exit(ref: weakref.ReferenceType) -> None:
-    policy = ref()
-    if policy is not None:
-        policy._finish_episodes()
+class EpisodeLog:
+    """Collects per-episode statistics at every reset and appends them to `<stats_dir>/jiti_episodes.jsonl`.
+
+    One batch of episodes (one lerobot-eval rollout of `eval.batch_size` envs) runs between two resets;
+    each batch row is one episode.
+    """
+
+    def __init__(self, stats_dir: str | None):
+        self.stats_dir = Path(stats_dir) if stats_dir else None
+        self.finished: list[dict] = []
+        self.batch_index = 0
+
+    def rows(self, controller: InterventionController) -> list[dict]:
+        return [
+            {"episode_batch": self.batch_index, "row": row, **stats.to_dict()}
+            for row, stats in enumerate(controller.episodes)
+        ]
+
+    def close_batch(self, controller: InterventionController) -> None:
+        """Store (and write) the controller's episodes, if any, then reset it for the next batch."""
+        rows = self.rows(controller)
+        controller.reset()
+        if not rows:
+            return
+        self.batch_index += 1
+        self.finished.extend(rows)
+        if self.stats_dir is not None:
+            self.stats_dir.mkdir(parents=True, exist_ok=True)
+            with open(self.stats_dir / STATS_FILE, "a") as f:
+                for row in rows:
+                    f.write(json.dumps(row) + "\n")

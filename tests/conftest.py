@@ -1,0 +1,40 @@
+"""Shared fixtures: tiny offline base policies built once per test session (no Hub access)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+os.environ.setdefault("TOKENIZERS_PARALLELISM", "false")
+
+
+@pytest.fixture(scope="session")
+def tiny_smolvla(tmp_path_factory) -> Path:
+    from lerobot_jiti.testing.tiny_smolvla import build_tiny_smolvla
+
+    return build_tiny_smolvla(tmp_path_factory.mktemp("tiny_smolvla"))
+
+
+@pytest.fixture(scope="session")
+def tiny_smolvla_6d(tmp_path_factory) -> Path:
+    """Same as `tiny_smolvla` but with a 6-D action: a base a 7-D critic must not be loaded onto."""
+    from lerobot_jiti.testing.tiny_smolvla import build_tiny_smolvla
+
+    return build_tiny_smolvla(tmp_path_factory.mktemp("tiny_smolvla_6d"), action_dim=6)
+
+
+@pytest.fixture(scope="session")
+def tiny_diffusion(tmp_path_factory) -> Path:
+    from lerobot_jiti.testing.tiny_policies import build_tiny_state_policy
+
+    return build_tiny_state_policy("diffusion", tmp_path_factory.mktemp("tiny_diffusion"))
+
+
+@pytest.fixture(scope="session")
+def tiny_act(tmp_path_factory) -> Path:
+    from lerobot_jiti.testing.tiny_policies import build_tiny_state_policy
+
+    return build_tiny_state_policy("act", tmp_path_factory.mktemp("tiny_act"))

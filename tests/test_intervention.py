@@ -1,0 +1,135 @@
+"""The JITI rule and NaN-safe selection on hand-built q sequences."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from lerobot_jiti.intervention import InterventionController, JitiMode, SelectionRule, select_candidates
+
+
+def run_sequence(mode: JitiMode, qs: list[float], k: int, tau: float) -> tuple[list[bool], list[float]]:
+    controller = InterventionController(mode, history_window=k, threshold=tau)
+    flags, dqs = [], []
+    for q in qs:
+        intervene, dq = controller.decide(torch.tensor([q]) if mode is JitiMode.JITI else None, batch_size=1)
+        flags.append(bool(intervene[0]))
+        dqs.append(float(dq[0]))
+    return flags, dqs
+
+
+def test_jiti_intervenes_exactly_when_fluctuation_exceeds_tau():
+    qs = [1.0, 1.0, 1.05, 2.0, 2.0, 2.0, 0.5]
+    flags, dqs = run_sequence(JitiMode.JITI, qs, k=2, tau=0.1)
+    # dq against the mean of the previous (up to) 2 values; the first decision has no history.
+    expected_dq = [0.0, 0.0, 0.05, abs(2.0 - 1.025), abs(2.0 - 1.525), 0.0, 1.5]
+    assert dqs == pytest.approx(expected_dq)
+    assert flags == [d > 0.1 for d in expected_dq]
+    assert flags == [False, False, False, True, True, False, True]
+
+
+def test_threshold_is_strict_and_window_is_k():
+    flags, dqs = run_sequence(JitiMode.JITI, [0.0, 0.0, 0.0, 0.25], k=3, tau=0.25)
+    assert dqs[-1] == 0.25 and flags[-1] is False  # dq == tau does not intervene
+    flags, dqs = run_sequence(JitiMode.JITI, [10.0, 0.0, 0.0, 0.0], k=3, tau=0.5)
+    assert dqs[-1] == pytest.approx(10.0 / 3)  # window covers 10, 0, 0
+    flags, dqs = run_sequence(JitiMode.JITI, [10.0, 0.0, 0.0, 0.0, 0.0], k=3, tau=0.5)
+    assert dqs[-1] == pytest.approx(0.0) and flags[-1] is False  # 10 has left the window
+
+
+def test_full_always_and_off_never():
+    flags, _ = run_sequence(JitiMode.FULL, [0.0] * 5, k=2, tau=100.0)
+    assert flags == [True] * 5
+    flags, _ = run_sequence(JitiMode.OFF, [0.0] * 5, k=2, tau=0.0)
+    assert flags == [False] * 5
+
+
+def test_rows_have_independent_histories_and_reset_clears_them():
+    controller = InterventionController(JitiMode.JITI, history_window=1, threshold=0.5)
+    controller.decide(torch.tensor([0.0, 5.0]), 2)
+    intervene, dq = controller.decide(torch.tensor([1.0, 5.0]), 2)
+    assert intervene.tolist() == [True, False]
+    assert dq.tolist() == pytest.approx([1.0, 0.0])
+    controller.reset()
+    intervene, dq = controller.decide(torch.tensor([100.0]), 1)
+    assert intervene.tolist() == [False] and dq.tolist() == [0.0]
+
+
+def test_nonfinite_q_never_triggers_and_keeps_history_clean():
+    controller = InterventionController(JitiMode.JITI, history_window=2, threshold=0.1)
+    controller.decide(torch.tensor([1.0]), 1)
+    intervene, dq = controller.decide(torch.tensor([math.nan]), 1)
+    assert not intervene[0] and math.isnan(dq[0])
+    intervene, dq = controller.decide(torch.tensor([1.0]), 1)
+    assert dq[0] == pytest.approx(0.0)  # the NaN did not enter the mean
+
+
+SCORES = torch.tensor([[0.3, 0.9, 0.1, 0.5, 0.7], [2.0, -1.0, 0.0, 1.0, 3.0]])
+
+
+@pytest.mark.parametrize(
+    ("rule", "expected"),
+    [
+        (SelectionRule.BEST, [1, 4]),
+        (SelectionRule.WORST, [2, 1]),
+        (SelectionRule.MEDIAN, [3, 3]),  # sorted: [.1 .3 .5 .7 .9] -> .5 ; [-1 0 1 2 3] -> 1
+    ],
+)
+def test_selection_rules(rule, expected):
+    index, fell_back = select_candidates(SCORES, rule)
+    assert index.tolist() == expected
+    assert not fell_back.any()
+
+
+def test_median_of_even_count_is_lower_median():
+    index, _ = select_candidates(torch.tensor([[4.0, 1.0, 3.0, 2.0]]), SelectionRule.MEDIAN)
+    assert index.tolist() == [3]  # sorted 1,2,3,4 -> lower median 2 at index 3
+
+
+def test_random_selection_is_uniform_and_seeded():
+    generator = torch.Generator().manual_seed(0)
+    scores = torch.zeros(4000, 4)
+    index, _ = select_candidates(scores, SelectionRule.RANDOM, generator)
+    counts = torch.bincount(index, minlength=4).float() / 4000
+    assert torch.all((counts - 0.25).abs() < 0.03)
+    again, _ = select_candidates(scores, SelectionRule.RANDOM, torch.Generator().manual_seed(0))
+    assert torch.equal(index, again)
+
+
+@pytest.mark.parametrize("rule", [SelectionRule.BEST, SelectionRule.MEDIAN, SelectionRule.WORST])
+def test_nan_safe_selection(rule):
+    scores = torch.tensor(
+        [[math.nan, 0.2, math.inf, -0.5], [math.nan, math.nan, math.nan, math.nan], [0.1, math.nan, -math.inf, 0.4]]
+    )
+    index, fell_back = select_candidates(scores, rule)
+    assert fell_back.tolist() == [False, True, False]
+    assert index[1] == 0  # all non-finite: the base policy's own chunk
+    for row in (0, 2):
+        assert math.isfinite(scores[row, index[row]])
+    if rule is SelectionRule.BEST:
+        assert index.tolist() == [1, 0, 3]
+    if rule is SelectionRule.WORST:
+        assert index.tolist() == [3, 0, 0]
+
+
+def test_record_builds_episode_statistics():
+    controller = InterventionController(JitiMode.JITI, history_window=2, threshold=0.1)
+    for step, q in enumerate([0.0, 1.0]):
+        q_t = torch.tensor([q])
+        intervene, dq = controller.decide(q_t, 1)
+        chosen = torch.tensor([2 if intervene[0] else 0])
+        controller.record(step * 10, q_t, dq, intervene, chosen, q_t + 0.5)
+    stats = controller.episodes[0].to_dict()
+    assert stats["decisions"] == 2 and stats["interventions"] == 1
+    assert stats["steps"] == [0, 10] and stats["intervened"] == [False, True]
+    assert stats["chosen_index"] == [0, 2] and stats["chosen_q"] == pytest.approx([0.5, 1.5])
+    assert stats["intervention_rate"] == pytest.approx(0.5)
+
+
+def test_invalid_controller_settings():
+    with pytest.raises(ValueError, match="history_window"):
+        InterventionController(JitiMode.JITI, 0, 0.1)
+    with pytest.raises(ValueError, match="threshold"):
+        InterventionController(JitiMode.JITI, 2, -1.0)
