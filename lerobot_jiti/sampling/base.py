@@ -5,8 +5,8 @@ A sampler knows nothing about the critic. It turns a preprocessed LeRobot batch 
 decodes any number of noises against it. Candidates are normalized actions (the base policy's output
 space, before its postprocessor), cut to the base's ``n_action_steps`` rows: exactly what would execute.
 
-Contract, checked by the tests: with the same noise, ``decode(encode(batch), noise[:, :1])[:, 0]`` equals
-the chunk the base policy's own ``predict_action_chunk(batch, noise=noise[:, 0])`` returns.
+Contract, checked by the tests: with the same noise, ``decode_default(encode(batch), noise)`` equals
+the chunk the base policy's own ``predict_action_chunk(batch, noise=noise)`` returns.
 """
 
 from __future__ import annotations
@@ -99,6 +99,10 @@ class CandidateSampler(abc.ABC):
         Returns:
             (B, M, H, D) normalized action chunks, H = n_action_steps, D = action_dim.
         """
+
+    def decode_default(self, encoding: Encoding, noise: Tensor) -> Tensor:
+        """The chunk the base policy itself would execute with `noise` (B, H_model, D_model): (B, H, D)."""
+        return self.decode(encoding, noise.unsqueeze(1))[:, 0]
 
     def draw_noise(
         self, batch_size: int, num_candidates: int, device: torch.device, generator: torch.Generator | None

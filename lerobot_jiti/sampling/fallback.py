@@ -1,7 +1,8 @@
 """Fallback sampler for deterministic policies (ACT, VQ-BeT, ...): perturb the base chunk.
 
 ACT decodes with a zero latent at inference, so its chunks do not depend on any noise. Candidate 0 is the
-base's own chunk, unchanged; candidate n > 0 adds `scale * noise_n` (normalized action units) to it. It is
+base's own chunk, unchanged (`decode_default`); every other candidate adds `scale * noise` (normalized
+action units) to it. It is
 a documented approximation, not a sample from the policy, so using it logs a warning once.
 """
 
@@ -42,13 +43,12 @@ class PerturbationSampler(CandidateSampler):
         chunk = self.base.predict_action_chunk(batch)[:, : self.n_action_steps]
         return Encoding(batch_size=chunk.shape[0], features=None, state={"chunk": chunk})
 
+    def decode_default(self, encoding: Encoding, noise: Tensor) -> Tensor:
+        """The base chunk itself, unperturbed (ACT ignores noise)."""
+        return encoding.state["chunk"]
+
     def decode(self, encoding: Encoding, noise: Tensor) -> Tensor:
+        """Perturbed copies of the base chunk, one per noise."""
         self._check_noise(encoding, noise)
         chunk = encoding.state["chunk"].unsqueeze(1)  # (B, 1, H, D)
         return chunk + self.scale * noise.to(chunk.device)
-
-    def draw_noise(self, batch_size, num_candidates, device, generator) -> Tensor:
-        """Candidate 0's perturbation is zero, so candidate 0 is exactly the base chunk."""
-        noise = super().draw_noise(batch_size, num_candidates, device, generator)
-        noise[:, 0] = 0.0
-        return noise

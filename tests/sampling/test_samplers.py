@@ -48,7 +48,7 @@ def test_smolvla_shared_prefix_matches_naive_and_base(tiny_smolvla):
     # Candidate 0 is exactly what the base policy would execute with that noise.
     base.reset()
     own = base.predict_action_chunk(dict(batch), noise=noise[:, 0])[:, : base.config.n_action_steps]
-    torch.testing.assert_close(shared.decode(encoding, noise[:, :1])[:, 0], own, atol=1e-5, rtol=1e-4)
+    torch.testing.assert_close(shared.decode_default(encoding, noise[:, 0]), own, atol=1e-5, rtol=1e-4)
     # Candidates differ from each other (the noise matters), and decoding twice is repeatable.
     assert (candidates[:, 0] - candidates[:, 1]).abs().max() > 1e-4
     torch.testing.assert_close(shared.decode(encoding, noise), candidates)
@@ -73,7 +73,7 @@ def test_diffusion_shared_encoding_matches_naive_and_base(tiny_diffusion):
     torch.testing.assert_close(candidates, naive, atol=1e-5, rtol=1e-4)
 
     torch.manual_seed(5)
-    default = sampler.decode(encoding, noise[:, :1])[:, 0]
+    default = sampler.decode_default(encoding, noise[:, 0])
     torch.manual_seed(5)
     own = base.diffusion.generate_actions(batch, noise=noise[:, 0])
     torch.testing.assert_close(default, own, atol=1e-5, rtol=1e-4)
@@ -92,8 +92,8 @@ def test_perturbation_fallback_keeps_candidate_zero(tiny_act, caplog):
     assert candidates.shape == (2, 5, base.config.n_action_steps, 7)
     base.reset()
     own = base.predict_action_chunk(batch)[:, : base.config.n_action_steps]
-    torch.testing.assert_close(candidates[:, 0], own)
-    spread = (candidates[:, 1:] - own.unsqueeze(1)).std()
+    torch.testing.assert_close(sampler.decode_default(encoding, noise[:, 0]), own)
+    spread = (candidates - own.unsqueeze(1)).std()
     assert 0.05 < float(spread) < 0.2
 
 

@@ -50,6 +50,8 @@ from lerobot_jiti.sampling.observation_features import ObservationSummary
 logger = logging.getLogger(__name__)
 
 STATS_FILE = "jiti_episodes.jsonl"
+# Offset between the seeds of the default-chunk and the candidate noise streams.
+CANDIDATE_STREAM_OFFSET = 1_000_003
 
 
 class JitiPolicy(PreTrainedPolicy):
@@ -96,7 +98,11 @@ class JitiPolicy(PreTrainedPolicy):
         self.controller = InterventionController(
             JitiMode(config.mode), config.history_window, config.threshold
         )
-        self._generator = None if config.seed is None else torch.Generator().manual_seed(config.seed)
+        # Two noise streams (see `_decide`); None = torch's global RNG, governed by lerobot's --seed.
+        self._default_generator = None if config.seed is None else torch.Generator()
+        self._candidate_generator = None if config.seed is None else torch.Generator()
+        self.last_candidates: Tensor | None = None  # (B, N, H, D) of the latest decision, for inspection
+        self.last_scores: Tensor | None = None  # (B, N) critic values of those candidates (None: not scored)
         self._episode_log = EpisodeLog(config.stats_dir)
         self._warned: set[str] = set()
         self.reset()
@@ -183,7 +189,9 @@ class JitiPolicy(PreTrainedPolicy):
         self._step = 0
         self.sampler.reset()
         if self.config.seed is not None:
-            self._generator.manual_seed(self.config.seed + self._episode_log.batch_index)
+            episode_seed = self.config.seed + self._episode_log.batch_index
+            self._default_generator.manual_seed(episode_seed)
+            self._candidate_generator.manual_seed(episode_seed + CANDIDATE_STREAM_OFFSET)
 
     @property
     def episode_statistics(self) -> list[dict]:
@@ -224,33 +232,37 @@ class JitiPolicy(PreTrainedPolicy):
             )
 
     def _decide(self, batch: dict[str, Any]) -> Tensor:
-        """One new-chunk decision for every batch row: (B, H, D) chunk to execute."""
+        """One new-chunk decision for every batch row: (B, H, D) chunk to execute.
+
+        The default chunk's noise and the other candidates' noise come from separate streams, so the
+        default chunk of every decision is the same whatever the mode, N or the interventions so far
+        (paired comparisons across variants with one seed).
+        """
         config = self.config
         encoding = self.sampler.encode(batch)
         batch_size = encoding.batch_size
         device = torch.device(config.device)
-        noise = self.sampler.draw_noise(batch_size, config.num_candidates, device, self._generator)
-        default = self.sampler.decode(encoding, noise[:, :1])  # (B, 1, H, D)
+        default_noise = self.sampler.draw_noise(batch_size, 1, device, self._default_generator)
+        default = self.sampler.decode_default(encoding, default_noise[:, 0]).unsqueeze(1)  # (B, 1, H, D)
         mode = self.controller.mode
         features = None if mode is JitiMode.OFF else self._features(encoding, batch)
 
         q_default = None
         if self.controller.needs_critic:
-            q_default = self._score(features, default)
-            q_default = None if q_default is None else q_default[:, 0]
-            if q_default is None:
-                q_default = torch.full((batch_size,), torch.nan)
+            scores_default = self._score(features, default)
+            q_default = torch.full((batch_size,), torch.nan) if scores_default is None else scores_default[:, 0]
         intervene, dq = self.controller.decide(q_default, batch_size)
         chosen = default[:, 0]
         chosen_index = torch.zeros(batch_size, dtype=torch.long)
         chosen_q = q_default
+        self.last_candidates, self.last_scores = default, None
         if bool(intervene.any()):
-            others = self.sampler.decode(encoding, noise[:, 1:])
-            candidates = torch.cat([default, others], dim=1)  # (B, N, H, D)
+            noise = self.sampler.draw_noise(batch_size, config.num_candidates - 1, device, self._candidate_generator)
+            candidates = torch.cat([default, self.sampler.decode(encoding, noise)], dim=1)  # (B, N, H, D)
             scores = self._score(features, candidates)
             if scores is None:
                 scores = torch.full((batch_size, candidates.shape[1]), torch.nan, device=candidates.device)
-            index, fell_back = select_candidates(scores, SelectionRule(config.selection), self._generator)
+            index, fell_back = select_candidates(scores, SelectionRule(config.selection), self._candidate_generator)
             if bool(fell_back[intervene.to(fell_back.device)].any()):
                 self._warn_once(
                     "nonfinite",
@@ -262,6 +274,7 @@ class JitiPolicy(PreTrainedPolicy):
             chosen_q = scores.gather(1, index.unsqueeze(1)).squeeze(1)
             if q_default is None:
                 q_default = scores[:, 0]
+            self.last_candidates, self.last_scores = candidates, scores
         self.controller.record(self._step, q_default, dq, intervene, chosen_index, chosen_q)
         return chosen
 

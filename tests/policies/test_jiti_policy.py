@@ -1,0 +1,243 @@
+"""JitiPolicy: decisions, safety fallbacks, save/load, and clear errors for bad settings."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from lerobot_jiti.policies.jiti.configuration_jiti import JitiConfig
+from lerobot_jiti.policies.jiti.modeling_jiti import JitiPolicy
+from tests.sampling.test_samplers import smolvla_batch
+
+
+def make_policy(base, **overrides) -> JitiPolicy:
+    settings = dict(base_policy_path=str(base), device="cpu", push_to_hub=False, seed=0)
+    settings.update(overrides)
+    return JitiPolicy(JitiConfig(**settings))
+
+
+def run_decisions(policy: JitiPolicy, batch: dict, steps: int) -> torch.Tensor:
+    policy.reset()
+    return torch.stack([policy.select_action(dict(batch)) for _ in range(steps)])
+
+
+def test_queue_semantics_and_statistics(tiny_smolvla):
+    policy = make_policy(tiny_smolvla, mode="full", num_candidates=4)
+    batch = smolvla_batch(tiny_smolvla)
+    actions = run_decisions(policy, batch, 25)  # n_action_steps = 10 -> decisions at steps 0, 10, 20
+    assert actions.shape == (25, 2, 7)
+    stats = policy.episode_statistics
+    assert [s["steps"] for s in stats] == [[0, 10, 20]] * 2
+    assert all(s["interventions"] == 3 and s["decisions"] == 3 for s in stats)
+    assert all(0 <= i < 4 for s in stats for i in s["chosen_index"])
+
+
+def test_full_mode_executes_the_best_scored_candidate(tiny_smolvla):
+    policy = make_policy(tiny_smolvla, mode="full", num_candidates=6)
+    batch = smolvla_batch(tiny_smolvla)
+    chunk = policy.predict_action_chunk(dict(batch))
+    candidates, scores = policy.last_candidates, policy.last_scores
+    assert candidates.shape == (2, 6, 10, 7) and scores.shape == (2, 6)
+    encoding = policy.sampler.encode(batch)
+    torch.testing.assert_close(scores, policy.critic.score(encoding.features, candidates))
+    best = scores.argmax(dim=1)
+    assert [s["chosen_index"][0] for s in policy.episode_statistics] == best.tolist()
+    torch.testing.assert_close(chunk, candidates[torch.arange(2), best])
+
+
+def test_default_chunk_is_paired_across_modes(tiny_smolvla):
+    """With one seed, every decision's default chunk is the same in off, full and jiti mode."""
+    batch = smolvla_batch(tiny_smolvla)
+    defaults = []
+    for settings in (dict(mode="off", num_candidates=1), dict(mode="full", num_candidates=5), dict(mode="jiti")):
+        policy = make_policy(tiny_smolvla, **settings)
+        policy.reset()
+        per_decision = []
+        for _ in range(3):
+            policy.predict_action_chunk(dict(batch))
+            per_decision.append(policy.last_candidates[:, 0])
+        defaults.append(torch.stack(per_decision))
+    torch.testing.assert_close(defaults[0], defaults[1])
+    torch.testing.assert_close(defaults[0], defaults[2])
+
+
+def test_off_mode_equals_the_base_policy(tiny_smolvla):
+    policy = make_policy(tiny_smolvla, mode="off", num_candidates=1)
+    batch = smolvla_batch(tiny_smolvla)
+    chunk = policy.predict_action_chunk(dict(batch))
+    noise = torch.randn((2, 1, 10, 32), generator=torch.Generator().manual_seed(0))  # seed 0, episode batch 0
+    policy.base.reset()
+    own = policy.base.predict_action_chunk(dict(batch), noise=noise[:, 0])
+    torch.testing.assert_close(chunk, own, atol=1e-5, rtol=1e-4)
+    assert all(s["interventions"] == 0 for s in policy.episode_statistics)
+
+
+def test_jiti_mode_intervenes_only_on_fluctuation(tiny_smolvla):
+    batch = smolvla_batch(tiny_smolvla)
+    never = make_policy(tiny_smolvla, mode="jiti", threshold=1e9)
+    run_decisions(never, batch, 40)
+    assert all(s["interventions"] == 0 and s["decisions"] == 4 for s in never.episode_statistics)
+    assert all(s["chosen_index"] == [0, 0, 0, 0] for s in never.episode_statistics)
+    always = make_policy(tiny_smolvla, mode="jiti", threshold=0.0)
+    run_decisions(always, batch, 40)
+    for s in always.episode_statistics:
+        # The first decision has no history (dq = 0); later ones intervene whenever dq > 0.
+        assert s["intervened"] == [dq > 0.0 for dq in s["dq"]]
+        assert s["intervened"][0] is False and s["interventions"] >= 1
+
+
+def test_nan_critic_falls_back_to_the_base_chunk(tiny_smolvla, caplog):
+    policy = make_policy(tiny_smolvla, mode="full", num_candidates=4)
+    with torch.no_grad():
+        for param in policy.critic.parameters():
+            param.fill_(float("nan"))
+    batch = smolvla_batch(tiny_smolvla)
+    with caplog.at_level("WARNING"):
+        chunk = policy.predict_action_chunk(dict(batch))
+    reference = make_policy(tiny_smolvla, mode="off", num_candidates=1).predict_action_chunk(dict(batch))
+    torch.testing.assert_close(chunk, reference, atol=1e-5, rtol=1e-4)
+    assert "non-finite" in caplog.text
+    assert all(s["chosen_index"] == [0] for s in policy.episode_statistics)
+
+
+def test_critic_exception_falls_back_and_logs_once(tiny_smolvla, caplog, monkeypatch):
+    policy = make_policy(tiny_smolvla, mode="jiti", threshold=0.0)
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("boom")
+
+    monkeypatch.setattr(policy.critic, "score", broken)
+    batch = smolvla_batch(tiny_smolvla)
+    with caplog.at_level("WARNING"):
+        run_decisions(policy, batch, 30)
+    assert caplog.text.count("critic failed") == 1
+    assert all(s["interventions"] == 0 and s["critic_failures"] == 3 for s in policy.episode_statistics)
+
+
+def test_train_mode_keeps_the_base_frozen(tiny_smolvla):
+    policy = make_policy(tiny_smolvla)
+    policy.train()
+    assert policy.critic.training and not policy.base.training
+    assert all(not p.requires_grad for p in policy.base.parameters())
+    assert all(key.startswith("critic.") for key in policy.state_dict())
+    trainable = sum(p.numel() for group in policy.get_optim_params() for p in group["params"])
+    assert trainable == sum(p.numel() for p in policy.critic.parameters())
+
+
+def test_save_and_reload_gives_identical_actions(tiny_smolvla, tmp_path):
+    policy = make_policy(tiny_smolvla, mode="full", num_candidates=4, seed=3)
+    batch = smolvla_batch(tiny_smolvla)
+    before = run_decisions(policy, batch, 12)
+    policy.save_pretrained(tmp_path / "ckpt")
+    assert (tmp_path / "ckpt" / "policy_preprocessor.json").is_file()
+    reloaded = JitiPolicy.from_pretrained(tmp_path / "ckpt")
+    after = run_decisions(reloaded, batch, 12)
+    torch.testing.assert_close(before, after)
+    assert reloaded.episode_statistics[-1]["chosen_index"] == policy.episode_statistics[-1]["chosen_index"]
+
+
+def test_embedded_base_makes_the_checkpoint_portable(tiny_smolvla, tmp_path):
+    import shutil
+
+    base_copy = shutil.copytree(tiny_smolvla, tmp_path / "base")
+    policy = make_policy(base_copy, embed_base_policy=True, mode="full", num_candidates=2)
+    policy.save_pretrained(tmp_path / "ckpt")
+    shutil.rmtree(base_copy)  # the original base is gone: only the embedded copy remains
+    reloaded = JitiPolicy.from_pretrained(tmp_path / "ckpt")
+    assert reloaded.config.base_policy_path == str(tmp_path / "ckpt" / "base_policy")
+    assert reloaded.predict_action_chunk(smolvla_batch(tiny_smolvla)).shape == (2, 10, 7)
+
+
+def test_critic_path_loads_weights_and_checks_the_base(tiny_smolvla, tiny_smolvla_6d, tmp_path):
+    trained = make_policy(tiny_smolvla, mode="full", num_candidates=2)
+    with torch.no_grad():
+        for param in trained.critic.parameters():
+            param.add_(0.5)
+    trained.save_pretrained(tmp_path / "critic")
+    loaded = make_policy(tiny_smolvla, critic_path=str(tmp_path / "critic"), mode="full", num_candidates=2)
+    for a, b in zip(trained.critic.state_dict().values(), loaded.critic.state_dict().values(), strict=True):
+        torch.testing.assert_close(a, b)
+    with pytest.raises(ValueError, match="critic_action_dim: critic 7 vs this policy 6"):
+        make_policy(tiny_smolvla_6d, critic_path=str(tmp_path / "critic"), mode="full", num_candidates=2)
+    with pytest.raises(ValueError, match="critic_chunk_length: critic 10 vs this policy 5"):
+        make_policy(
+            tiny_smolvla, critic_path=str(tmp_path / "critic"), critic_chunk_length=5, mode="full", num_candidates=2
+        )
+
+
+# --- bad inputs ------------------------------------------------------------------------------------------
+
+
+def test_missing_base_path_is_refused():
+    with pytest.raises(ValueError, match="base_policy_path is required"):
+        JitiPolicy(JitiConfig(device="cpu", push_to_hub=False))
+
+
+def test_nonexistent_base_path_is_explained(tmp_path):
+    with pytest.raises(FileNotFoundError, match="not a local folder and could not be fetched"):
+        make_policy(tmp_path / "does_not_exist")
+
+
+def test_base_folder_without_config(tmp_path):
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(FileNotFoundError, match="has no config.json"):
+        make_policy(tmp_path / "empty")
+
+
+def test_k_longer_than_executed_rows_is_refused(tiny_smolvla):
+    with pytest.raises(ValueError, match="exceeds the base policy's n_action_steps"):
+        make_policy(tiny_smolvla, critic_chunk_length=11)
+
+
+def test_deterministic_base_without_fallback(tiny_act):
+    with pytest.raises(ValueError, match="has no candidate sampler"):
+        make_policy(tiny_act, allow_fallback_sampler=False)
+
+
+def test_act_base_runs_with_the_fallback(tiny_act):
+    policy = make_policy(tiny_act, mode="full", num_candidates=3, critic_chunk_length=8)
+    batch = {"observation.state": torch.randn(1, 8), "observation.environment_state": torch.randn(1, 6)}
+    assert policy.predict_action_chunk(batch).shape == (1, 8, 7)
+
+
+@pytest.mark.parametrize(
+    ("settings", "message"),
+    [
+        (dict(mode="off", num_candidates=8), "num_candidates=8 would be silently ignored"),
+        (dict(mode="full", num_candidates=1), "needs --policy.num_candidates >= 2"),
+        (dict(mode="sometimes"), "is not one of"),
+        (dict(selection="best_of_luck"), "is not one of"),
+        (dict(mode="off", num_candidates=1, selection="worst"), "has no effect with --policy.mode=off"),
+        (dict(critic_refinement="vlm"), "needs --policy.critic_refinement_model"),
+        (dict(critic_refinement_model="x"), "only used with --policy.critic_refinement=vlm"),
+        (dict(threshold=-0.1), "threshold"),
+        (dict(sampler="perturbation", allow_fallback_sampler=False), "contradicts"),
+    ],
+)
+def test_contradictory_settings_are_refused(settings, message):
+    with pytest.raises(ValueError, match=message):
+        JitiConfig(base_policy_path="x", device="cpu", **settings)
+
+
+def test_unreadable_checkpoint(tiny_smolvla, tmp_path):
+    make_policy(tiny_smolvla, mode="full", num_candidates=2).save_pretrained(tmp_path / "ckpt")
+    (tmp_path / "ckpt" / "model.safetensors").write_bytes(b"not a safetensors file")
+    with pytest.raises(ValueError, match="corrupt or truncated"):
+        JitiPolicy.from_pretrained(tmp_path / "ckpt")
+    (tmp_path / "ckpt" / "model.safetensors").unlink()
+    with pytest.raises(FileNotFoundError, match="has no weights file"):
+        JitiPolicy.from_pretrained(tmp_path / "ckpt")
+
+
+def test_feature_source_base_needs_exposed_features(tiny_act):
+    with pytest.raises(ValueError, match="exposes no features"):
+        make_policy(tiny_act, critic_feature_source="base", critic_chunk_length=8)
+
+
+def test_noise_and_rtc_kwargs_are_refused(tiny_smolvla):
+    policy = make_policy(tiny_smolvla)
+    batch = smolvla_batch(tiny_smolvla)
+    with pytest.raises(ValueError, match="draws its own candidate noise"):
+        policy.predict_action_chunk(dict(batch), noise=torch.zeros(1))
+    with pytest.raises(ValueError, match="real-time chunking"):
+        policy.predict_action_chunk(dict(batch), inference_delay=2)
