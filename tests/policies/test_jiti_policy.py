@@ -215,8 +215,9 @@ def test_act_base_runs_with_the_fallback(tiny_act):
     ],
 )
 def test_contradictory_settings_are_refused(settings, message):
+    config = JitiConfig(base_policy_path="x", device="cpu", **settings)
     with pytest.raises(ValueError, match=message):
-        JitiConfig(base_policy_path="x", device="cpu", **settings)
+        config.validate_features()
 
 
 def test_unreadable_checkpoint(tiny_smolvla, tmp_path):

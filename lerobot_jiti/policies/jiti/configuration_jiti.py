@@ -1,7 +1,9 @@
 """Configuration of the `jiti` policy: a frozen base policy, an Elegance Critic and the JITI rule.
 
 Every field carries a comment; `lerobot-train/-eval/-rollout --help` shows them as `--policy.<field>`.
-Settings that contradict each other (or would be silently ignored) are refused in `__post_init__`.
+Settings that contradict each other (or would be silently ignored) are refused by `validate_settings`,
+called from `validate_features` when the policy is built: an exception raised in `__post_init__` would be
+swallowed by draccus ("Couldn't instantiate class ...") and the user would never see what to change.
 """
 
 from __future__ import annotations
@@ -122,7 +124,10 @@ class JitiConfig(PreTrainedConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        self.validate_settings()
+        # The CLI parses values as YAML 1.1, where a bare `off` is the boolean false (draccus then hands the
+        # str field "False").
+        if self.mode is False or self.mode == "False":
+            self.mode = JitiMode.OFF.value
 
     def validate_settings(self) -> None:
         """Refuse contradictory settings with a message that says what to change."""
@@ -215,7 +220,8 @@ class JitiConfig(PreTrainedConfig):
         return None
 
     def validate_features(self) -> None:
-        """Features come from the base policy; the jiti config accepts whatever the env/dataset gives."""
+        """Check the settings and the base reference (features themselves come from the base policy)."""
+        self.validate_settings()
         if not self.base_policy_path:
             raise ValueError(
                 "--policy.base_policy_path is required: the local folder or Hub repo id of the LeRobot policy "
