@@ -1,0 +1,23 @@
+"""`lerobot-jiti-bench sampling` prints one JSON object with the figures the README quotes (no timing asserts)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+
+def test_bench_sampling_prints_json(tmp_path):
+    bench = str(Path(sys.executable).with_name("lerobot-jiti-bench"))
+    output = tmp_path / "sampling.json"
+    result = subprocess.run(
+        [bench, "sampling", "--repeats", "1", "--output", str(output)], capture_output=True, text=True, timeout=600
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    figures = json.loads(output.read_text())
+    assert figures["image_tokens_per_camera"] == 64 and figures["cameras"] == 2
+    for key in ("naive_ms", "shared_prefix_ms", "naive_over_shared"):
+        assert sorted(figures[key], key=int) == ["1", "4", "8", "16"]
+        assert all(value > 0 for value in figures[key].values())
+    assert 0 < figures["critic_overhead_fraction_of_base_decision"] < 1
