@@ -81,8 +81,8 @@ def bench_sampling(repeats: int) -> dict:
     with torch.inference_mode():
         for num in CANDIDATE_COUNTS:
             noise = torch.randn(1, num, *shared.noise_shape)
-            naive_ms = _median_ms(lambda: naive.decode(naive.encode(batch), noise), repeats)
-            shared_ms = _median_ms(lambda: shared.decode(shared.encode(batch), noise), repeats)
+            naive_ms = _median_ms(lambda noise=noise: naive.decode(naive.encode(batch), noise), repeats)
+            shared_ms = _median_ms(lambda noise=noise: shared.decode(shared.encode(batch), noise), repeats)
             results["naive_ms"][str(num)] = round(naive_ms, 3)
             results["shared_prefix_ms"][str(num)] = round(shared_ms, 3)
             results["naive_over_shared"][str(num)] = round(naive_ms / shared_ms, 3)

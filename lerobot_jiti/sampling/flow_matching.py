@@ -31,10 +31,8 @@ class NaiveReplicationSampler(CandidateSampler):
 
     @property
     def noise_shape(self) -> tuple[int, int]:
-        config = self.base.config
-        horizon = getattr(config, "chunk_size", None) or getattr(config, "horizon")
-        action_dim = getattr(config, "max_action_dim", None) or self.action_dim
-        return int(horizon), int(action_dim)
+        # Flow-matching VLAs (SmolVLA, pi0, pi0.5) denoise padded chunks: chunk_size x max_action_dim.
+        return int(self.base.config.chunk_size), int(self.base.config.max_action_dim)
 
     def encode(self, batch: dict[str, Any]) -> Encoding:
         batch_size = _batch_size(batch)
