@@ -62,7 +62,7 @@ class LanguageModelRefinement(nn.Module):
 
         try:
             model = AutoModel.from_pretrained(model_name_or_path)
-        except OSError as err:
+        except (OSError, ValueError) as err:  # missing files / unrecognised config
             raise ValueError(
                 f"cannot load the critic refinement model {model_name_or_path!r}: {err}. Pass a local folder "
                 "or a reachable Hub id with --policy.critic_refinement_model"
