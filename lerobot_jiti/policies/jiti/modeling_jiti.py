@@ -63,7 +63,6 @@ class JitiPolicy(PreTrainedPolicy):
     def __init__(self, config: JitiConfig, dataset_stats: dict | None = None, dataset_meta: Any = None, **kwargs):
         super().__init__(config)
         config.validate_features()
-        self.config: JitiConfig = config
         config.base_policy_path = _absolute_if_local(config.base_policy_path)
         base = load_base_policy(config.base_policy_path, config.base_policy_revision, str(config.device))
         # Not an nn.Module attribute on purpose: the base is frozen and referenced, never saved or trained.
@@ -161,9 +160,16 @@ class JitiPolicy(PreTrainedPolicy):
                 f"critic checkpoint {critic_path!r} does not match this base policy ({'; '.join(mismatches)}). "
                 "Train a critic for this base, or use the base and K it was trained with."
             )
-        state = _read_safetensors(folder / SAFETENSORS_SINGLE_FILE)
+        self._load_critic_state(folder / SAFETENSORS_SINGLE_FILE)
+
+    def _load_critic_state(self, weights: Path) -> None:
+        """Load the `critic.*` tensors of a jiti weights file into the critic (the only saved module)."""
+        state = _read_safetensors(weights)
         critic_state = {k.removeprefix("critic."): v for k, v in state.items() if k.startswith("critic.")}
-        self.critic.load_state_dict(critic_state, strict=True)
+        try:
+            self.critic.load_state_dict(critic_state, strict=True)
+        except RuntimeError as err:
+            raise ValueError(f"critic weights in {weights} do not fit the critic this config builds: {err}") from err
 
     # --- nn.Module plumbing --------------------------------------------------------------------------
     def _apply(self, fn, recurse: bool = True):
@@ -328,7 +334,7 @@ class JitiPolicy(PreTrainedPolicy):
         if config is None:
             config = _read_jiti_config(folder)
         weights = folder / SAFETENSORS_SINGLE_FILE
-        _read_safetensors(weights)  # a clear error for missing/corrupt weights before building anything
+        _check_safetensors(weights)  # a clear error for missing/corrupt weights before building anything
         if (folder / EMBEDDED_BASE_DIR).is_dir():
             config.base_policy_path = str(folder / EMBEDDED_BASE_DIR)
         kwargs = {k: v for k, v in kwargs.items() if k not in ("revision", "pretrained_name_or_path")}
@@ -336,14 +342,7 @@ class JitiPolicy(PreTrainedPolicy):
 
     @classmethod
     def _load_as_safetensor(cls, model, model_file: str, map_location: str, strict: bool):
-        state = _read_safetensors(Path(model_file))
-        critic_state = {k.removeprefix("critic."): v for k, v in state.items() if k.startswith("critic.")}
-        try:
-            model.critic.load_state_dict(critic_state, strict=True)
-        except RuntimeError as err:
-            raise ValueError(
-                f"critic weights in {model_file} do not fit the critic this config builds: {err}"
-            ) from err
+        model._load_critic_state(Path(model_file))
         return model
 
 
@@ -369,14 +368,25 @@ def _read_jiti_config(folder: Path) -> JitiConfig:
     return config
 
 
-def _read_safetensors(path: Path) -> dict[str, Tensor]:
+def _check_safetensors(path: Path) -> None:
+    """Fail clearly on a missing or unreadable weights file (reads the header only)."""
     if not path.is_file():
         raise FileNotFoundError(f"{path} is missing: the checkpoint has no weights file")
     try:
         with safe_open(str(path), framework="pt"):
             pass
-        return load_file(str(path))
     except Exception as err:  # safetensors raises its own opaque error types
+        raise ValueError(
+            f"cannot read {path} ({type(err).__name__}: {err}); the file is corrupt or truncated: "
+            "re-download or re-save the checkpoint"
+        ) from err
+
+
+def _read_safetensors(path: Path) -> dict[str, Tensor]:
+    _check_safetensors(path)
+    try:
+        return load_file(str(path))
+    except Exception as err:  # a valid header with truncated data fails only here
         raise ValueError(
             f"cannot read {path} ({type(err).__name__}: {err}); the file is corrupt or truncated: "
             "re-download or re-save the checkpoint"
