@@ -38,3 +38,18 @@ def tiny_act(tmp_path_factory) -> Path:
     from lerobot_jiti.testing.tiny_policies import build_tiny_state_policy
 
     return build_tiny_state_policy("act", tmp_path_factory.mktemp("tiny_act"))
+
+
+@pytest.fixture(scope="session")
+def reward_dataset(tmp_path_factory) -> Path:
+    """4 episodes x 24 frames with segment rewards, features of the tiny SmolVLA (images 32 px)."""
+    from lerobot_jiti.testing.synthetic_dataset import build_reward_dataset
+
+    return build_reward_dataset(tmp_path_factory.mktemp("datasets") / "rewarded")
+
+
+@pytest.fixture(scope="session")
+def unrewarded_dataset(tmp_path_factory) -> Path:
+    from lerobot_jiti.testing.synthetic_dataset import build_reward_dataset
+
+    return build_reward_dataset(tmp_path_factory.mktemp("datasets") / "unrewarded", with_reward=False, num_episodes=2)

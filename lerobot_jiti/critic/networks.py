@@ -14,6 +14,7 @@ from collections.abc import Sequence
 
 import torch
 from torch import Tensor, nn
+from torch.func import functional_call
 
 
 def mlp(in_dim: int, hidden_dims: Sequence[int], out_dim: int, layer_norm: bool) -> nn.Sequential:
@@ -136,12 +137,14 @@ class EleganceCritic(nn.Module):
             )
         return self.refinement(features.float())
 
-    def q_from_embedding(self, state_embedding: Tensor, chunks: Tensor) -> Tensor:
+    def q_from_embedding(self, state_embedding: Tensor, chunks: Tensor, frozen: bool = False) -> Tensor:
         """Q of every head.
 
         Args:
             state_embedding: (B, E).
             chunks: (B, N, H, D) normalized action chunks, H >= K; only rows [:K] are scored.
+            frozen: evaluate the heads with detached parameters, so gradients reach only `chunks` (the
+                actor's loss must not train the critic).
 
         Returns:
             (ensemble_size, B, N).
@@ -155,6 +158,14 @@ class EleganceCritic(nn.Module):
         flat = chunks[:, :, : self.chunk_length].reshape(batch_size, num, -1).float()
         state = state_embedding.unsqueeze(1).expand(batch_size, num, state_embedding.shape[-1])
         inputs = torch.cat([state, flat], dim=-1)
+        if frozen:
+            return torch.stack(
+                [
+                    functional_call(head, {n: p.detach() for n, p in head.named_parameters()}, (inputs,)).squeeze(-1)
+                    for head in self.q_heads
+                ],
+                dim=0,
+            )
         return torch.stack([head(inputs).squeeze(-1) for head in self.q_heads], dim=0)
 
     def forward(self, features: Tensor, chunks: Tensor) -> Tensor:

@@ -88,6 +88,14 @@ class CandidateSampler(abc.ABC):
     def encode(self, batch: dict[str, Any]) -> Encoding:
         """Encode the observation once for this decision."""
 
+    def encode_frame(self, batch: dict[str, Any]) -> Encoding:
+        """Encode one dataset frame batch without touching the episode state (critic training, feature cache).
+
+        Samplers that keep an observation history override this to present the frame as an episode's first
+        step; the others encode it as they would at inference.
+        """
+        return self.encode(batch)
+
     @abc.abstractmethod
     def decode(self, encoding: Encoding, noise: Tensor) -> Tensor:
         """Decode candidate chunks.

@@ -56,6 +56,17 @@ class DiffusionSampler(CandidateSampler):
         self._history = populate_queues(self._history, batch)
         return {key: torch.stack(list(queue), dim=1) for key, queue in self._history.items()}
 
+    def encode_frame(self, batch: dict[str, Any]) -> Encoding:
+        """The frame repeated over the `n_obs_steps` history, as at an episode's first step (LeRobot's own
+        behaviour when its queues are empty). Frames later in an episode saw real history at inference: with
+        n_obs_steps > 1 the training features approximate those."""
+        batch = {k: v for k, v in batch.items() if k != ACTION}
+        if self.base.config.image_features:
+            batch[OBS_IMAGES] = torch.stack([batch[key] for key in self.base.config.image_features], dim=-4)
+        steps = self.base.config.n_obs_steps
+        stacked = {key: torch.stack([batch[key]] * steps, dim=1) for key in self._history}
+        return self.encode(stacked)
+
     def encode(self, batch: dict[str, Any]) -> Encoding:
         global_cond = self.base.diffusion._prepare_global_conditioning(batch)
         return Encoding(batch_size=global_cond.shape[0], features=global_cond.float(), state={})

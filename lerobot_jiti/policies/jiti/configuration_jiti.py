@@ -8,16 +8,19 @@ swallowed by draccus ("Couldn't instantiate class ...") and the user would never
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields
 
 from lerobot.configs import PreTrainedConfig
+from lerobot.configs.types import NormalizationMode
 from lerobot.optim import AdamWConfig
 
+from lerobot_jiti.critic.calql import POLICY_SAMPLE_SOURCES
 from lerobot_jiti.intervention import JitiMode, SelectionRule
 
 SAMPLER_CHOICES = ("auto", "shared_prefix", "naive", "diffusion", "perturbation")
 FEATURE_SOURCES = ("auto", "base", "observation")
 REFINEMENT_HEADS = ("mlp", "vlm")
+REWARD_SCHEMES = ("segment", "binary")
 
 
 @PreTrainedConfig.register_subclass("jiti")
@@ -77,6 +80,9 @@ class JitiConfig(PreTrainedConfig):
     critic_feature_dim: int | None = None
     # Action dimension D the critic was built for, filled in from the base; leave unset.
     critic_action_dim: int | None = None
+    # The base policy's normalization modes, mirrored at construction (with its input/output features) so
+    # that LeRobot rebuilds the base's normalizer when resuming training; leave unset.
+    normalization_mapping: dict[str, NormalizationMode] = field(default_factory=dict)
 
     # --- Candidate sampling ------------------------------------------------------------------------
     # How candidates are drawn: "auto" picks the base's native sampler (shared prefix for SmolVLA,
@@ -112,15 +118,77 @@ class JitiConfig(PreTrainedConfig):
     # folder as lerobot-eval's `--output_dir`. None keeps them in memory only (`policy.episode_statistics`).
     stats_dir: str | None = None
 
-    # --- Training (the critic only; the base stays frozen) -----------------------------------------
-    # Learning rate of the critic (refinement head and Q heads).
-    optimizer_lr: float = 1e-5
-    # AdamW weight decay of the critic.
-    optimizer_weight_decay: float = 0.0
-    # Gradient-norm clip applied by lerobot-train.
-    optimizer_grad_clip_norm: float = 0.5
+    # --- Critic training: data and rewards (lerobot-train --policy.type=jiti) ------------------------
+    # Reward convention. "segment": the dataset's per-frame `next.reward` (1 inside annotated elegant
+    # segments, 0 elsewhere; write it with `lerobot-jiti-annotate`). "binary": 1 on the last frame of each
+    # successful episode only, 0 elsewhere (the paper's ablation). Either way an episode's last frame is
+    # terminal, a chunk's reward is R_t = sum_{i<K} gamma^i r_{t+i} and its bootstrap is discounted by gamma^K.
+    reward_scheme: str = "segment"
+    # For reward_scheme="binary": a per-frame 0/1 column whose value on an episode's last frame marks the
+    # episode successful (e.g. "next.success"). None: an episode is successful if any of its `next.reward`
+    # values is positive (i.e. it holds an annotated elegant segment).
+    binary_success_key: str | None = None
     # Discount per environment step; across a K-step chunk transition the discount is gamma ** K.
     discount: float = 0.98
+
+    # --- Critic training: frozen features -----------------------------------------------------------
+    # Precompute the base's frozen features (and base candidates, see `policy_samples`) for every frame of
+    # the dataset once, before training, and read them from disk-backed tensors during training instead of
+    # running the base at every step. Rebuilt automatically when the base or the dataset changes.
+    feature_cache: bool = True
+    # Folder of the feature cache; None: `<dataset root>_jiti_cache/` beside the dataset.
+    feature_cache_dir: str | None = None
+    # Frames per forward pass of the base while building the feature cache.
+    feature_cache_batch_size: int = 32
+
+    # --- Critic training: Cal-QL ---------------------------------------------------------------------
+    # CQL regulariser weight alpha (the paper: 5.0, fixed). With `cql_lagrange`, the scale of the learned
+    # multiplier instead.
+    cql_alpha: float = 5.0
+    # Learn the CQL weight with a Lagrange multiplier that keeps the CQL difference near
+    # `cql_target_action_gap` (Cal-QL's Lagrange form) instead of the fixed alpha.
+    cql_lagrange: bool = False
+    # Target of the CQL difference for the Lagrange form (the paper: 0.5); only used with `cql_lagrange`.
+    cql_target_action_gap: float = 0.5
+    # Samples per state for each out-of-distribution source (uniform in the action box, policy at s, policy
+    # at s') and for the max-target backup over next chunks.
+    cql_num_samples: int = 4
+    # Temperature of the CQL logsumexp.
+    cql_temperature: float = 1.0
+    # Cal-QL's calibration max(Q, V_mu) on the policy samples (false: plain CQL, for ablations).
+    calql_calibration: bool = True
+    # Bootstrap from the max over `cql_num_samples` next chunks (Cal-QL's max-target backup) rather than
+    # from a single sampled next chunk.
+    max_target_backup: bool = True
+    # Where the "policy" samples of the CQL term and of the backup come from: "actor" = a small auxiliary
+    # tanh-Gaussian chunk actor trained alongside (log-densities known: importance-sampled logsumexp, as
+    # Cal-QL and V-GPS do); "base" = candidates of the frozen base policy itself (no densities: plain
+    # logsumexp with the data chunk included).
+    policy_samples: str = "actor"
+    # Soft target-network update rate rho, applied after every optimizer step (`policy.update()`).
+    target_update_rate: float = 5e-3
+    # Hidden layer sizes of the auxiliary actor.
+    actor_hidden_dims: tuple[int, ...] = (256, 256)
+    # Initial entropy temperature of the auxiliary actor.
+    actor_initial_temperature: float = 1.0
+    # Target entropy of the auxiliary actor; None: -K * D (SAC's heuristic).
+    actor_target_entropy: float | None = None
+
+    # --- Critic training: optimizer (the training preset; the base stays frozen) ---------------------
+    # Learning rate of the critic's Q heads (the paper: 1e-5).
+    optimizer_lr: float = 1e-5
+    # Learning rate of the critic's refinement head / feature projection (the paper: 3e-6).
+    optimizer_refinement_lr: float = 3e-6
+    # Learning rate of the auxiliary actor (the paper: 1e-5).
+    optimizer_actor_lr: float = 1e-5
+    # Learning rate of the actor's entropy temperature (the paper: 2e-5).
+    optimizer_temperature_lr: float = 2e-5
+    # Learning rate of the CQL Lagrange multiplier (only with `cql_lagrange`).
+    optimizer_lagrange_lr: float = 3e-4
+    # AdamW weight decay of the network weights (not of the temperature or the multiplier).
+    optimizer_weight_decay: float = 0.0
+    # Gradient-norm clip applied by lerobot-train over all trained parameters (the paper: 0.5).
+    optimizer_grad_clip_norm: float = 0.5
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -192,6 +260,55 @@ class JitiConfig(PreTrainedConfig):
             )
         if not 0.0 < self.discount <= 1.0:
             raise ValueError(f"--policy.discount must be in (0, 1], got {self.discount}")
+        self._validate_training_settings()
+
+    def _validate_training_settings(self) -> None:
+        if self.reward_scheme not in REWARD_SCHEMES:
+            raise ValueError(f"--policy.reward_scheme={self.reward_scheme!r} is not one of {list(REWARD_SCHEMES)}")
+        if self.binary_success_key and self.reward_scheme != "binary":
+            raise ValueError(
+                "--policy.binary_success_key is only used with --policy.reward_scheme=binary; set both or neither"
+            )
+        if self.policy_samples not in POLICY_SAMPLE_SOURCES:
+            raise ValueError(
+                f"--policy.policy_samples={self.policy_samples!r} is not one of {list(POLICY_SAMPLE_SOURCES)}"
+            )
+        if self.cql_alpha < 0:
+            raise ValueError(f"--policy.cql_alpha must be >= 0, got {self.cql_alpha}")
+        if self.cql_num_samples < 1:
+            raise ValueError(f"--policy.cql_num_samples must be >= 1, got {self.cql_num_samples}")
+        if self.cql_temperature <= 0:
+            raise ValueError(f"--policy.cql_temperature must be > 0, got {self.cql_temperature}")
+        if not 0.0 < self.target_update_rate <= 1.0:
+            raise ValueError(f"--policy.target_update_rate must be in (0, 1], got {self.target_update_rate}")
+        if self.feature_cache_batch_size < 1:
+            raise ValueError(f"--policy.feature_cache_batch_size must be >= 1, got {self.feature_cache_batch_size}")
+        if self.policy_samples == "base":
+            self._refuse_changed(
+                "--policy.policy_samples=base trains no actor",
+                ("actor_hidden_dims", "actor_initial_temperature", "actor_target_entropy",
+                 "optimizer_actor_lr", "optimizer_temperature_lr"),
+                "use --policy.policy_samples=actor",
+            )
+        if not self.cql_lagrange:
+            self._refuse_changed(
+                "without --policy.cql_lagrange=true the CQL weight is fixed",
+                ("cql_target_action_gap", "optimizer_lagrange_lr"),
+                "set --policy.cql_lagrange=true",
+            )
+
+    def _refuse_changed(self, reason: str, names: tuple[str, ...], alternative: str) -> None:
+        """Refuse fields moved from their defaults when `reason` makes them ineffective."""
+        defaults = {f.name: f.default for f in fields(self)}
+        changed = [
+            name for name in names
+            if (tuple(v) if isinstance(v := getattr(self, name), list) else v) != defaults[name]
+        ]
+        if changed:
+            raise ValueError(
+                f"{reason}, so {', '.join('--policy.' + name for name in changed)} would be silently ignored: "
+                f"remove {'it' if len(changed) == 1 else 'them'} or {alternative}"
+            )
 
     # --- LeRobot PreTrainedConfig interface ----------------------------------------------------------
     @property

@@ -19,6 +19,7 @@ like the base would. The base is never part of this module's parameters or state
 from __future__ import annotations
 
 import atexit
+import hashlib
 import json
 import logging
 import shutil
@@ -27,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from huggingface_hub import ModelCard
 from huggingface_hub.constants import SAFETENSORS_SINGLE_FILE
 from lerobot.configs import PreTrainedConfig
 from lerobot.policies import PreTrainedPolicy
@@ -35,6 +37,8 @@ from safetensors import safe_open
 from safetensors.torch import load_file
 from torch import Tensor
 
+from lerobot_jiti.critic.calql import CalQL, CalQLSettings, ChunkTransitions
+from lerobot_jiti.critic.feature_cache import CachedFeatures, cache_fingerprint, default_cache_dir, load_or_build
 from lerobot_jiti.critic.networks import EleganceCritic
 from lerobot_jiti.intervention import InterventionController, JitiMode, SelectionRule, select_candidates
 from lerobot_jiti.policies.jiti.base_loading import (
@@ -44,6 +48,17 @@ from lerobot_jiti.policies.jiti.base_loading import (
     resolve_checkpoint_folder,
 )
 from lerobot_jiti.policies.jiti.configuration_jiti import JitiConfig
+from lerobot_jiti.policies.jiti.model_card import build_model_card, find_eval_results
+from lerobot_jiti.policies.jiti.training import (
+    FrameTable,
+    batch_frame_index,
+    batch_rewards,
+    check_dataset,
+    chunk_action_box,
+    next_state_mask,
+    read_frame_table,
+    split_time,
+)
 from lerobot_jiti.sampling import CandidateSampler, make_sampler
 from lerobot_jiti.sampling.observation_features import ObservationSummary
 
@@ -75,6 +90,10 @@ class JitiPolicy(PreTrainedPolicy):
         self._check_compatible(feature_dim, self.sampler.action_dim)
         config.critic_feature_dim = feature_dim
         config.critic_action_dim = self.sampler.action_dim
+        # The wrapper consumes and produces exactly what the base does.
+        config.input_features = dict(base.config.input_features)
+        config.output_features = dict(base.config.output_features)
+        config.normalization_mapping = dict(getattr(base.config, "normalization_mapping", {}))
         self.critic = EleganceCritic(
             feature_dim=feature_dim,
             action_dim=self.sampler.action_dim,
@@ -89,7 +108,30 @@ class JitiPolicy(PreTrainedPolicy):
         )
         if config.critic_path:
             self._load_critic_weights(config.critic_path)
-        elif config.pretrained_path is None and config.mode != JitiMode.OFF and config.selection != SelectionRule.RANDOM:
+        self.calql = CalQL(
+            self.critic,
+            CalQLSettings(
+                discount=config.discount,
+                chunk_length=config.critic_chunk_length,
+                cql_alpha=config.cql_alpha,
+                lagrange=config.cql_lagrange,
+                target_action_gap=config.cql_target_action_gap,
+                num_samples=config.cql_num_samples,
+                cql_temperature=config.cql_temperature,
+                calibration=config.calql_calibration,
+                max_target_backup=config.max_target_backup,
+                policy_samples=config.policy_samples,
+                target_entropy=config.actor_target_entropy,
+            ),
+            actor_hidden_dims=tuple(config.actor_hidden_dims),
+            initial_temperature=config.actor_initial_temperature,
+        )
+        # Critic training state, prepared only when lerobot-train hands over the dataset.
+        self._frame_table: FrameTable | None = None
+        self._feature_cache: CachedFeatures | None = None
+        if dataset_meta is not None:
+            self._prepare_training(dataset_meta)
+        if not config.critic_path and config.pretrained_path is None and dataset_meta is None and config.mode != JitiMode.OFF and config.selection != SelectionRule.RANDOM:
             logger.warning(
                 "No --policy.critic_path and no --policy.path: the Elegance Critic is randomly initialised, so "
                 "its choices are no better than chance. Train one with `lerobot-train --policy.type=jiti`."
@@ -163,13 +205,23 @@ class JitiPolicy(PreTrainedPolicy):
         self._load_critic_state(folder / SAFETENSORS_SINGLE_FILE)
 
     def _load_critic_state(self, weights: Path) -> None:
-        """Load the `critic.*` tensors of a jiti weights file into the critic (the only saved module)."""
+        """Load the `critic.*` tensors of a jiti weights file into the critic, and the Cal-QL training state
+        (`calql.*`: target critic, actor, action box, multiplier) when present and built the same way."""
         state = _read_safetensors(weights)
         critic_state = {k.removeprefix("critic."): v for k, v in state.items() if k.startswith("critic.")}
         try:
             self.critic.load_state_dict(critic_state, strict=True)
         except RuntimeError as err:
             raise ValueError(f"critic weights in {weights} do not fit the critic this config builds: {err}") from err
+        calql = getattr(self, "calql", None)
+        if calql is None:
+            return
+        training_state = {k.removeprefix("calql."): v for k, v in state.items() if k.startswith("calql.")}
+        try:
+            calql.load_state_dict(training_state, strict=True)
+        except RuntimeError:
+            logger.info("No matching Cal-QL training state in %s: the target critic restarts from the critic", weights)
+            calql.target_critic.load_state_dict(self.critic.state_dict())
 
     # --- nn.Module plumbing --------------------------------------------------------------------------
     def _apply(self, fn, recurse: bool = True):
@@ -185,7 +237,20 @@ class JitiPolicy(PreTrainedPolicy):
         return self
 
     def get_optim_params(self) -> list[dict]:
-        return [{"params": [p for p in self.critic.parameters() if p.requires_grad]}]
+        """Parameter groups with the paper's separate learning rates; the frozen base has no parameters here."""
+        config = self.config
+        groups = [
+            {"params": list(self.critic.q_heads.parameters()), "lr": config.optimizer_lr},
+            {"params": [p for p in self.critic.refinement.parameters() if p.requires_grad], "lr": config.optimizer_refinement_lr},
+        ]
+        actor = self.calql.actor
+        if actor is not None:
+            network = [p for name, p in actor.named_parameters() if name != "log_temperature"]
+            groups.append({"params": network, "lr": config.optimizer_actor_lr})
+            groups.append({"params": [actor.log_temperature], "lr": config.optimizer_temperature_lr, "weight_decay": 0.0})
+        if self.calql.log_alpha_prime is not None:
+            groups.append({"params": [self.calql.log_alpha_prime], "lr": config.optimizer_lagrange_lr, "weight_decay": 0.0})
+        return groups
 
     # --- episodes and statistics ---------------------------------------------------------------------
     def reset(self) -> None:
@@ -306,11 +371,133 @@ class JitiPolicy(PreTrainedPolicy):
             logger.warning(message)
 
     # --- training (the critic's Cal-QL loss) -----------------------------------------------------------
-    def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
-        raise NotImplementedError(
-            "critic training with Cal-QL (lerobot-train --policy.type=jiti) is not available in this version "
-            "of lerobot-jiti; load a trained critic with --policy.critic_path"
+    def _prepare_training(self, dataset_meta: Any) -> None:
+        """Check the dataset, read its per-frame rewards/returns, set the action box, build the feature cache."""
+        config = self.config
+        check_dataset(dataset_meta, config.reward_scheme, config.binary_success_key, config.critic_chunk_length)
+        table = read_frame_table(dataset_meta, config.reward_scheme, config.binary_success_key, config.discount)
+        self._frame_table = table
+        base_folder = resolve_checkpoint_folder(config.base_policy_path, config.base_policy_revision)
+        preprocessor, _ = load_processors(base_folder, device=str(config.device))
+        normalized = _normalize_actions(preprocessor, table.actions)
+        self.calql.box.set(*chunk_action_box(normalized, config.critic_chunk_length))
+        logger.info(
+            "Critic training data: %d frames, reward scheme %s, %d rewarded frames, mean MC return %.4f",
+            table.num_frames, config.reward_scheme, int((table.rewards > 0).sum()), float(table.mc_returns.mean()),
         )
+        if config.feature_cache:
+            self._feature_cache = self._load_feature_cache(dataset_meta, base_folder, preprocessor)
+
+    @property
+    def _uses_base_candidates(self) -> bool:
+        return self.config.policy_samples == "base"
+
+    def _load_feature_cache(self, dataset_meta: Any, base_folder: Path, preprocessor: Any) -> CachedFeatures:
+        config = self.config
+        settings = {
+            "feature_source": "observation" if self._observation_summary is not None else self.sampler.name,
+            "feature_dim": config.critic_feature_dim,
+            "candidates": config.cql_num_samples if self._uses_base_candidates else 0,
+            "chunk_length": config.critic_chunk_length,
+            "seed": config.seed,
+        }
+        root = Path(dataset_meta.root)
+        cache_dir = Path(config.feature_cache_dir) if config.feature_cache_dir else default_cache_dir(root)
+        name = f"features_{Path(config.base_policy_path).name}_{hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:12]}"
+
+        def build() -> tuple[Tensor, Tensor | None]:
+            return self._extract_dataset_features(dataset_meta, preprocessor)
+
+        return load_or_build(
+            cache_dir,
+            name,
+            cache_fingerprint(base_folder, root, settings),
+            self._frame_table.num_frames,
+            build,
+            {"base_policy_path": config.base_policy_path, "dataset": str(root), "settings": settings},
+        )
+
+    @torch.no_grad()
+    def _extract_dataset_features(self, dataset_meta: Any, preprocessor: Any) -> tuple[Tensor, Tensor | None]:
+        """Frozen features (T, F) [and base candidates (T, M, K, D)] of every frame, in frame order."""
+        from lerobot.datasets.lerobot_dataset import LeRobotDataset
+        from torch.utils.data import DataLoader
+        from tqdm import tqdm
+
+        dataset = LeRobotDataset(dataset_meta.repo_id, root=dataset_meta.root)
+        loader = DataLoader(dataset, batch_size=self.config.feature_cache_batch_size, shuffle=False, num_workers=0)
+        generator = torch.Generator().manual_seed(self.config.seed or 0)
+        features, candidates = [], []
+        for batch in tqdm(loader, desc="jiti feature cache", unit="batch"):
+            state_features, state_candidates = self._training_features(preprocessor(batch), generator)
+            features.append(state_features.cpu())
+            if state_candidates is not None:
+                candidates.append(state_candidates.cpu())
+        return torch.cat(features), torch.cat(candidates) if candidates else None
+
+    @torch.no_grad()
+    def _training_features(
+        self, batch: dict[str, Any], generator: torch.Generator | None
+    ) -> tuple[Tensor, Tensor | None]:
+        """Frozen features (B, F) of a one-time-step batch, and (B, M, K, D) base candidates if configured."""
+        self._base.eval()
+        needs_encoding = self._observation_summary is None or self._uses_base_candidates
+        encoding = self.sampler.encode_frame(batch) if needs_encoding else None
+        features = self._features(encoding, batch).float()
+        if not self._uses_base_candidates:
+            return features, None
+        noise = self.sampler.draw_noise(
+            features.shape[0], self.config.cql_num_samples, features.device, generator
+        )
+        candidates = self.sampler.decode(encoding, noise)[:, :, : self.config.critic_chunk_length]
+        return features, candidates.float()
+
+    def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict]:
+        """Cal-QL loss of the critic (and of the auxiliary actor) on a batch of chunk transitions.
+
+        The base runs under no_grad (or not at all, with the feature cache); only the critic, the actor, its
+        temperature and the optional Lagrange multiplier receive gradients.
+        """
+        if reduction != "mean":
+            raise ValueError(
+                "the jiti critic's Cal-QL loss is not per-sample: per-sample weighting (--sample_weighting) "
+                "is not supported"
+            )
+        if self._frame_table is None:
+            raise RuntimeError(
+                "this jiti policy was built without a dataset, so it cannot compute the critic loss: train with "
+                "`lerobot-train --policy.type=jiti --dataset.repo_id=...`, which passes the dataset metadata"
+            )
+        config = self.config
+        k = config.critic_chunk_length
+        device = batch[ACTION].device
+        index = batch_frame_index(batch, self._frame_table)
+        has_next = next_state_mask(batch)
+        next_index = torch.where(has_next.cpu(), index + k, index)
+        if self._feature_cache is not None:
+            cache = self._feature_cache
+            features, next_features = cache.features[index].to(device), cache.features[next_index].to(device)
+            candidates = next_candidates = None
+            if cache.candidates is not None:
+                candidates, next_candidates = cache.candidates[index].to(device), cache.candidates[next_index].to(device)
+        else:
+            features, candidates = self._training_features(split_time(batch, 0), None)
+            next_features, next_candidates = self._training_features(split_time(batch, 1), None)
+        transitions = ChunkTransitions(
+            features=features,
+            next_features=next_features,
+            actions=batch[ACTION][:, :k],
+            chunk_reward=batch_rewards(batch, self._frame_table, config.reward_scheme, config.discount, k).to(device),
+            has_next=has_next.to(device),
+            mc_return=self._frame_table.mc_returns[index].to(device),
+            base_candidates=candidates,
+            next_base_candidates=next_candidates,
+        )
+        return self.calql.loss(self.critic, transitions)
+
+    def update(self) -> None:
+        """Soft-update the target critic (lerobot-train calls this after every optimizer step)."""
+        self.calql.soft_update(self.critic, self.config.target_update_rate)
 
     # --- save / load -----------------------------------------------------------------------------------
     def _save_pretrained(self, save_directory: Path, state_dict: dict[str, Tensor] | None = None) -> None:
@@ -325,6 +512,19 @@ class JitiPolicy(PreTrainedPolicy):
             if target.resolve() != base_folder.resolve():
                 shutil.rmtree(target, ignore_errors=True)
                 shutil.copytree(base_folder, target, ignore=shutil.ignore_patterns("README.md", ".cache"))
+
+    def generate_model_card(
+        self,
+        dataset_repo_id: str,
+        model_type: str,
+        license: str | None,
+        tags: list[str] | None,
+        cfg: Any = None,
+        dataset_meta: Any = None,
+    ) -> ModelCard:
+        """The jiti model card (base policy, dataset, reward scheme, JITI defaults, eval numbers if known)."""
+        eval_results = find_eval_results(getattr(cfg, "output_dir", None))
+        return build_model_card(self.config, dataset_repo_id, eval_results, license, tags)
 
     @classmethod
     def from_pretrained(cls, pretrained_name_or_path: str | Path, *, config: PreTrainedConfig | None = None, **kwargs):
@@ -344,6 +544,18 @@ class JitiPolicy(PreTrainedPolicy):
     def _load_as_safetensor(cls, model, model_file: str, map_location: str, strict: bool):
         model._load_critic_state(Path(model_file))
         return model
+
+
+def _normalize_actions(preprocessor: Any, actions: Tensor) -> Tensor:
+    """Raw dataset actions (T, D) in the base's normalized action space (its preprocessor's normalizer)."""
+    from lerobot.processor.normalize_processor import NormalizerProcessorStep
+
+    for step in preprocessor.steps:
+        if isinstance(step, NormalizerProcessorStep):
+            stats = [t for per_key in step._tensor_stats.values() for t in per_key.values()]
+            device = stats[0].device if stats else actions.device
+            return step._normalize_action(actions.to(device), inverse=False).cpu()
+    return actions
 
 
 def _without_action(batch: dict[str, Any]) -> dict[str, Any]:

@@ -1,0 +1,100 @@
+"""The model card pushed with a jiti critic checkpoint (`--policy.push_to_hub=true`).
+
+It states what a user needs before running the critic on a robot: which base policy it was trained for,
+on which data and reward scheme, the Cal-QL settings, the JITI defaults the checkpoint runs with, and
+evaluation numbers when `lerobot-eval` results (`eval_info.json`) were written into the training output
+folder. Built locally (no Hub validation call), so it also works offline.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+from huggingface_hub import ModelCard, ModelCardData
+
+from lerobot_jiti.policies.jiti.configuration_jiti import JitiConfig
+
+logger = logging.getLogger(__name__)
+
+
+def find_eval_results(output_dir: str | Path | None) -> dict | None:
+    """The `overall` block of the newest `eval_info.json` under `output_dir`, if any."""
+    if not output_dir or not Path(output_dir).is_dir():
+        return None
+    candidates = sorted(Path(output_dir).rglob("eval_info.json"), key=lambda p: p.stat().st_mtime)
+    for path in reversed(candidates):
+        try:
+            return json.loads(path.read_text()).get("overall")
+        except (OSError, json.JSONDecodeError):
+            logger.warning("Ignoring unreadable %s for the model card", path)
+    return None
+
+
+def build_model_card(
+    config: JitiConfig, dataset_repo_id: str | None, eval_results: dict | None, license: str | None, tags: list[str] | None
+) -> ModelCard:
+    """A Markdown model card with YAML metadata for a jiti critic checkpoint."""
+    card_data = ModelCardData(
+        license=license or "apache-2.0",
+        library_name="lerobot",
+        pipeline_tag="robotics",
+        tags=sorted(set(tags or []) | {"robotics", "lerobot", "jiti", "elegance-critic", "cal-ql"}),
+        datasets=dataset_repo_id,
+        model_name="jiti",
+    )
+    repo_id = config.repo_id or "<this repo>"
+    base = config.base_policy_path
+    if eval_results:
+        rows = "\n".join(f"| {key} | {value} |" for key, value in eval_results.items() if not isinstance(value, list))
+        evaluation = f"Results of `lerobot-eval` found in the training output folder:\n\n| metric | value |\n|---|---|\n{rows}\n"
+    else:
+        evaluation = (
+            "Not evaluated yet. Run `lerobot-eval --policy.path=" + repo_id + " --env.type=<env> ...` and compare "
+            "with `--policy.mode=off` (the base alone) and `--policy.mode=full` on the same seeds.\n"
+        )
+    body = f"""---
+{card_data.to_yaml()}
+---
+
+# JITI Elegance Critic for `{base}`
+
+An **Elegance Critic** Q(s, action chunk) trained offline with **Cal-QL** on the frozen features of the base
+policy `{base}`, used by **Just-in-Time Intervention** (lerobot-jiti): at each new chunk the base's own chunk
+is scored; when the critic's value fluctuates, {config.num_candidates} candidate chunks are sampled from the base
+and the best-scored one is executed. The base policy is never retrained.
+
+Paper: *Beyond Success: Refining Elegant Robot Manipulation from Mixed-Quality Data via Just-in-Time
+Intervention* (CVPR 2026).
+
+## Training
+
+| setting | value |
+|---|---|
+| base policy | `{base}` (revision `{config.base_policy_revision or 'default'}`) |
+| base embedded in this repo | {config.embed_base_policy} |
+| dataset | `{dataset_repo_id}` |
+| reward scheme | `{config.reward_scheme}` |
+| chunk length K | {config.critic_chunk_length} |
+| discount gamma | {config.discount} (gamma^K across a chunk) |
+| critic | {config.critic_refinement} refinement, {config.critic_ensemble_size} Q heads {list(config.critic_hidden_dims)} |
+| Cal-QL | alpha {config.cql_alpha}{' (Lagrange, gap ' + str(config.cql_target_action_gap) + ')' if config.cql_lagrange else ' (fixed)'}, calibration {config.calql_calibration}, policy samples `{config.policy_samples}` |
+| learning rates | Q {config.optimizer_lr}, refinement {config.optimizer_refinement_lr}, actor {config.optimizer_actor_lr}, temperature {config.optimizer_temperature_lr} |
+
+## JITI defaults of this checkpoint
+
+mode `{config.mode}`, N = {config.num_candidates}, history window k = {config.history_window},
+threshold tau = {config.threshold}, selection `{config.selection}`, sampler `{config.sampler}`.
+
+## Evaluation
+
+{evaluation}
+## Use
+
+```bash
+pip install lerobot_policy_jiti
+lerobot-eval --policy.path={repo_id} --env.type=libero_elegant --eval.n_episodes=50
+lerobot-rollout --policy.path={repo_id} --robot.type=so100_follower ...
+```
+"""
+    return ModelCard(body)

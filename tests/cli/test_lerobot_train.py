@@ -1,0 +1,74 @@
+"""`lerobot-train` (unchanged) trains the jiti critic; the checkpoint resumes and loads in `lerobot-eval`."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+from safetensors.torch import load_file
+
+BIN = Path(sys.executable).parent
+
+
+def run(command: list[str]) -> subprocess.CompletedProcess:
+    env = {**os.environ, "HF_HUB_OFFLINE": "1"}
+    result = subprocess.run(command, capture_output=True, text=True, env=env, timeout=900)
+    assert result.returncode == 0, result.stderr[-4000:]
+    return result
+
+
+def test_train_resume_and_evaluate(tiny_smolvla, reward_dataset, tmp_path):
+    output_dir = tmp_path / "train"
+    result = run([
+        str(BIN / "lerobot-train"),
+        "--policy.type=jiti",
+        f"--policy.base_policy_path={tiny_smolvla}",
+        "--policy.critic_chunk_length=3",
+        "--policy.optimizer_lr=1e-3",
+        f"--policy.feature_cache_dir={tmp_path / 'cache'}",
+        "--policy.push_to_hub=false",
+        "--policy.device=cpu",
+        "--dataset.repo_id=local/jiti_synthetic",
+        f"--dataset.root={reward_dataset}",
+        "--wandb.enable=false",
+        f"--output_dir={output_dir}",
+        "--num_workers=0",
+        "--batch_size=8",
+        "--steps=6",
+        "--log_freq=3",
+        "--save_freq=6",
+    ])
+    log = result.stdout + result.stderr
+    for diagnostic in ("td_loss", "cql_diff", "bound_rate", "q_data", "q_ood_random", "q_policy", "actor_entropy"):
+        assert diagnostic in log
+    checkpoint = output_dir / "checkpoints" / "000006" / "pretrained_model"
+    first = load_file(checkpoint / "model.safetensors")
+    assert any(key.startswith("calql.target_critic.") for key in first)
+    assert (checkpoint / "policy_preprocessor.json").is_file()
+    assert list((tmp_path / "cache").glob("*.safetensors")), "the feature cache was not built"
+
+    run([str(BIN / "lerobot-train"), f"--config_path={checkpoint / 'train_config.json'}", "--resume=true", "--steps=10"])
+    resumed = output_dir / "checkpoints" / "last"
+    assert json.loads((resumed / "training_state" / "training_step.json").read_text())["step"] == 10
+    second = load_file(resumed / "pretrained_model" / "model.safetensors")
+    key = "critic.q_heads.0.0.weight"
+    assert not (first[key] == second[key]).all(), "resuming did not keep training the critic"
+
+    eval_dir = tmp_path / "eval"
+    run([
+        str(BIN / "lerobot-eval"),
+        f"--policy.path={resumed / 'pretrained_model'}",
+        "--policy.device=cpu",
+        f"--policy.stats_dir={eval_dir}",
+        "--env.type=jiti_reach",
+        "--env.episode_length=20",
+        "--eval.n_episodes=2",
+        "--eval.batch_size=2",
+        f"--output_dir={eval_dir}",
+    ])
+    assert json.loads((eval_dir / "eval_info.json").read_text())["overall"]["n_episodes"] == 2
+    episodes = [json.loads(line) for line in (eval_dir / "jiti_episodes.jsonl").read_text().splitlines()]
+    assert all(len(e["q"]) == e["decisions"] == 2 for e in episodes)

@@ -1,0 +1,231 @@
+"""Cal-QL: every loss term against hand-computed values, and a learning test on a known reward."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from lerobot_jiti.critic.calql import (
+    CalQL,
+    CalQLSettings,
+    ChunkTransitions,
+    calibrate,
+    cql_difference,
+    lagrange_terms,
+    td_target,
+)
+from lerobot_jiti.critic.networks import EleganceCritic
+from lerobot_jiti.critic.returns import binary_rewards, chunk_rewards, monte_carlo_returns
+
+
+def test_chunk_reward_discounts_and_drops_padding():
+    rewards = torch.tensor([[1.0, 0.0, 1.0], [0.0, 1.0, 1.0]])
+    pad = torch.tensor([[False, False, True], [False, False, False]])
+    assert chunk_rewards(rewards, pad, 0.5).tolist() == [1.0, 0.5 + 0.25]
+    assert chunk_rewards(rewards, None, 0.5).tolist() == [1.25, 0.75]
+
+
+def test_monte_carlo_returns_restart_at_every_episode():
+    returns = monte_carlo_returns(np.array([0, 1, 0, 1, 1]), np.array([0, 0, 0, 1, 1]), 0.5)
+    np.testing.assert_allclose(returns, [0.5, 1.0, 0.0, 1.5, 1.0])
+
+
+def test_monte_carlo_return_equals_the_chunked_sum():
+    """V(s_t) = sum_j gamma^{jK} R_{t+jK}: the chunk discounting and the per-step sum agree."""
+    rng = np.random.default_rng(0)
+    rewards, gamma, k = rng.random(23), 0.9, 4
+    returns = monte_carlo_returns(rewards, np.zeros(23, dtype=int), gamma)
+    chunked = sum(
+        gamma ** (j * k) * sum(gamma**i * rewards[j * k + i] for i in range(k) if j * k + i < 23)
+        for j in range(6)
+    )
+    assert returns[0] == pytest.approx(chunked, rel=1e-5)
+
+
+def test_binary_rewards_mark_the_last_frame_of_successful_episodes():
+    episodes = np.array([0, 0, 1, 1, 1, 2])
+    assert binary_rewards(episodes, {1, 2}).tolist() == [0, 0, 0, 0, 1, 1]
+
+
+def test_td_target_uses_gamma_to_the_k_and_the_max_backup():
+    reward = torch.tensor([1.0, 2.0])
+    next_q = torch.tensor([[0.5, 2.0], [3.0, 1.0]])
+    has_next = torch.tensor([True, False])
+    chunk_discount = 0.9**2
+    assert td_target(reward, next_q, has_next, chunk_discount).tolist() == pytest.approx([1 + 0.81 * 2.0, 2.0])
+    assert td_target(reward, next_q, has_next, chunk_discount, max_backup=False).tolist() == pytest.approx(
+        [1 + 0.81 * 0.5, 2.0]
+    )
+    assert CalQLSettings(discount=0.9, chunk_length=2).chunk_discount == pytest.approx(0.81)
+
+
+def test_calibration_lifts_policy_values_to_the_mc_return():
+    q = torch.tensor([[[0.0, 2.0], [-1.0, -3.0]]])  # (E=1, B=2, M=2)
+    lifted, rate = calibrate(q, torch.tensor([1.0, -2.0]))
+    assert lifted.tolist() == [[[1.0, 2.0], [-1.0, -2.0]]]
+    assert rate.item() == pytest.approx(0.5)
+
+
+def test_cql_difference_is_logsumexp_minus_data():
+    q_data = torch.tensor([[0.0, 1.0]])
+    groups = [torch.tensor([[[0.0, math.log(3)], [1.0, 1.0]]])]
+    expected = (math.log(4) + (1 + math.log(2) - 1)) / 2
+    assert cql_difference(q_data, groups).item() == pytest.approx(expected)
+    # temperature: temp * logsumexp(q / temp)
+    assert cql_difference(q_data[:, :1], [groups[0][:, :1]], temperature=2.0).item() == pytest.approx(
+        2 * math.log(1 + math.exp(math.log(3) / 2))
+    )
+
+
+def test_lagrange_multiplier_grows_while_the_gap_is_exceeded():
+    cql_diff = torch.tensor([1.5, 0.5], requires_grad=True)
+    log_alpha = torch.tensor(math.log(2.0), requires_grad=True)
+    penalty, multiplier_loss, alpha_prime = lagrange_terms(cql_diff, log_alpha, cql_alpha=5.0, target_action_gap=0.5)
+    assert alpha_prime.item() == pytest.approx(2.0)
+    assert penalty.item() == pytest.approx(2 * 5 * (1.0 + 0.0))
+    assert multiplier_loss.item() == pytest.approx(-2 * 5 * 0.5)
+    (penalty + multiplier_loss).backward()
+    assert cql_diff.grad.tolist() == pytest.approx([10.0, 10.0])  # alpha' * alpha, multiplier held constant
+    assert log_alpha.grad.item() == pytest.approx(-5.0)  # gradient descent raises log alpha'
+    below = lagrange_terms(torch.tensor([0.0]), torch.tensor(0.0, requires_grad=True), 5.0, 0.5)[1]
+    assert below.item() == pytest.approx(2.5)  # below the gap: descending lowers alpha'
+
+
+def _constant_critic(value: float, feature_dim: int = 3, action_dim: int = 2, k: int = 2) -> EleganceCritic:
+    critic = EleganceCritic(feature_dim, action_dim, k, hidden_dims=(8,), ensemble_size=2)
+    with torch.no_grad():
+        for head in critic.q_heads:
+            head[-1].weight.zero_()
+            head[-1].bias.fill_(value)
+    return critic
+
+
+def test_full_loss_on_a_fixed_batch_matches_hand_computation():
+    """Constant critics make every term computable by hand: Q = 0 online, Q' = 2 target."""
+    settings = CalQLSettings(discount=0.9, chunk_length=2, cql_alpha=5.0, num_samples=3, policy_samples="base")
+    critic = _constant_critic(0.0)
+    calql = CalQL(critic, settings)
+    with torch.no_grad():
+        for head in calql.target_critic.q_heads:
+            head[-1].bias.fill_(2.0)
+    batch = ChunkTransitions(
+        features=torch.randn(2, 3),
+        next_features=torch.randn(2, 3),
+        actions=torch.zeros(2, 2, 2),
+        chunk_reward=torch.tensor([1.0, 0.0]),
+        has_next=torch.tensor([True, False]),
+        mc_return=torch.tensor([1.0, -1.0]),
+        base_candidates=torch.randn(2, 3, 2, 2),
+        next_base_candidates=torch.randn(2, 3, 2, 2),
+    )
+    loss, info = calql.loss(critic, batch)
+    targets = [1 + 0.81 * 2.0, 0.0]
+    td = 2 * (targets[0] ** 2 + targets[1] ** 2) / 2  # two heads, mean over the batch
+    # no densities: logsumexp over 3 random + the data chunk + 3 next + 3 current, policy ones lifted to V_mu
+    lse_row0 = math.log(3 + 1 + 6 * math.e)  # V_mu = 1 lifts the 6 policy values from 0 to 1
+    lse_row1 = math.log(10)  # V_mu = -1 lifts nothing
+    diff = (lse_row0 + lse_row1) / 2
+    assert info["td_loss"] == pytest.approx(td, rel=1e-5)
+    assert info["cql_diff"] == pytest.approx(diff, rel=1e-5)
+    assert info["bound_rate"] == pytest.approx(0.5)
+    assert loss.item() == pytest.approx(td + 5.0 * 2 * diff, rel=1e-5)
+
+
+def test_actor_source_uses_importance_weights_and_trains_actor_and_temperature():
+    settings = CalQLSettings(discount=0.9, chunk_length=2, num_samples=4, policy_samples="actor", lagrange=True)
+    critic = EleganceCritic(3, 2, 2, hidden_dims=(8,))
+    calql = CalQL(critic, settings, actor_hidden_dims=(8,))
+    batch = ChunkTransitions(
+        features=torch.randn(5, 3),
+        next_features=torch.randn(5, 3),
+        actions=torch.rand(5, 2, 2) * 2 - 1,
+        chunk_reward=torch.rand(5),
+        has_next=torch.ones(5, dtype=torch.bool),
+        mc_return=torch.zeros(5),
+    )
+    loss, info = calql.loss(critic, batch, torch.Generator().manual_seed(0))
+    loss.backward()
+    for name in ("actor_entropy", "actor_temperature", "bound_rate", "q_ood_random", "q_policy", "cql_alpha"):
+        assert name in info
+    assert calql.actor.log_temperature.grad is not None and calql.log_alpha_prime.grad is not None
+    assert all(p.grad is None for p in calql.target_critic.parameters())
+    assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in calql.actor.net.parameters())
+
+
+def test_actor_loss_does_not_train_the_critic():
+    settings = CalQLSettings(discount=0.9, chunk_length=2, num_samples=2, cql_alpha=0.0)
+    critic = EleganceCritic(3, 2, 2, hidden_dims=(8,))
+    calql = CalQL(critic, settings, actor_hidden_dims=(8,))
+    embedding = critic.encode_state(torch.randn(4, 3))
+    actor_loss, _, _ = calql._actor_losses(critic, embedding, torch.randn(4, 3), None)
+    actor_loss.backward()
+    assert all(p.grad is None for p in critic.parameters())
+
+
+def test_soft_update_moves_the_target_by_rho():
+    critic = _constant_critic(1.0)
+    calql = CalQL(critic, CalQLSettings(chunk_length=2, policy_samples="base"))
+    with torch.no_grad():
+        critic.q_heads[0][-1].bias.fill_(3.0)
+    calql.soft_update(critic, 0.25)
+    assert calql.target_critic.q_heads[0][-1].bias.item() == pytest.approx(1.0 + 0.25 * 2.0)
+
+
+@pytest.mark.parametrize("policy_samples", ["actor", "base"])
+def test_critic_learns_to_rank_held_out_chunks(policy_samples):
+    """Mixed-quality data whose chunk reward is exp(-|A - A*(s)|^2): the critic must rank unseen pairs."""
+    torch.manual_seed(0)
+    feature_dim, action_dim, k = 6, 2, 3
+    projection = torch.randn(feature_dim, k * action_dim) / feature_dim**0.5
+
+    def expert(features):
+        return torch.tanh(features @ projection).view(-1, k, action_dim)
+
+    def reward(features, chunks):
+        return torch.exp(-((chunks - expert(features)) ** 2).sum(dim=(-1, -2)))
+
+    def behaviour(features):  # mixed quality: per-sample noise level from expert-like to very sloppy
+        scale = torch.rand(features.shape[0], 1, 1) * 1.2
+        return (expert(features) + scale * torch.randn(features.shape[0], k, action_dim)).clamp(-2, 2)
+
+    num = 4096
+    features = torch.randn(num, feature_dim)
+    actions = behaviour(features)
+    rewards = reward(features, actions)
+    critic = EleganceCritic(feature_dim, action_dim, k, hidden_dims=(128, 128), state_embedding_dim=64)
+    settings = CalQLSettings(discount=0.9, chunk_length=k, cql_alpha=0.5, num_samples=4, policy_samples=policy_samples)
+    calql = CalQL(critic, settings, actor_hidden_dims=(64,))
+    calql.box.set(actions.amin(dim=0), actions.amax(dim=0))
+    optimizer = torch.optim.Adam([*critic.parameters(), *calql.parameters()], lr=1e-3)
+    generator = torch.Generator().manual_seed(0)
+    for _ in range(1200):
+        idx = torch.randint(0, num, (128,), generator=generator)
+        next_idx = torch.randint(0, num, (128,), generator=generator)
+        batch = ChunkTransitions(
+            features=features[idx],
+            next_features=features[next_idx],
+            actions=actions[idx],
+            chunk_reward=rewards[idx],
+            has_next=torch.rand(128, generator=generator) < 0.5,
+            mc_return=rewards[idx],
+            base_candidates=behaviour(features[idx]).unsqueeze(1).expand(-1, 4, -1, -1).contiguous(),
+            next_base_candidates=behaviour(features[next_idx]).unsqueeze(1).expand(-1, 4, -1, -1).contiguous(),
+        )
+        loss, _ = calql.loss(critic, batch, generator)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        calql.soft_update(critic, 5e-3)
+
+    test_features = torch.randn(500, feature_dim)
+    pair = torch.stack([behaviour(test_features), behaviour(test_features)], dim=1)  # (500, 2, K, D)
+    true = torch.stack([reward(test_features, pair[:, 0]), reward(test_features, pair[:, 1])], dim=1)
+    with torch.no_grad():
+        q = critic.score(test_features, pair)
+    distinct = (true[:, 0] - true[:, 1]).abs() > 0.05
+    accuracy = ((q[:, 0] > q[:, 1]) == (true[:, 0] > true[:, 1]))[distinct].float().mean().item()
+    print(f"pairwise accuracy ({policy_samples}): {accuracy:.3f}")
+    assert accuracy > 0.9, accuracy
