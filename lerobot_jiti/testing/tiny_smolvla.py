@@ -38,8 +38,15 @@ def build_tiny_smolvlm(
     image_size: int = 64,
     patch_size: int = 16,
     scale_factor: int = 2,
+    num_heads: int | None = None,
+    num_kv_heads: int | None = None,
+    intermediate_size: int | None = None,
+    vision_heads: int | None = None,
+    vision_intermediate_size: int | None = None,
 ) -> Path:
-    """Write a miniature SmolVLM folder (config, tokenizer, processor) usable as `vlm_model_name`."""
+    """Write a SmolVLM folder (config, tokenizer, processor) usable as `vlm_model_name`; miniature by default.
+
+    Unset head counts and intermediate sizes follow the miniature rule (16-wide heads, 2x MLP)."""
     from tokenizers import Tokenizer, decoders, models, pre_tokenizers, trainers
     from transformers import PreTrainedTokenizerFast, SmolVLMConfig
     from transformers.models.smolvlm import SmolVLMImageProcessor, SmolVLMProcessor, SmolVLMVideoProcessor
@@ -73,15 +80,15 @@ def build_tiny_smolvlm(
     )
     vocab_size = len(tokenizer)
 
-    num_heads = max(1, hidden_size // 16)
+    num_heads = num_heads or max(1, hidden_size // 16)
     config = SmolVLMConfig(
         text_config={
             "model_type": "llama",
             "hidden_size": hidden_size,
-            "intermediate_size": hidden_size * 2,
+            "intermediate_size": intermediate_size or hidden_size * 2,
             "num_hidden_layers": num_layers,
             "num_attention_heads": num_heads,
-            "num_key_value_heads": num_heads,
+            "num_key_value_heads": num_kv_heads or num_heads,
             "head_dim": hidden_size // num_heads,
             "vocab_size": vocab_size,
             "max_position_embeddings": 2048,
@@ -89,9 +96,9 @@ def build_tiny_smolvlm(
         },
         vision_config={
             "hidden_size": vision_hidden_size,
-            "intermediate_size": vision_hidden_size * 2,
+            "intermediate_size": vision_intermediate_size or vision_hidden_size * 2,
             "num_hidden_layers": vision_layers,
-            "num_attention_heads": max(1, vision_hidden_size // 16),
+            "num_attention_heads": vision_heads or max(1, vision_hidden_size // 16),
             "image_size": image_size,
             "patch_size": patch_size,
         },
@@ -127,12 +134,18 @@ def build_tiny_smolvla(
     n_action_steps: int = 10,
     num_steps: int = 10,
     seed: int = 0,
+    vlm_size: str = "tiny",
 ) -> Path:
     """Write a tiny random-weight SmolVLA checkpoint (config, weights, processors) to `output_dir`.
 
     The policy takes ``observation.state`` (state_dim), one RGB camera per name in ``camera_names``
     (``observation.images.<name>``, image_size x image_size) and a task string; it outputs ``action``
     (action_dim). Normalizer statistics are unit (mean 0, std 1) so the checkpoint is self-consistent.
+
+    ``vlm_size="smolvla"`` builds the real SmolVLA's dimensions instead (random weights, ~450 M parameters):
+    SmolVLM2-500M's text model (hidden 960, 16 layers after SmolVLA's layer cut, 15 heads, 5 KV heads) and
+    SigLIP vision tower (hidden 768, 12 layers) at 512 px, patch 16, pixel shuffle 4 (64 tokens per camera);
+    ``image_size``, ``patch_size`` and ``scale_factor`` are then ignored. For benchmarks of real-size cost.
     """
     from lerobot.configs.types import FeatureType, NormalizationMode, PolicyFeature
     from lerobot.policies.smolvla.configuration_smolvla import SmolVLAConfig
@@ -140,8 +153,22 @@ def build_tiny_smolvla(
     from lerobot.policies.smolvla.processor_smolvla import make_smolvla_pre_post_processors
 
     output_dir = Path(output_dir)
+    if vlm_size == "smolvla":
+        image_size, patch_size, scale_factor = 512, 16, 4
+        vlm_dims = dict(
+            hidden_size=960, num_layers=16, num_heads=15, num_kv_heads=5, intermediate_size=2560,
+            vision_hidden_size=768, vision_layers=12, vision_heads=12, vision_intermediate_size=3072,
+        )
+    elif vlm_size == "tiny":
+        vlm_dims = {}
+    else:
+        raise ValueError(f"vlm_size must be 'tiny' or 'smolvla', got {vlm_size!r}")
     vlm_dir = build_tiny_smolvlm(
-        output_dir / "tiny_smolvlm", image_size=image_size, patch_size=patch_size, scale_factor=scale_factor
+        output_dir / "tiny_smolvlm",
+        image_size=image_size,
+        patch_size=patch_size,
+        scale_factor=scale_factor,
+        **vlm_dims,
     )
     input_features = {"observation.state": PolicyFeature(type=FeatureType.STATE, shape=(state_dim,))}
     for name in camera_names:

@@ -21,3 +21,19 @@ def test_bench_sampling_prints_json(tmp_path):
         assert sorted(figures[key], key=int) == ["1", "4", "8", "16"]
         assert all(value > 0 for value in figures[key].values())
     assert 0 < figures["critic_overhead_fraction_of_base_decision"] < 1
+
+
+def test_bench_training_prints_json(tmp_path):
+    bench = str(Path(sys.executable).with_name("lerobot-jiti-bench"))
+    output = tmp_path / "training.json"
+    result = subprocess.run(
+        [bench, "training", "--repeats", "1", "--batch-size", "4", "--output", str(output)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    figures = json.loads(output.read_text())
+    assert figures["batch_size"] == 4 and figures["num_frames"] == 160
+    assert figures["cached_steps_per_s"] > 0 and figures["uncached_steps_per_s"] > 0
+    assert figures["cache_speedup"] == round(figures["uncached_step_ms"] / figures["cached_step_ms"], 2)

@@ -11,6 +11,7 @@ from pathlib import Path
 from safetensors.torch import load_file
 
 BIN = Path(sys.executable).parent
+TRAIN_CONFIG = Path(__file__).resolve().parents[2] / "policies" / "jiti_critic_train.json"
 
 
 def run(command: list[str]) -> subprocess.CompletedProcess:
@@ -21,10 +22,11 @@ def run(command: list[str]) -> subprocess.CompletedProcess:
 
 
 def test_train_resume_and_evaluate(tiny_smolvla, reward_dataset, tmp_path):
+    """Train from the shipped config, resume, evaluate, and check the checkpoint holds the training state."""
     output_dir = tmp_path / "train"
     result = run([
         str(BIN / "lerobot-train"),
-        "--policy.type=jiti",
+        f"--config_path={TRAIN_CONFIG}",  # the shipped config with the paper's settings
         f"--policy.base_policy_path={tiny_smolvla}",
         "--policy.critic_chunk_length=3",
         "--policy.optimizer_lr=1e-3",
@@ -72,3 +74,31 @@ def test_train_resume_and_evaluate(tiny_smolvla, reward_dataset, tmp_path):
     assert json.loads((eval_dir / "eval_info.json").read_text())["overall"]["n_episodes"] == 2
     episodes = [json.loads(line) for line in (eval_dir / "jiti_episodes.jsonl").read_text().splitlines()]
     assert all(len(e["q"]) == e["decisions"] == 2 for e in episodes)
+
+
+def test_two_processes_share_one_feature_cache(tiny_smolvla, reward_dataset, tmp_path):
+    """Multi-process training (torchrun, what `accelerate launch` runs; gloo on CPU): the cache is built once."""
+    result = run([
+        str(BIN / "torchrun"),
+        "--standalone",
+        "--nproc_per_node=2",
+        str(BIN / "lerobot-train"),
+        "--policy.type=jiti",
+        f"--policy.base_policy_path={tiny_smolvla}",
+        "--policy.critic_chunk_length=3",
+        f"--policy.feature_cache_dir={tmp_path / 'cache'}",
+        "--policy.push_to_hub=false",
+        "--policy.device=cpu",
+        "--dataset.repo_id=local/jiti_synthetic",
+        f"--dataset.root={reward_dataset}",
+        "--wandb.enable=false",
+        f"--output_dir={tmp_path / 'train'}",
+        "--num_workers=0",
+        "--batch_size=4",
+        "--steps=4",
+        "--save_freq=4",
+    ])
+    log = result.stdout + result.stderr
+    assert "Effective batch size: 4 x 2 = 8" in log
+    assert log.count("jiti feature cache:   0%") == 1, "the feature cache was built more than once"
+    assert (tmp_path / "train" / "checkpoints" / "000004" / "pretrained_model" / "model.safetensors").is_file()

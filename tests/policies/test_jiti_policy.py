@@ -119,9 +119,11 @@ def test_train_mode_keeps_the_base_frozen(tiny_smolvla):
     policy.train()
     assert policy.critic.training and not policy.base.training
     assert all(not p.requires_grad for p in policy.base.parameters())
-    assert all(key.startswith("critic.") for key in policy.state_dict())
+    # the state dict holds the critic and its Cal-QL training state (target critic, actor), never the base
+    assert all(key.split(".")[0] in ("critic", "calql") for key in policy.state_dict())
     trainable = sum(p.numel() for group in policy.get_optim_params() for p in group["params"])
-    assert trainable == sum(p.numel() for p in policy.critic.parameters())
+    actor = sum(p.numel() for p in policy.calql.actor.parameters())
+    assert trainable == sum(p.numel() for p in policy.critic.parameters()) + actor
 
 
 def test_save_and_reload_gives_identical_actions(tiny_smolvla, tmp_path):

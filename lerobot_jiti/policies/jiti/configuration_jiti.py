@@ -14,7 +14,7 @@ from lerobot.configs import PreTrainedConfig
 from lerobot.configs.types import NormalizationMode
 from lerobot.optim import AdamWConfig
 
-from lerobot_jiti.critic.calql import POLICY_SAMPLE_SOURCES
+from lerobot_jiti.critic.calql import POLICY_SAMPLE_SOURCES, CalQLSettings
 from lerobot_jiti.intervention import JitiMode, SelectionRule
 
 SAMPLER_CHOICES = ("auto", "shared_prefix", "naive", "diffusion", "perturbation")
@@ -134,7 +134,8 @@ class JitiConfig(PreTrainedConfig):
     # --- Critic training: frozen features -----------------------------------------------------------
     # Precompute the base's frozen features (and base candidates, see `policy_samples`) for every frame of
     # the dataset once, before training, and read them from disk-backed tensors during training instead of
-    # running the base at every step. Rebuilt automatically when the base or the dataset changes.
+    # running the base at every step. Rebuilt automatically when the base or the dataset changes. Cached
+    # features are those of the stored frames: `--dataset.image_transforms` augmentations do not reach them.
     feature_cache: bool = True
     # Folder of the feature cache; None: `<dataset root>_jiti_cache/` beside the dataset.
     feature_cache_dir: str | None = None
@@ -309,6 +310,22 @@ class JitiConfig(PreTrainedConfig):
                 f"{reason}, so {', '.join('--policy.' + name for name in changed)} would be silently ignored: "
                 f"remove {'it' if len(changed) == 1 else 'them'} or {alternative}"
             )
+
+    def calql_settings(self) -> CalQLSettings:
+        """The loss hyper-parameters of `lerobot_jiti.critic.calql`, from the fields above."""
+        return CalQLSettings(
+            discount=self.discount,
+            chunk_length=self.critic_chunk_length,
+            cql_alpha=self.cql_alpha,
+            lagrange=self.cql_lagrange,
+            target_action_gap=self.cql_target_action_gap,
+            num_samples=self.cql_num_samples,
+            cql_temperature=self.cql_temperature,
+            calibration=self.calql_calibration,
+            max_target_backup=self.max_target_backup,
+            policy_samples=self.policy_samples,
+            target_entropy=self.actor_target_entropy,
+        )
 
     # --- LeRobot PreTrainedConfig interface ----------------------------------------------------------
     @property

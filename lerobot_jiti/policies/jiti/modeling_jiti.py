@@ -37,7 +37,7 @@ from safetensors import safe_open
 from safetensors.torch import load_file
 from torch import Tensor
 
-from lerobot_jiti.critic.calql import CalQL, CalQLSettings, ChunkTransitions
+from lerobot_jiti.critic.calql import CalQL, ChunkTransitions
 from lerobot_jiti.critic.feature_cache import CachedFeatures, cache_fingerprint, default_cache_dir, load_or_build
 from lerobot_jiti.critic.networks import EleganceCritic
 from lerobot_jiti.intervention import InterventionController, JitiMode, SelectionRule, select_candidates
@@ -108,21 +108,10 @@ class JitiPolicy(PreTrainedPolicy):
         )
         if config.critic_path:
             self._load_critic_weights(config.critic_path)
+        # Cal-QL's training-only state (target critic, auxiliary actor, action box): saved, never used to act.
         self.calql = CalQL(
             self.critic,
-            CalQLSettings(
-                discount=config.discount,
-                chunk_length=config.critic_chunk_length,
-                cql_alpha=config.cql_alpha,
-                lagrange=config.cql_lagrange,
-                target_action_gap=config.cql_target_action_gap,
-                num_samples=config.cql_num_samples,
-                cql_temperature=config.cql_temperature,
-                calibration=config.calql_calibration,
-                max_target_backup=config.max_target_backup,
-                policy_samples=config.policy_samples,
-                target_entropy=config.actor_target_entropy,
-            ),
+            config.calql_settings(),
             actor_hidden_dims=tuple(config.actor_hidden_dims),
             initial_temperature=config.actor_initial_temperature,
         )
@@ -131,7 +120,8 @@ class JitiPolicy(PreTrainedPolicy):
         self._feature_cache: CachedFeatures | None = None
         if dataset_meta is not None:
             self._prepare_training(dataset_meta)
-        if not config.critic_path and config.pretrained_path is None and dataset_meta is None and config.mode != JitiMode.OFF and config.selection != SelectionRule.RANDOM:
+        untrained = not config.critic_path and config.pretrained_path is None and dataset_meta is None
+        if untrained and config.mode != JitiMode.OFF and config.selection != SelectionRule.RANDOM:
             logger.warning(
                 "No --policy.critic_path and no --policy.path: the Elegance Critic is randomly initialised, so "
                 "its choices are no better than chance. Train one with `lerobot-train --policy.type=jiti`."
@@ -403,7 +393,8 @@ class JitiPolicy(PreTrainedPolicy):
         }
         root = Path(dataset_meta.root)
         cache_dir = Path(config.feature_cache_dir) if config.feature_cache_dir else default_cache_dir(root)
-        name = f"features_{Path(config.base_policy_path).name}_{hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:12]}"
+        settings_hash = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:12]
+        name = f"features_{Path(config.base_policy_path).name}_{settings_hash}"  # one file per base + settings
 
         def build() -> tuple[Tensor, Tensor | None]:
             return self._extract_dataset_features(dataset_meta, preprocessor)
