@@ -21,23 +21,30 @@ def run(command: list[str]) -> subprocess.CompletedProcess:
     return result
 
 
+def jiti_train_args(base: Path, dataset: Path, tmp_path: Path) -> list[str]:
+    """The lerobot-train arguments every run here shares: tiny base, local dataset, offline, CPU."""
+    return [
+        f"--policy.base_policy_path={base}",
+        "--policy.critic_chunk_length=3",
+        f"--policy.feature_cache_dir={tmp_path / 'cache'}",
+        "--policy.push_to_hub=false",
+        "--policy.device=cpu",
+        "--dataset.repo_id=local/jiti_synthetic",
+        f"--dataset.root={dataset}",
+        "--wandb.enable=false",
+        "--num_workers=0",
+    ]
+
+
 def test_train_resume_and_evaluate(tiny_smolvla, reward_dataset, tmp_path):
     """Train from the shipped config, resume, evaluate, and check the checkpoint holds the training state."""
     output_dir = tmp_path / "train"
     result = run([
         str(BIN / "lerobot-train"),
         f"--config_path={TRAIN_CONFIG}",  # the shipped config with the paper's settings
-        f"--policy.base_policy_path={tiny_smolvla}",
-        "--policy.critic_chunk_length=3",
+        *jiti_train_args(tiny_smolvla, reward_dataset, tmp_path),
         "--policy.optimizer_lr=1e-3",
-        f"--policy.feature_cache_dir={tmp_path / 'cache'}",
-        "--policy.push_to_hub=false",
-        "--policy.device=cpu",
-        "--dataset.repo_id=local/jiti_synthetic",
-        f"--dataset.root={reward_dataset}",
-        "--wandb.enable=false",
         f"--output_dir={output_dir}",
-        "--num_workers=0",
         "--batch_size=8",
         "--steps=6",
         "--log_freq=3",
@@ -77,23 +84,19 @@ def test_train_resume_and_evaluate(tiny_smolvla, reward_dataset, tmp_path):
 
 
 def test_two_processes_share_one_feature_cache(tiny_smolvla, reward_dataset, tmp_path):
-    """Multi-process training (torchrun, what `accelerate launch` runs; gloo on CPU): the cache is built once."""
+    """LeRobot's documented multi-GPU launch, here with 2 CPU processes (gloo): the cache is built once."""
     result = run([
-        str(BIN / "torchrun"),
-        "--standalone",
-        "--nproc_per_node=2",
+        str(BIN / "accelerate"),
+        "launch",
+        "--multi_gpu",
+        "--num_processes=2",
+        "--num_machines=1",
+        "--mixed_precision=no",
+        "--dynamo_backend=no",
         str(BIN / "lerobot-train"),
         "--policy.type=jiti",
-        f"--policy.base_policy_path={tiny_smolvla}",
-        "--policy.critic_chunk_length=3",
-        f"--policy.feature_cache_dir={tmp_path / 'cache'}",
-        "--policy.push_to_hub=false",
-        "--policy.device=cpu",
-        "--dataset.repo_id=local/jiti_synthetic",
-        f"--dataset.root={reward_dataset}",
-        "--wandb.enable=false",
+        *jiti_train_args(tiny_smolvla, reward_dataset, tmp_path),
         f"--output_dir={tmp_path / 'train'}",
-        "--num_workers=0",
         "--batch_size=4",
         "--steps=4",
         "--save_freq=4",
