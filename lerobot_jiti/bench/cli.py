@@ -1,11 +1,13 @@
 """`lerobot-jiti-bench`: benchmark figures as one JSON object per sub-command (keys say what they measure).
 
     lerobot-jiti-bench sampling [--repeats R] [--output FILE]
+    lerobot-jiti-bench env [--state-steps S] [--pixel-steps P] [--output FILE]
     lerobot-jiti-bench training [--repeats R] [--batch-size B] [--base-size tiny|smolvla] [--device D] [--output FILE]
 
 `sampling`: decision latency of naive replication vs the shared prefix for N = 1, 4, 8, 16 candidates, and the
 critic's overhead on a non-intervening decision (see `lerobot_jiti.bench.sampling`). `training`: critic update
-steps per second with and without the feature cache (see `lerobot_jiti.bench.training`). Times are medians in
+steps per second with and without the feature cache (see `lerobot_jiti.bench.training`). `env`: LIBERO-Elegant
+step time with and without the constraint monitors (see `lerobot_jiti.bench.env`). Times are medians in
 milliseconds on the machine named in the output; ratios are computed within one run.
 """
 
@@ -41,7 +43,12 @@ def main(argv: list[str] | None = None) -> None:
         "dimensions: minutes on a CPU; use a small --batch-size there)",
     )
     training.add_argument("--device", default="cpu", help="torch device of the policy (cpu, cuda, ...)")
-    for command in (sampling, training):
+    env = sub.add_parser(
+        "env", help="LIBERO-Elegant step time with and without the constraint monitors, state-only steps/s"
+    )
+    env.add_argument("--state-steps", type=int, default=200, help="timed steps of the state-only env")
+    env.add_argument("--pixel-steps", type=int, default=30, help="timed steps of the 2-camera env")
+    for command in (sampling, training, env):
         command.add_argument("--repeats", type=int, default=10, help="timed repetitions per figure (median)")
         command.add_argument("--output", type=Path, default=None, help="also write the JSON to this file")
     args = parser.parse_args(argv)
@@ -52,6 +59,10 @@ def main(argv: list[str] | None = None) -> None:
         from lerobot_jiti.bench.sampling import bench_sampling
 
         result = bench_sampling(args.repeats)
+    elif args.command == "env":
+        from lerobot_jiti.bench.env import bench_env
+
+        result = bench_env(args.state_steps, args.pixel_steps)
     else:
         if args.batch_size < 1:
             parser.error("--batch-size must be >= 1")

@@ -1,0 +1,1 @@
+"""`--env.type=libero_elegant`: the LIBERO-Elegant benchmark (tasks, ITC monitors, Elegant Success Rate)."""

@@ -1,0 +1,248 @@
+"""The LIBERO-Elegant gym environment: LeRobot's LiberoEnv on an extended BDDL, with ITC monitors.
+
+Success semantics (the fix for LIBERO's mid-air success): the task's own LIBERO goal counts only once the
+manipulated object is released and the scene has settled (`constraints.SETTLE_STEPS` at rest). Elegant success
+= task success AND no constraint violated over the whole trajectory (temporal monitors) AND the extended
+goal's ITC predicates hold at that moment. The episode terminates at task success; `info` then carries
+
+    is_success        elegant success (or task success with success_metric="task"): lerobot-eval's pc_success
+    task_success      LIBERO's goal, released and settled
+    elegant_success   task success and every criterion
+    itc_<criterion>   one flag per criterion (task_sequence, target_pose, pose_alignment, collision_free)
+    violations        [{criterion, check, step, value, tolerance, detail}, ...] in the order they happened
+
+Observation types: "pixels_agent_pos" (LeRobot's LIBERO layout: two cameras + robot state, turned into the
+8-D `observation.state` by LeRobot's LIBERO processor, so LIBERO checkpoints of SmolVLA / pi0.5 run as is) and
+"state" (no rendering at all): `agent_pos` = the same 8-D state, `environment_state` = the manipulated
+object's pose, its target's centre and the neighbours' poses (zero-padded to `MAX_NEIGHBOURS`).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from lerobot_jiti.envs.libero_elegant.setup import ensure_libero
+
+ensure_libero()  # before LeRobot's LIBERO module imports libero.libero (also in forkserver workers)
+
+from lerobot.envs.libero import LiberoEnv  # noqa: E402
+from libero.libero import benchmark  # noqa: E402
+
+from lerobot_jiti.envs.libero_elegant.constraints import (  # noqa: E402
+    CRITERIA,
+    PREDICATE_CRITERION,
+    ElegancyMonitor,
+    body_position,
+    register_predicates,
+)
+from lerobot_jiti.envs.libero_elegant.tasks import (  # noqa: E402
+    ENV_STATE_DIM,
+    MAX_NEIGHBOURS,
+    STATE_DIM,
+    TASKS,
+    ElegantTask,
+)
+
+register_predicates()
+
+SUCCESS_METRICS = ("elegant", "task")
+EPISODES_FILE = "libero_elegant_episodes.jsonl"
+SCHEMATIC_SIZE, SCHEMATIC_HALF_EXTENT_M = 128, 0.6  # top-down view of the state-only type: pixels, metres
+
+
+class LiberoElegantEnv(LiberoEnv):
+    """One LIBERO-Elegant task; see the module docstring.
+
+    Args:
+        task_name: a key of `tasks.TASKS` ("T-0", ..., "G-milk", ...).
+        obs_type: "pixels_agent_pos" or "state".
+        success_metric: what `info["is_success"]` reports: "elegant" or "task".
+        constraint_monitors: run the ITC monitors (False only to measure their overhead; then elegant
+            success is not judged and equals task success).
+        episode_length: steps before truncation (default: the task's `max_steps`).
+        stats_dir: folder where one JSON line per finished episode is appended to
+            `libero_elegant_episodes.jsonl` (read by `lerobot-jiti-report`); None writes nothing.
+        **kwargs: LeRobot LiberoEnv arguments (episode_index, n_envs, observation size, cameras, ...).
+    """
+
+    def __init__(
+        self,
+        task_name: str,
+        obs_type: str = "pixels_agent_pos",
+        success_metric: str = "elegant",
+        constraint_monitors: bool = True,
+        episode_length: int | None = None,
+        stats_dir: str | None = None,
+        **kwargs: Any,
+    ):
+        ensure_libero()
+        register_predicates()
+        if success_metric not in SUCCESS_METRICS:
+            raise ValueError(f"success_metric must be one of {SUCCESS_METRICS}, got {success_metric!r}")
+        task: ElegantTask = TASKS[task_name]
+        suite = benchmark.get_benchmark_dict()[task.suite]()
+        state_only = obs_type == "state"
+        super().__init__(
+            task_suite=suite,
+            task_id=task.index,
+            task_suite_name=task.suite,
+            obs_type="pixels_agent_pos" if state_only else obs_type,
+            episode_length=episode_length or task.max_steps,
+            **kwargs,
+        )
+        self.obs_type = obs_type
+        self.elegant_task = task
+        self._task_bddl_file = str(task.bddl_file)
+        self.success_metric = success_metric
+        self.constraint_monitors = constraint_monitors
+        self.monitor = ElegancyMonitor(task.manipulated, task.holder, task.neighbours)
+        self._goal_states: list[list[str]] = []
+        self._itc_states: list[list[str]] = []
+        self._judged = False
+        self._steps = 0
+        self._episode_init_state = self.init_state_id
+        self.stats_dir = stats_dir
+        if state_only:
+            self.observation_space = spaces.Dict(
+                {
+                    "agent_pos": spaces.Box(-np.inf, np.inf, (STATE_DIM,), np.float64),
+                    "environment_state": spaces.Box(-np.inf, np.inf, (ENV_STATE_DIM,), np.float64),
+                }
+            )
+
+    # --- simulator -------------------------------------------------------------------------------------
+    def _ensure_env(self) -> None:
+        if self._env is not None:
+            return
+        if self.obs_type != "state":
+            super()._ensure_env()
+        else:
+            from libero.libero.envs.env_wrapper import ControlEnv
+
+            env = ControlEnv(
+                bddl_file_name=self._task_bddl_file,
+                control_freq=self.control_freq,
+                has_renderer=False,
+                has_offscreen_renderer=False,
+                use_camera_obs=False,
+                hard_reset=self.hard_reset,
+            )
+            env.reset()
+            self._env = env
+        # LIBERO's own `check_success` (run by its step and reset) keeps only the task's goal; the ITC part of
+        # the extended goal is judged by the monitor once the task succeeded and the scene settled.
+        problem = self._env.env.parsed_problem
+        goal = problem["goal_state"]
+        self._itc_states = [state for state in goal if state[0] in PREDICATE_CRITERION]
+        self._goal_states = [state for state in goal if state[0] not in PREDICATE_CRITERION]
+        problem["goal_state"] = self._goal_states
+
+    def _format_raw_obs(self, raw_obs: dict) -> dict:
+        if self.obs_type != "state":
+            return super()._format_raw_obs(raw_obs)
+        from robosuite.utils.transform_utils import quat2axisangle
+
+        agent_pos = np.concatenate(
+            [raw_obs["robot0_eef_pos"], quat2axisangle(raw_obs["robot0_eef_quat"]), raw_obs["robot0_gripper_qpos"]]
+        )
+        return {"agent_pos": agent_pos, "environment_state": self._environment_state()}
+
+    def render(self) -> np.ndarray:
+        """Camera view; for the state-only type a top-down schematic (no renderer): manipulated object red,
+        target green, neighbours blue, end effector black (what lerobot-eval puts in its videos)."""
+        if self.obs_type != "state":
+            return super().render()
+        self._ensure_env()
+        size, half_extent = SCHEMATIC_SIZE, SCHEMATIC_HALF_EXTENT_M
+        image = np.full((size, size, 3), 235, dtype=np.uint8)
+        state = self._environment_state()
+        eef = np.array(self._env.env.robots[0].controller.ee_pos)
+        points = [(state[7:10], (40, 160, 60)), (state[:3], (210, 40, 40)), (eef, (0, 0, 0))]
+        points += [(state[10 + 7 * i : 13 + 7 * i], (50, 80, 200)) for i in range(len(self.elegant_task.neighbours[:MAX_NEIGHBOURS]))]
+        for position, colour in points:
+            col = int((position[1] / half_extent + 1) / 2 * (size - 1))
+            row = int((1 - (position[0] / half_extent + 1) / 2) * (size - 1))
+            image[max(row - 3, 0) : row + 4, max(col - 3, 0) : col + 4] = colour
+        return image
+
+    def _environment_state(self) -> np.ndarray:
+        inner = self._env.env
+        task = self.elegant_task
+        state = np.zeros(ENV_STATE_DIM)
+        state[:3] = body_position(inner, task.manipulated)
+        state[3:7] = _body_quat(inner, task.manipulated)
+        state[7:10] = inner.object_states_dict[task.target].get_geom_state()["pos"]
+        for i, name in enumerate(task.neighbours[:MAX_NEIGHBOURS]):
+            offset = 10 + 7 * i
+            state[offset : offset + 3] = body_position(inner, name)
+            state[offset + 3 : offset + 7] = _body_quat(inner, name)
+        return state
+
+    # --- episode ---------------------------------------------------------------------------------------
+    def reset(self, seed=None, **kwargs):
+        self._episode_init_state = self.init_state_id
+        observation, info = super().reset(seed=seed, **kwargs)
+        self.monitor.reset(self._env.env)
+        self._judged = False
+        self._steps = 0
+        return observation, self._info(task_success=False, elegant=False)
+
+    def step(self, action: np.ndarray):
+        self._ensure_env()
+        action = np.asarray(action)
+        if action.ndim != 1:
+            raise ValueError(f"expected a 1-D action of shape (7,), got shape {action.shape}")
+        raw_obs, reward, goal_met, _ = self._env.step(action)  # LIBERO's "done" is its goal check
+        inner = self._env.env
+        self.monitor.update(inner, constraints=self.constraint_monitors)
+        task_success = bool(goal_met and self.monitor.settled)
+        elegant = False
+        if task_success and not self._judged:
+            self._judged = True
+            if self.constraint_monitors:
+                self.monitor.check_goal_constraints(inner, self._itc_states)
+        if task_success:
+            elegant = all(self.monitor.criteria().values())
+        info = self._info(task_success, elegant)
+        self._steps += 1
+        truncated = not task_success and self._steps >= self._max_episode_steps
+        if task_success or truncated:
+            self._write_episode(info)
+        return self._format_raw_obs(raw_obs), float(reward), task_success, truncated, info
+
+    def _write_episode(self, info: dict) -> None:
+        if self.stats_dir is None:
+            return
+        record = {key: value for key, value in info.items() if key != "task_id"}
+        record.update({"suite_task_index": self.task_id, "steps": self._steps, "init_state": self._episode_init_state})
+        path = Path(self.stats_dir)
+        path.mkdir(parents=True, exist_ok=True)
+        with open(path / EPISODES_FILE, "a") as f:  # one short write per line: safe across worker processes
+            f.write(json.dumps(record) + "\n")
+
+    def _info(self, task_success: bool, elegant: bool) -> dict:
+        criteria = self.monitor.criteria()
+        info = {
+            "task": self.elegant_task.name,
+            "task_id": self.task_id,
+            "task_success": task_success,
+            "elegant_success": elegant,
+            "is_success": elegant if self.success_metric == "elegant" else task_success,
+            "violations": [v.to_dict() for v in self.monitor.violations],
+        }
+        info.update({f"itc_{criterion}": criteria[criterion] for criterion in CRITERIA})
+        return info
+
+
+def _body_quat(env: Any, name: str) -> np.ndarray:
+    return np.array(env.sim.data.body_xquat[env.obj_body_id[name]])
+
+
+def make_libero_elegant_env(task_name: str, **kwargs: Any) -> LiberoElegantEnv:
+    """Module-level factory (picklable for LeRobot's forkserver vector-env workers)."""
+    return LiberoElegantEnv(task_name, **kwargs)

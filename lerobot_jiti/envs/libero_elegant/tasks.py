@@ -1,0 +1,184 @@
+"""The LIBERO-Elegant tasks (the paper's table) and suites, as data; and their extended BDDL goal files.
+
+Each task is an original LIBERO task (same scene, same 50 init states) whose goal gains the implicit task
+constraints of `constraints.py`. The extended BDDL files in `bddl/` are generated from LIBERO's originals by
+`extended_bddl()` (a test keeps the shipped files equal to the generator's output).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+BDDL_DIR = Path(__file__).parent / "bddl"
+#: Observation sizes of the state-only type: the 8-D robot state (eef position, axis-angle, gripper) and the
+#: environment state (manipulated object pose 7, its target centre 3, up to MAX_NEIGHBOURS neighbour poses 7).
+STATE_DIM = 8
+MAX_NEIGHBOURS = 5
+ENV_STATE_DIM = 7 + 3 + 7 * MAX_NEIGHBOURS
+
+
+@dataclass(frozen=True)
+class ElegantTask:
+    """One LIBERO-Elegant task.
+
+    Attributes:
+        name: short id, e.g. "T-0".
+        suite: the LIBERO suite of the original task.
+        index: the task's index in that suite.
+        instruction: the task's language instruction (LIBERO's, verbatim).
+        manipulated: the object the task moves.
+        holder: what the object must be released onto (None for pushing tasks).
+        target: the object or region it must end precisely on (IsPreciselyOn).
+        rests_in: container whose bottom the object must rest on (IsOnBottomOf), if any.
+        neighbours: movable objects that must stay where they are (PositionUnchanged, no robot contact).
+        max_steps: episode length (LeRobot's per-suite limits).
+    """
+
+    name: str
+    suite: str
+    index: int
+    instruction: str
+    manipulated: str
+    holder: str | None
+    target: str
+    rests_in: str | None
+    neighbours: tuple[str, ...]
+    max_steps: int
+
+    @property
+    def bddl_file(self) -> Path:
+        return BDDL_DIR / f"{self.suite}_{self.index}_elegant.bddl"
+
+    @property
+    def itc_goal(self) -> list[tuple[str, ...]]:
+        """The ITC predicates appended to the task's goal."""
+        goal: list[tuple[str, ...]] = []
+        if self.rests_in:
+            goal.append(("IsOnBottomOf", self.manipulated, self.rests_in))
+        goal.append(("IsPreciselyOn", self.manipulated, self.target))
+        goal.append(("IsOrientationAligned", self.manipulated))
+        goal.extend(("PositionUnchanged", name) for name in self.neighbours)
+        return goal
+
+
+def _object_task(index: int, name: str, instruction: str, obj: str, neighbours: tuple[str, ...]) -> ElegantTask:
+    return ElegantTask(
+        name, "libero_object", index, instruction, obj, "basket_1", "basket_1_contain_region", "basket_1",
+        neighbours, 280,
+    )
+
+
+TASKS: dict[str, ElegantTask] = {
+    task.name: task
+    for task in (
+        _object_task(4, "T-0", "pick up the ketchup and place it in the basket", "ketchup_1",
+                     ("bbq_sauce_1", "salad_dressing_1", "alphabet_soup_1", "cream_cheese_1", "milk_1")),
+        ElegantTask("T-1", "libero_90", 57, "pick up the cream cheese and put it in the tray", "cream_cheese_1",
+                    "wooden_tray_1", "wooden_tray_1_contain_region", "wooden_tray_1",
+                    # (ketchup_1 is not a neighbour: LIBERO's init states leave it falling off the table)
+                    ("alphabet_soup_1", "tomato_sauce_1", "butter_1"), 400),
+        ElegantTask("T-2", "libero_goal", 8, "put the bowl on the plate", "akita_black_bowl_1", "plate_1",
+                    "plate_1", None, ("cream_cheese_1", "wine_bottle_1"), 300),
+        ElegantTask("T-3", "libero_90", 21, "turn on the stove and put the frying pan on it",
+                    "chefmate_8_frypan_1", "flat_stove_1", "flat_stove_1_cook_region", None, ("moka_pot_1",), 400),
+        ElegantTask("T-4", "libero_10", 5, "pick up the book and place it in the back compartment of the caddy",
+                    "black_book_1", "desk_caddy_1", "desk_caddy_1_back_contain_region", "desk_caddy_1",
+                    ("white_yellow_mug_1",), 520),
+        ElegantTask("T-5", "libero_90", 75, "pick up the book and place it in the right compartment of the caddy",
+                    "black_book_1", "desk_caddy_1", "desk_caddy_1_right_contain_region", "desk_caddy_1",
+                    ("white_yellow_mug_1",), 400),
+        ElegantTask("T-6", "libero_goal", 5, "push the plate to the front of the stove", "plate_1", None,
+                    "main_table_stove_front_region", None,
+                    ("akita_black_bowl_1", "cream_cheese_1", "wine_bottle_1"), 300),
+        ElegantTask("T-7", "libero_90", 86, "pick up the book in the middle and place it on the cabinet shelf",
+                    "black_book_1", "wooden_two_layer_shelf_1", "wooden_two_layer_shelf_1_top_region",
+                    "wooden_two_layer_shelf_1", ("yellow_book_1", "yellow_book_2"), 400),
+        # generalization split (libero_object): critic trained on the seen objects, tested on the unseen ones
+        _object_task(0, "G-alphabet_soup", "pick up the alphabet soup and place it in the basket", "alphabet_soup_1",
+                     ("salad_dressing_1", "cream_cheese_1", "milk_1", "tomato_sauce_1", "butter_1")),
+        _object_task(7, "G-milk", "pick up the milk and place it in the basket", "milk_1",
+                     ("cream_cheese_1", "tomato_sauce_1", "butter_1", "orange_juice_1", "chocolate_pudding_1")),
+        _object_task(2, "G-salad_dressing", "pick up the salad dressing and place it in the basket",
+                     "salad_dressing_1",
+                     ("ketchup_1", "alphabet_soup_1", "cream_cheese_1", "milk_1", "tomato_sauce_1")),
+        _object_task(3, "G-bbq_sauce", "pick up the bbq sauce and place it in the basket", "bbq_sauce_1",
+                     ("chocolate_pudding_1", "ketchup_1", "salad_dressing_1", "alphabet_soup_1", "cream_cheese_1")),
+        _object_task(5, "G-tomato_sauce", "pick up the tomato sauce and place it in the basket", "tomato_sauce_1",
+                     ("milk_1", "butter_1", "orange_juice_1", "chocolate_pudding_1", "bbq_sauce_1")),
+        _object_task(9, "G-orange_juice", "pick up the orange juice and place it in the basket", "orange_juice_1",
+                     ("butter_1", "chocolate_pudding_1", "bbq_sauce_1", "ketchup_1", "salad_dressing_1")),
+    )
+}
+
+#: `--env.task` values: suite name -> the task names it runs, indexed by `--env.task_ids`.
+SUITES: dict[str, tuple[str, ...]] = {
+    "libero_elegant": ("T-0", "T-1", "T-2", "T-3", "T-4", "T-5", "T-6", "T-7"),
+    "libero_elegant_seen": ("G-milk", "T-0", "G-alphabet_soup"),
+    "libero_elegant_unseen": ("G-salad_dressing", "G-bbq_sauce", "G-tomato_sauce", "G-orange_juice"),
+}
+
+
+def suite_tasks(suite: str, task_ids: list[int] | None) -> list[tuple[int, ElegantTask]]:
+    """(task id, task) pairs of a suite, refusing unknown suites and ids with the valid choices."""
+    if suite not in SUITES:
+        raise ValueError(f"unknown LIBERO-Elegant suite --env.task={suite!r}; valid: {', '.join(SUITES)}")
+    names = SUITES[suite]
+    valid = {i: f"{i}={name}" for i, name in enumerate(names)}
+    ids = list(range(len(names))) if task_ids is None else list(task_ids)
+    unknown = [i for i in ids if i not in valid]
+    if unknown:
+        raise ValueError(
+            f"unknown task id(s) {unknown} for --env.task={suite}; valid --env.task_ids: {', '.join(valid.values())}"
+        )
+    return [(i, TASKS[names[i]]) for i in ids]
+
+
+def original_bddl(task: ElegantTask) -> Path:
+    """LIBERO's own BDDL file of the task."""
+    from libero.libero import benchmark, get_libero_path
+
+    libero_task = benchmark.get_benchmark_dict()[task.suite]().get_task(task.index)
+    if libero_task.language != task.instruction:
+        raise RuntimeError(f"{task.name}: LIBERO task {task.suite}[{task.index}] is {libero_task.language!r}")
+    return Path(get_libero_path("bddl_files")) / libero_task.problem_folder / libero_task.bddl_file
+
+
+def _closing_paren(text: str, opening: int) -> int:
+    """Index of the parenthesis closing the one at `opening`."""
+    depth = 0
+    for i in range(opening, len(text)):
+        depth += {"(": 1, ")": -1}.get(text[i], 0)
+        if depth == 0:
+            return i
+    raise ValueError("unbalanced parentheses in BDDL")
+
+
+def extended_bddl(original: str, task: ElegantTask) -> str:
+    """The original BDDL text with the task's ITC predicates appended inside its (:goal (And ...))."""
+    match = re.search(r"\(:goal\s*\(And", original)
+    if match is None:
+        raise ValueError(f"{task.name}: no (:goal (And ...)) in the original BDDL")
+    and_start = original.index("(And", match.start())
+    and_end = _closing_paren(original, and_start)
+    extra = "".join(f" ({' '.join(predicate)})" for predicate in task.itc_goal)
+    return original[:and_end] + extra + original[and_end:]
+
+
+def write_bddl_files() -> list[Path]:
+    """(Re)generate the shipped extended BDDL files from LIBERO's originals."""
+    BDDL_DIR.mkdir(exist_ok=True)
+    written = []
+    for task in TASKS.values():
+        task.bddl_file.write_text(extended_bddl(original_bddl(task).read_text(), task))
+        written.append(task.bddl_file)
+    return written
+
+
+if __name__ == "__main__":
+    from lerobot_jiti.envs.libero_elegant.setup import ensure_libero
+
+    ensure_libero()
+    for path in write_bddl_files():
+        print(path)

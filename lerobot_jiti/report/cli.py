@@ -1,0 +1,142 @@
+"""`lerobot-jiti-report <lerobot-eval output dir>`: per-task SR / ESR / violation table, and q-trace plots.
+
+Reads what the unchanged `lerobot-eval` wrote (`eval_info.json`: per-episode successes per task) plus the
+per-episode records this plugin adds next to it: `libero_elegant_episodes.jsonl` (written by the env wrapper
+at each episode end: task, task/elegant success, criteria flags, violations) and, for the `jiti` policy,
+`jiti_episodes.jsonl` (decisions, interventions, q/dq traces). Writes `report.md`, `report.json` and, with
+`--plot-episodes`, `q_trace_<n>.png` (q per decision, interventions marked).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+from collections import defaultdict
+from pathlib import Path
+
+from lerobot_jiti.envs.libero_elegant.constraints import CRITERIA
+
+logger = logging.getLogger(__name__)
+ENV_EPISODES = "libero_elegant_episodes.jsonl"  # the env's EPISODES_FILE (not imported: that loads LIBERO)
+JITI_EPISODES = "jiti_episodes.jsonl"
+
+
+def _read_jsonl(path: Path) -> list[dict]:
+    if not path.is_file():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def build_report(eval_dir: Path) -> dict:
+    """Per-task and overall figures from one lerobot-eval output folder."""
+    episodes = _read_jsonl(eval_dir / ENV_EPISODES)
+    if not episodes:
+        raise FileNotFoundError(
+            f"{eval_dir / ENV_EPISODES} is missing or empty: run lerobot-eval with --env.type=libero_elegant "
+            f"--env.stats_dir={eval_dir} --output_dir={eval_dir} (the env writes one line per episode there)"
+        )
+    jiti = _read_jsonl(eval_dir / JITI_EPISODES)
+    by_task: dict[str, list[dict]] = defaultdict(list)
+    for episode in episodes:
+        by_task[episode["task"]].append(episode)
+    tasks = {name: _figures(rows) for name, rows in sorted(by_task.items())}
+    report = {"tasks": tasks, "overall": _figures(episodes)}
+    if jiti:
+        report["overall"]["interventions_per_episode"] = sum(e["interventions"] for e in jiti) / len(jiti)
+        report["overall"]["decisions_per_episode"] = sum(e["decisions"] for e in jiti) / len(jiti)
+    eval_info = eval_dir / "eval_info.json"
+    if eval_info.is_file():
+        report["lerobot_eval_pc_success"] = json.loads(eval_info.read_text())["overall"]["pc_success"]
+    return report
+
+
+def _figures(rows: list[dict]) -> dict:
+    n = len(rows)
+    figures = {
+        "episodes": n,
+        "sr": 100.0 * sum(r["task_success"] for r in rows) / n,
+        "esr": 100.0 * sum(r["elegant_success"] for r in rows) / n,
+    }
+    for criterion in CRITERIA:
+        figures[f"violation_rate_{criterion}"] = 100.0 * sum(not r[f"itc_{criterion}"] for r in rows) / n
+    return figures
+
+
+def to_markdown(report: dict) -> str:
+    columns = ["episodes", "sr", "esr", *(f"violation_rate_{c}" for c in CRITERIA)]
+    header = "| task | episodes | SR % | ESR % | " + " | ".join(f"{c} viol. %" for c in CRITERIA) + " |"
+    lines = [header, "|" + "---|" * (len(columns) + 1)]
+    for name, figures in [*report["tasks"].items(), ("overall", report["overall"])]:
+        cells = [f"{figures[c]:.0f}" if c == "episodes" else f"{figures[c]:.1f}" for c in columns]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    if "interventions_per_episode" in report["overall"]:
+        lines.append(
+            f"\nJITI: {report['overall']['interventions_per_episode']:.2f} interventions per episode "
+            f"({report['overall']['decisions_per_episode']:.1f} decisions)."
+        )
+    return "\n".join(lines) + "\n"
+
+
+def plot_q_traces(eval_dir: Path, indices: list[int]) -> list[Path]:
+    """One PNG per chosen jiti episode: q at every decision, interventions marked."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    episodes = _read_jsonl(eval_dir / JITI_EPISODES)
+    written = []
+    for index in indices:
+        if index >= len(episodes):
+            raise ValueError(f"--plot-episodes {index}: only {len(episodes)} jiti episodes in {eval_dir}")
+        episode = episodes[index]
+        steps, q = episode["steps"], episode["q"]
+        fig, ax = plt.subplots(figsize=(7, 3))
+        ax.plot(steps, q, marker=".", label="q of the base chunk")
+        marked = [(s, v) for s, v, hit in zip(steps, q, episode["intervened"], strict=True) if hit]
+        if marked:
+            ax.scatter(*zip(*marked, strict=True), color="red", zorder=3, label="intervention")
+        ax.set_xlabel("environment step")
+        ax.set_ylabel("critic value")
+        ax.set_title(f"episode {index}: {episode['interventions']} interventions")
+        ax.legend(loc="best")
+        fig.tight_layout()
+        path = eval_dir / f"q_trace_{index}.png"
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        written.append(path)
+    return written
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(
+        prog="lerobot-jiti-report",
+        description="Per-task success (SR), Elegant Success Rate (ESR) and per-criterion violation rates of a "
+        "lerobot-eval run on --env.type=libero_elegant; interventions per episode for the jiti policy.",
+    )
+    parser.add_argument("eval_dir", type=Path, help="the --output_dir of the lerobot-eval run")
+    parser.add_argument(
+        "--plot-episodes",
+        type=int,
+        nargs="*",
+        default=[],
+        help="indices of jiti episodes whose q trace to plot (q_trace_<n>.png, interventions marked)",
+    )
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO)
+    try:
+        report = build_report(args.eval_dir)
+        plots = plot_q_traces(args.eval_dir, args.plot_episodes)
+    except (FileNotFoundError, ValueError) as err:
+        parser.error(str(err))
+    (args.eval_dir / "report.json").write_text(json.dumps(report, indent=2))
+    markdown = to_markdown(report)
+    (args.eval_dir / "report.md").write_text(markdown)
+    print(markdown, end="")
+    for path in plots:
+        print(f"plot: {path}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,103 @@
+"""`lerobot-eval --env.type=libero_elegant` (unchanged) with tiny policies; `lerobot-jiti-report` on its output."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+BIN = Path(sys.executable).parent
+
+
+def run(command: list[str]) -> subprocess.CompletedProcess:
+    env = {**os.environ, "HF_HUB_OFFLINE": "1"}
+    result = subprocess.run(command, capture_output=True, text=True, env=env, timeout=900)
+    assert result.returncode == 0, result.stderr[-4000:]
+    return result
+
+
+@pytest.fixture(scope="module")
+def tiny_state_act(tmp_path_factory) -> Path:
+    from lerobot_jiti.envs.libero_elegant.tasks import ENV_STATE_DIM
+    from lerobot_jiti.testing.tiny_policies import build_tiny_state_policy
+
+    return build_tiny_state_policy("act", tmp_path_factory.mktemp("act"), env_dim=ENV_STATE_DIM)
+
+
+def test_state_only_eval_with_async_workers_and_report(tiny_state_act, tmp_path):
+    run([
+        str(BIN / "lerobot-eval"),
+        f"--policy.path={tiny_state_act}",
+        "--policy.device=cpu",
+        "--env.type=libero_elegant",
+        "--env.obs_type=state",
+        "--env.task_ids=[0,2]",
+        "--env.episode_length=25",
+        f"--env.stats_dir={tmp_path}",
+        "--eval.n_episodes=2",
+        "--eval.batch_size=2",
+        "--eval.use_async_envs=true",
+        f"--output_dir={tmp_path}",
+    ])
+    episodes = [json.loads(line) for line in (tmp_path / "libero_elegant_episodes.jsonl").read_text().splitlines()]
+    assert sorted(e["task"] for e in episodes) == ["T-0", "T-0", "T-2", "T-2"]
+    assert all(e["steps"] == 25 and not e["task_success"] for e in episodes)  # random weights, truncated
+    result = run([str(BIN / "lerobot-jiti-report"), str(tmp_path)])
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert report["overall"]["episodes"] == 4
+    assert report["overall"]["esr"] == report["lerobot_eval_pc_success"]
+    assert "| T-2 |" in result.stdout and (tmp_path / "report.md").is_file()
+
+
+def test_camera_eval_runs_a_libero_shaped_smolvla(tiny_smolvla, tmp_path):
+    run([
+        str(BIN / "lerobot-eval"),
+        "--policy.type=jiti",
+        f"--policy.base_policy_path={tiny_smolvla}",
+        "--policy.mode=full",
+        "--policy.num_candidates=2",
+        "--policy.device=cpu",
+        f"--policy.stats_dir={tmp_path}",
+        "--env.type=libero_elegant",
+        "--env.task_ids=[0]",
+        "--env.episode_length=12",
+        "--env.observation_height=64",
+        "--env.observation_width=64",
+        f"--env.stats_dir={tmp_path}",
+        "--eval.n_episodes=1",
+        "--eval.batch_size=1",
+        f"--output_dir={tmp_path}",
+    ])
+    info = json.loads((tmp_path / "eval_info.json").read_text())
+    assert info["overall"]["n_episodes"] == 1
+    result = run([str(BIN / "lerobot-jiti-report"), str(tmp_path), "--plot-episodes", "0"])
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert report["overall"]["interventions_per_episode"] == 2  # full mode, 12 steps, chunks of 10
+    assert (tmp_path / "q_trace_0.png").stat().st_size > 1000 and "q_trace_0.png" in result.stdout
+
+
+def test_report_figures_on_known_episodes(tmp_path):
+    from lerobot_jiti.report.cli import build_report
+
+    rows = [
+        {"task": "T-0", "task_success": True, "elegant_success": True},
+        {"task": "T-0", "task_success": True, "elegant_success": False, "itc_target_pose": False},
+        {"task": "T-0", "task_success": False, "elegant_success": False, "itc_task_sequence": False},
+        {"task": "T-2", "task_success": True, "elegant_success": True},
+    ]
+    for row in rows:
+        for criterion in ("task_sequence", "target_pose", "pose_alignment", "collision_free"):
+            row.setdefault(f"itc_{criterion}", True)
+    (tmp_path / "libero_elegant_episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    report = build_report(tmp_path)
+    assert report["tasks"]["T-0"]["sr"] == pytest.approx(200 / 3) and report["tasks"]["T-0"]["esr"] == pytest.approx(100 / 3)
+    assert report["overall"]["esr"] == 50.0 and report["overall"]["violation_rate_target_pose"] == 25.0
+
+
+def test_report_without_episodes_says_how_to_get_them(tmp_path):
+    result = subprocess.run([str(BIN / "lerobot-jiti-report"), str(tmp_path)], capture_output=True, text=True)
+    assert result.returncode == 2 and "--env.stats_dir" in result.stderr
