@@ -37,3 +37,19 @@ def test_bench_training_prints_json(tmp_path):
     assert figures["batch_size"] == 4 and figures["num_frames"] == 160
     assert figures["cached_steps_per_s"] > 0 and figures["uncached_steps_per_s"] > 0
     assert figures["cache_speedup"] == round(figures["uncached_step_ms"] / figures["cached_step_ms"], 2)
+
+
+def test_bench_env_prints_json(tmp_path):
+    bench = str(Path(sys.executable).with_name("lerobot-jiti-bench"))
+    output = tmp_path / "env.json"
+    result = subprocess.run(
+        [bench, "env", "--state-steps", "5", "--pixel-steps", "2", "--output", str(output)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    figures = json.loads(output.read_text())
+    for name in ("state", "pixels_256"):
+        assert figures[f"{name}_step_ms_with_monitors"] > 0 and figures[f"{name}_step_ms_without_monitors"] > 0
+    assert figures["state_steps_per_s"] > 0
