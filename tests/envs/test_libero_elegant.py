@@ -50,7 +50,7 @@ def test_every_task_builds_resets_and_steps_state_only(envs, task):
     assert {"ispreciselyon", "isorientationaligned", "positionunchanged"} <= itc
 
 
-@pytest.mark.parametrize("task", ["T-0", "T-2", "T-3", "T-4", "T-6", "T-7"])
+@pytest.mark.parametrize("task", [f"T-{i}" for i in range(8)])
 def test_tasks_build_with_cameras(envs, task):
     env = envs(task, "pixels_agent_pos")
     observation, _ = env.reset(seed=0)
