@@ -225,6 +225,7 @@ class ElegancyMonitor:
         self.holder = holder
         self.neighbours = neighbours
         self.violations: list[Violation] = []
+        self.release_step: int | None = None
         self._was_grasped = False
         self._ungrasped_steps = 0
         self._released_checked = False
@@ -244,6 +245,7 @@ class ElegancyMonitor:
         self._released_checked = False
         self._rest_steps = 0
         self._step = 0
+        self.release_step: int | None = None
 
     def _flag(self, criterion: str, check: str, value: float, tolerance: float, detail: str = "") -> None:
         if not any(v.check == check and v.detail == detail for v in self.violations):  # first occurrence only
@@ -267,6 +269,8 @@ class ElegancyMonitor:
             self._was_grasped, self._ungrasped_steps, self._released_checked = True, 0, False
         elif self._was_grasped:
             self._ungrasped_steps += 1
+            if self._ungrasped_steps == 1:
+                self.release_step = self._step  # the key moment of a pick-and-place (last release wins)
             if self._ungrasped_steps == RELEASE_CONFIRM_STEPS and not self._released_checked:
                 self._released_checked = True
                 if self.holder is not None and not touches(env, self.manipulated, self.holder, everything):

@@ -1,0 +1,246 @@
+"""`lerobot-jiti-collect`: mixed-quality scripted demonstrations on LIBERO-Elegant, annotated automatically.
+
+Per episode a quality style is drawn (half `elegant`, the rest split over the flawed styles of
+`envs/libero_elegant/scripted.py`, plus `jittery`: heavy action noise) and a small action noise; the scripted
+demonstrator runs in the `libero_elegant` env, whose monitors give the verdict. Output: a LeRobotDataset v3 with
+LeRobot's LIBERO features (8-D `observation.state`, 7-D `action`, task strings, 20 fps; two cameras
+`observation.images.image/image2` with `--cameras`, else the 45-D `observation.environment_state`), and:
+
+- `next.reward`: 1 on a 25-frame window around the release of each elegant episode, 0 elsewhere;
+- `meta/elegance_segments.json`: those windows, plus one `violation` segment per violation (the source of
+  truth; `lerobot-jiti-annotate` regenerates `next.reward` from it);
+- `meta/elegance_episodes.json`: per episode the drawn style, noise, init state and the monitor's verdict.
+
+Seeded (episode e uses seed + e), resumable (re-running with the same output continues after the last saved
+episode), with a progress bar.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from lerobot_jiti.data import segments as seg
+
+logger = logging.getLogger(__name__)
+
+EPISODES_FILE = "meta/elegance_episodes.json"
+STYLE_WEIGHTS = {
+    "elegant": 0.5,
+    "premature_release": 0.1,
+    "off_centre": 0.1,
+    "misaligned": 0.1,
+    "collision": 0.1,
+    "jittery": 0.1,
+}
+JITTERY_NOISE = 0.35
+WINDOW_FRAMES = 25
+FPS = 20
+#: tasks the scripted demonstrator handles (pick-and-place into the basket; see the closing notes)
+COLLECTABLE_TASKS = ("T-0", "G-milk", "G-alphabet_soup", "G-salad_dressing", "G-bbq_sauce", "G-tomato_sauce",
+                     "G-orange_juice")
+
+
+def dataset_features(cameras: bool, image_size: int) -> dict:
+    from lerobot_jiti.envs.libero_elegant.tasks import ENV_STATE_DIM, STATE_DIM
+
+    features: dict = {
+        "observation.state": {"dtype": "float32", "shape": (STATE_DIM,), "names": None},
+        "action": {"dtype": "float32", "shape": (7,), "names": None},
+        "next.reward": {"dtype": "float32", "shape": (1,), "names": None},
+    }
+    if cameras:
+        for name in ("image", "image2"):
+            features[f"observation.images.{name}"] = {
+                "dtype": "video",
+                "shape": (image_size, image_size, 3),
+                "names": ["height", "width", "channel"],
+            }
+    else:
+        features["observation.environment_state"] = {"dtype": "float32", "shape": (ENV_STATE_DIM,), "names": None}
+    return features
+
+
+def draw_style(rng: np.random.Generator) -> tuple[str, float]:
+    """A quality style and the action noise of one episode."""
+    styles, weights = zip(*STYLE_WEIGHTS.items(), strict=True)
+    style = str(rng.choice(styles, p=np.array(weights) / sum(weights)))
+    noise = JITTERY_NOISE if style == "jittery" else float(rng.uniform(0.0, 0.03))
+    return style, noise
+
+
+def elegant_window(release_step: int | None, length: int) -> tuple[int, int]:
+    """`WINDOW_FRAMES` frames centred on the release (the key moment), inside the episode."""
+    centre = length - 1 if release_step is None else min(release_step, length - 1)
+    start = max(0, min(centre - WINDOW_FRAMES // 2, length - WINDOW_FRAMES))
+    return start, min(length, start + WINDOW_FRAMES)
+
+
+def _frame(observation: dict, action: np.ndarray, cameras: bool) -> dict:
+    """One dataset frame in LeRobot's LIBERO layout from an env observation."""
+    if cameras:
+        from robosuite.utils.transform_utils import quat2axisangle
+
+        robot = observation["robot_state"]
+        state = np.concatenate([robot["eef"]["pos"], quat2axisangle(robot["eef"]["quat"]), robot["gripper"]["qpos"]])
+        frame = {
+            # LeRobot's LIBERO datasets store the images rotated by 180 degrees (its processor flips them back)
+            "observation.images.image": observation["pixels"]["image"][::-1, ::-1].copy(),
+            "observation.images.image2": observation["pixels"]["image2"][::-1, ::-1].copy(),
+        }
+    else:
+        state = observation["agent_pos"]
+        frame = {"observation.environment_state": observation["environment_state"].astype(np.float32)}
+    frame["observation.state"] = np.asarray(state, dtype=np.float32)
+    frame["action"] = action.astype(np.float32)
+    return frame
+
+
+def run_episode(env, style: str, noise: float, rng: np.random.Generator, cameras: bool) -> tuple[list[dict], dict]:
+    """Frames and the monitor's verdict of one scripted episode."""
+    from lerobot_jiti.envs.libero_elegant.scripted import PickPlaceScript
+
+    observation, _ = env.reset()
+    script = PickPlaceScript(env, "elegant" if style == "jittery" else style, noise=noise, rng=rng)
+    frames, info = [], {}
+    while True:
+        action = script.act()
+        frames.append(_frame(observation, action, cameras))
+        observation, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            break
+    verdict = {
+        "task_success": bool(info["task_success"]),
+        "elegant_success": bool(info["elegant_success"]),
+        "criteria": {k.removeprefix("itc_"): bool(v) for k, v in info.items() if k.startswith("itc_")},
+        "violations": info["violations"],
+        "release_step": env.monitor.release_step,
+    }
+    return frames, verdict
+
+
+def collect(
+    output_root: Path,
+    repo_id: str,
+    tasks: list[str],
+    episodes_per_task: int,
+    seed: int = 0,
+    cameras: bool = False,
+    image_size: int = 128,
+) -> Path:
+    """Collect (or continue collecting) the dataset; returns its root."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from lerobot_jiti.envs.libero_elegant.env import LiberoElegantEnv
+
+    unknown = [t for t in tasks if t not in COLLECTABLE_TASKS]
+    if unknown:
+        raise ValueError(f"the scripted demonstrator cannot do {unknown}; collectable tasks: {', '.join(COLLECTABLE_TASKS)}")
+    output_root = Path(output_root)
+    if (output_root / "meta" / "info.json").is_file():
+        dataset = LeRobotDataset.resume(repo_id, root=output_root)
+        records = json.loads((output_root / EPISODES_FILE).read_text()) if (output_root / EPISODES_FILE).is_file() else []
+        segments = seg.load(output_root / seg.SEGMENTS_FILE) if (output_root / seg.SEGMENTS_FILE).is_file() else []
+        logger.info("Resuming %s after %d episodes", output_root, dataset.meta.total_episodes)
+    else:
+        dataset = LeRobotDataset.create(
+            repo_id, fps=FPS, features=dataset_features(cameras, image_size), root=output_root,
+            robot_type="panda", use_videos=cameras,
+        )
+        records, segments = [], []
+    done = dataset.meta.total_episodes
+    plan = [(task, k) for task in tasks for k in range(episodes_per_task)]
+    progress = tqdm(plan, desc="lerobot-jiti-collect", unit="episode", initial=min(done, len(plan)))
+    envs: dict[str, LiberoElegantEnv] = {}
+    try:
+        for episode_index, (task_name, k) in enumerate(plan):
+            if episode_index < done:
+                continue
+            if task_name not in envs:  # one simulation per task, reset per episode
+                envs[task_name] = LiberoElegantEnv(
+                    task_name, obs_type="pixels_agent_pos" if cameras else "state",
+                    observation_height=image_size, observation_width=image_size,
+                )
+            _record_episode(dataset, envs[task_name], task_name, episode_index, k % 50, seed, cameras, records, segments)
+            _write_json(output_root / EPISODES_FILE, records)
+            seg.dump(segments, output_root / seg.SEGMENTS_FILE)
+            progress.update(1)
+            progress.set_postfix(task=task_name, style=records[-1]["style"], elegant=records[-1]["elegant_success"])
+    finally:
+        for env in envs.values():
+            env.close()
+        progress.close()
+    dataset.finalize()
+    return output_root
+
+
+def _record_episode(
+    dataset, env, task_name: str, episode_index: int, init_state: int, seed: int, cameras: bool,
+    records: list[dict], segments: list[seg.Segment],
+) -> None:
+    """Run one seeded episode, add its frames (with rewards) to the dataset and its record/segments."""
+    from lerobot_jiti.envs.libero_elegant.tasks import TASKS
+
+    rng = np.random.default_rng(seed + episode_index)
+    style, noise = draw_style(rng)
+    env.init_state_id = init_state
+    frames, verdict = run_episode(env, style, noise, rng, cameras)
+    rewards = np.zeros(len(frames), dtype=np.float32)
+    if verdict["elegant_success"]:
+        start, end = elegant_window(verdict["release_step"], len(frames))
+        rewards[start:end] = 1.0
+        segments.append(seg.Segment(episode_index, start, end, "elegant", "placement", "monitor:libero_elegant"))
+    for violation in verdict["violations"]:
+        step = min(max(violation["step"] - 1, 0), len(frames) - 1)
+        segments.append(seg.Segment(episode_index, step, step + 1, "violation", violation["criterion"],
+                                    "monitor:libero_elegant", violation["check"]))
+    for frame, reward in zip(frames, rewards, strict=True):
+        dataset.add_frame({**frame, "next.reward": np.array([reward], dtype=np.float32),
+                           "task": TASKS[task_name].instruction})
+    dataset.save_episode()
+    records.append({"episode": episode_index, "task": task_name, "style": style, "noise": round(noise, 4),
+                    "init_state": init_state, "seed": seed + episode_index, "length": len(frames), **verdict})
+
+
+def _write_json(path: Path, payload) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(payload, indent=2) + "\n")
+    os.replace(tmp, path)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(
+        prog="lerobot-jiti-collect",
+        description="Collect mixed-quality scripted demonstrations on LIBERO-Elegant as an annotated "
+        "LeRobotDataset (next.reward from automatic elegance segments). Re-run to resume.",
+    )
+    parser.add_argument("--output-root", type=Path, required=True, help="dataset folder (created or resumed)")
+    parser.add_argument("--repo-id", default="local/libero_elegant_mixed", help="dataset repo id (default %(default)s)")
+    parser.add_argument("--tasks", default="T-0", help=f"comma-separated tasks among {', '.join(COLLECTABLE_TASKS)}")
+    parser.add_argument("--episodes-per-task", type=int, default=10, help="episodes per task (default 10)")
+    parser.add_argument("--seed", type=int, default=0, help="base seed; episode e uses seed + e")
+    parser.add_argument("--cameras", action="store_true", help="record the two cameras (slow on CPU) "
+                        "instead of the object poses")
+    parser.add_argument("--image-size", type=int, default=128, help="camera image side with --cameras")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO)
+    if args.episodes_per_task < 1:
+        parser.error("--episodes-per-task must be >= 1")
+    try:
+        root = collect(args.output_root, args.repo_id, [t for t in args.tasks.split(",") if t],
+                       args.episodes_per_task, args.seed, args.cameras, args.image_size)
+    except ValueError as err:
+        parser.error(str(err))
+    from lerobot_jiti.data.stats import dataset_table
+
+    print(dataset_table(root))
+
+
+if __name__ == "__main__":
+    main()
