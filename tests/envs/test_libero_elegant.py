@@ -83,7 +83,11 @@ CRITERION_OF_STYLE = {
 
 @pytest.mark.parametrize(
     ("task", "style"),
-    [("T-0", s) for s in ("elegant", *CRITERION_OF_STYLE)] + [("G-milk", s) for s in ("elegant", "premature_release", "misaligned")],
+    [("T-0", s) for s in ("elegant", *CRITERION_OF_STYLE)]
+    + [("G-milk", s) for s in ("elegant", "premature_release", "misaligned")]
+    + [("G-tomato_sauce", s) for s in ("elegant", "premature_release", "misaligned", "collision")]
+    + [("G-salad_dressing", s) for s in ("elegant", "off_centre", "misaligned", "collision")]
+    + [("G-orange_juice", s) for s in ("elegant", "premature_release")],
 )
 def test_each_scripted_flaw_flips_exactly_its_criterion(envs, task, style):
     info = run_script(envs(task), style)
