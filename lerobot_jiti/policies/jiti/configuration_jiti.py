@@ -33,7 +33,7 @@ class JitiConfig(PreTrainedConfig):
     every decision (mode `full`), N candidate chunks are sampled and one is chosen by `selection`.
     """
 
-    # --- Base policy -------------------------------------------------------------------------------
+    # [Base policy]
     # Local folder or Hugging Face Hub repo id of the base policy checkpoint (what you would pass to
     # `--policy.path`); resolved by LeRobot's own loader with the class registered for its type.
     base_policy_path: str | None = None
@@ -43,14 +43,14 @@ class JitiConfig(PreTrainedConfig):
     # (and a Hub push of it) is self-contained. When false, the checkpoint only references the base.
     embed_base_policy: bool = False
 
-    # --- Critic weights ----------------------------------------------------------------------------
+    # [Critic weights]
     # Optional jiti checkpoint (local folder or Hub repo id) whose critic weights are loaded at start-up,
     # e.g. a critic trained with `lerobot-train --policy.type=jiti`. Its K, action dimension and feature
     # size must match this base. Without it (and without `--policy.path`) the critic is randomly
     # initialised: selection is then no better than chance, and a warning says so.
     critic_path: str | None = None
 
-    # --- Critic architecture -----------------------------------------------------------------------
+    # [Critic architecture]
     # K, the number of leading rows of each chunk the critic scores (the paper uses 10). Must not exceed
     # the base's `n_action_steps`: the critic scores only rows that will actually execute.
     critic_chunk_length: int = 10
@@ -84,7 +84,7 @@ class JitiConfig(PreTrainedConfig):
     # that LeRobot rebuilds the base's normalizer when resuming training; leave unset.
     normalization_mapping: dict[str, NormalizationMode] = field(default_factory=dict)
 
-    # --- Candidate sampling ------------------------------------------------------------------------
+    # [Candidate sampling]
     # How candidates are drawn: "auto" picks the base's native sampler (shared prefix for SmolVLA,
     # shared encoding for diffusion, noise replication for other flow-matching VLAs such as pi0/pi0.5)
     # and the perturbation fallback for deterministic policies when allowed. "naive" replicates the
@@ -98,7 +98,7 @@ class JitiConfig(PreTrainedConfig):
     # N, the number of candidate chunks sampled when intervening (candidate 0 = the base's own chunk).
     num_candidates: int = 8
 
-    # --- Just-in-Time Intervention -----------------------------------------------------------------
+    # [Just-in-Time Intervention]
     # "off": base policy only; "full": select among N candidates at every decision (Full-Guidance);
     # "jiti": select only when |q - mean(last k q)| > tau.
     mode: str = "jiti"
@@ -118,7 +118,7 @@ class JitiConfig(PreTrainedConfig):
     # folder as lerobot-eval's `--output_dir`. None keeps them in memory only (`policy.episode_statistics`).
     stats_dir: str | None = None
 
-    # --- Critic training: data and rewards (lerobot-train --policy.type=jiti) ------------------------
+    # [Critic training: data and rewards (lerobot-train --policy.type=jiti)]
     # Reward convention. "segment": the dataset's per-frame `next.reward` (1 inside annotated elegant
     # segments, 0 elsewhere; write it with `lerobot-jiti-annotate`). "binary": 1 on the last frame of each
     # successful episode only, 0 elsewhere (the paper's ablation). Either way an episode's last frame is
@@ -131,7 +131,7 @@ class JitiConfig(PreTrainedConfig):
     # Discount per environment step; across a K-step chunk transition the discount is gamma ** K.
     discount: float = 0.98
 
-    # --- Critic training: frozen features -----------------------------------------------------------
+    # [Critic training: frozen features]
     # Precompute the base's frozen features (and base candidates, see `policy_samples`) for every frame of
     # the dataset once, before training, and read them from disk-backed tensors during training instead of
     # running the base at every step. Rebuilt automatically when the base or the dataset changes. Cached
@@ -142,7 +142,7 @@ class JitiConfig(PreTrainedConfig):
     # Frames per forward pass of the base while building the feature cache.
     feature_cache_batch_size: int = 32
 
-    # --- Critic training: Cal-QL ---------------------------------------------------------------------
+    # [Critic training: Cal-QL]
     # CQL regulariser weight alpha (the paper: 5.0, fixed). With `cql_lagrange`, the scale of the learned
     # multiplier instead.
     cql_alpha: float = 5.0
@@ -175,7 +175,7 @@ class JitiConfig(PreTrainedConfig):
     # Target entropy of the auxiliary actor; None: -K * D (SAC's heuristic).
     actor_target_entropy: float | None = None
 
-    # --- Critic training: optimizer (the training preset; the base stays frozen) ---------------------
+    # [Critic training: optimizer (the training preset; the base stays frozen)]
     # Learning rate of the critic's Q heads (the paper: 1e-5).
     optimizer_lr: float = 1e-5
     # Learning rate of the critic's refinement head / feature projection (the paper: 3e-6).
@@ -327,7 +327,7 @@ class JitiConfig(PreTrainedConfig):
             target_entropy=self.actor_target_entropy,
         )
 
-    # --- LeRobot PreTrainedConfig interface ----------------------------------------------------------
+    # [LeRobot PreTrainedConfig interface]
     @property
     def observation_delta_indices(self) -> list[int]:
         """s_t and s_{t+K}: the two ends of a chunk transition for critic training."""
