@@ -21,13 +21,14 @@ import fcntl
 import hashlib
 import json
 import logging
-import os
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
 from safetensors.torch import load_file, save_file
 from torch import Tensor
+
+from lerobot_jiti.atomic import atomic_write, atomic_write_text
 
 logger = logging.getLogger(__name__)
 
@@ -128,7 +129,7 @@ def load_or_build(
         tensors = {"features": features.contiguous()}
         if candidates is not None:
             tensors["candidates"] = candidates.contiguous()
-        _atomic(tensors_path, lambda tmp: save_file(tensors, str(tmp)))
+        atomic_write(tensors_path, lambda tmp: save_file(tensors, str(tmp)))
         meta = {
             "fingerprint": fingerprint,
             "format": CACHE_FORMAT_VERSION,
@@ -137,7 +138,7 @@ def load_or_build(
             "candidates_shape": None if candidates is None else list(candidates.shape),
             **description,
         }
-        _atomic(meta_path, lambda tmp: tmp.write_text(json.dumps(meta, indent=2)))
+        atomic_write_text(meta_path, json.dumps(meta, indent=2))
         logger.info("Feature cache written to %s (%d frames x %d features)", tensors_path, *features.shape)
         return CachedFeatures(features, candidates, fingerprint, tensors_path)
 
@@ -166,11 +167,3 @@ def _read_if_current(tensors_path: Path, meta_path: Path, fingerprint: str, num_
         return None
     return CachedFeatures(tensors["features"], tensors.get("candidates"), fingerprint, tensors_path)
 
-
-def _atomic(path: Path, write: Callable[[Path], None]) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)

@@ -20,12 +20,12 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import os
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
+from lerobot_jiti.atomic import atomic_write_text
 from lerobot_jiti.data import segments as seg
 
 logger = logging.getLogger(__name__)
@@ -85,10 +85,10 @@ def elegant_window(release_step: int | None, length: int) -> tuple[int, int]:
 def _frame(observation: dict, action: np.ndarray, cameras: bool) -> dict:
     """One dataset frame in LeRobot's LIBERO layout from an env observation."""
     if cameras:
-        from robosuite.utils.transform_utils import quat2axisangle
+        from lerobot_jiti.envs.libero_elegant.env import robot_state_vector
 
         robot = observation["robot_state"]
-        state = np.concatenate([robot["eef"]["pos"], quat2axisangle(robot["eef"]["quat"]), robot["gripper"]["qpos"]])
+        state = robot_state_vector(robot["eef"]["pos"], robot["eef"]["quat"], robot["gripper"]["qpos"])
         frame = {
             # LeRobot's LIBERO datasets store the images rotated by 180 degrees (its processor flips them back)
             "observation.images.image": observation["pixels"]["image"][::-1, ::-1].copy(),
@@ -168,7 +168,7 @@ def collect(
                     observation_height=image_size, observation_width=image_size,
                 )
             _record_episode(dataset, envs[task_name], task_name, episode_index, k % 50, seed, cameras, records, segments)
-            _write_json(output_root / EPISODES_FILE, records)
+            atomic_write_text(output_root / EPISODES_FILE, json.dumps(records, indent=2) + "\n")
             seg.dump(segments, output_root / seg.SEGMENTS_FILE)
             progress.update(1)
             progress.set_postfix(task=task_name, style=records[-1]["style"], elegant=records[-1]["elegant_success"])
@@ -207,11 +207,6 @@ def _record_episode(
     records.append({"episode": episode_index, "task": task_name, "style": style, "noise": round(noise, 4),
                     "init_state": init_state, "seed": seed + episode_index, "length": len(frames), **verdict})
 
-
-def _write_json(path: Path, payload) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(payload, indent=2) + "\n")
-    os.replace(tmp, path)
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -18,11 +18,12 @@ one episode must not overlap each other. `validate` names the offending entry fo
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
+
+from lerobot_jiti.atomic import atomic_write_text
 
 FORMAT = "lerobot-jiti/elegance-segments@1"
 SEGMENTS_FILE = "meta/elegance_segments.json"
@@ -109,12 +110,8 @@ def load(path: Path) -> list[Segment]:
 
 def dump(segments: list[Segment], path: Path) -> None:
     """Write atomically (temporary file, then rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     payload = {"format": FORMAT, "segments": [{k: v for k, v in asdict(s).items() if v != ""} for s in segments]}
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(payload, indent=2) + "\n")
-    os.replace(tmp, path)
+    atomic_write_text(path, json.dumps(payload, indent=2) + "\n")
 
 
 def segment_rewards(segments: list[Segment], episode_lengths: dict[int, int]) -> dict[int, np.ndarray]:

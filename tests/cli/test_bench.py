@@ -1,4 +1,4 @@
-"""`lerobot-jiti-bench sampling` prints one JSON object with the figures the README quotes (no timing asserts)."""
+"""`lerobot-jiti-bench <sub-command>` prints one JSON object with the figures the README quotes (no timing asserts)."""
 
 from __future__ import annotations
 
@@ -7,15 +7,21 @@ import subprocess
 import sys
 from pathlib import Path
 
+BENCH = str(Path(sys.executable).with_name("lerobot-jiti-bench"))
 
-def test_bench_sampling_prints_json(tmp_path):
-    bench = str(Path(sys.executable).with_name("lerobot-jiti-bench"))
-    output = tmp_path / "sampling.json"
+
+def run_bench(tmp_path: Path, command: str, *args: str) -> dict:
+    """Run one sub-command with --output and return the JSON it wrote."""
+    output = tmp_path / f"{command}.json"
     result = subprocess.run(
-        [bench, "sampling", "--repeats", "1", "--output", str(output)], capture_output=True, text=True, timeout=600
+        [BENCH, command, *args, "--output", str(output)], capture_output=True, text=True, timeout=600
     )
     assert result.returncode == 0, result.stderr[-3000:]
-    figures = json.loads(output.read_text())
+    return json.loads(output.read_text())
+
+
+def test_bench_sampling_prints_json(tmp_path):
+    figures = run_bench(tmp_path, "sampling", "--repeats", "1")
     assert figures["image_tokens_per_camera"] == 64 and figures["cameras"] == 2
     for key in ("naive_ms", "shared_prefix_ms", "naive_over_shared"):
         assert sorted(figures[key], key=int) == ["1", "4", "8", "16"]
@@ -24,32 +30,14 @@ def test_bench_sampling_prints_json(tmp_path):
 
 
 def test_bench_training_prints_json(tmp_path):
-    bench = str(Path(sys.executable).with_name("lerobot-jiti-bench"))
-    output = tmp_path / "training.json"
-    result = subprocess.run(
-        [bench, "training", "--repeats", "1", "--batch-size", "4", "--output", str(output)],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert result.returncode == 0, result.stderr[-3000:]
-    figures = json.loads(output.read_text())
+    figures = run_bench(tmp_path, "training", "--repeats", "1", "--batch-size", "4")
     assert figures["batch_size"] == 4 and figures["num_frames"] == 160
     assert figures["cached_steps_per_s"] > 0 and figures["uncached_steps_per_s"] > 0
     assert figures["cache_speedup"] == round(figures["uncached_step_ms"] / figures["cached_step_ms"], 2)
 
 
 def test_bench_env_prints_json(tmp_path):
-    bench = str(Path(sys.executable).with_name("lerobot-jiti-bench"))
-    output = tmp_path / "env.json"
-    result = subprocess.run(
-        [bench, "env", "--state-steps", "5", "--pixel-steps", "2", "--output", str(output)],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert result.returncode == 0, result.stderr[-3000:]
-    figures = json.loads(output.read_text())
+    figures = run_bench(tmp_path, "env", "--state-steps", "5", "--pixel-steps", "2")
     for name in ("state", "pixels_256"):
         assert figures[f"{name}_step_ms_with_monitors"] > 0 and figures[f"{name}_step_ms_without_monitors"] > 0
     assert figures["state_steps_per_s"] > 0

@@ -19,6 +19,7 @@ from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 from lerobot_jiti.envs.libero_elegant.tasks import ENV_STATE_DIM, STATE_DIM, SUITES, suite_tasks
 
 OBS_TYPES = ("pixels_agent_pos", "state")
+SUCCESS_METRICS = ("elegant", "task")
 
 
 @EnvConfig.register_subclass("libero_elegant")
@@ -53,8 +54,8 @@ class LiberoElegantEnvConfig(LiberoEnv):
             raise ValueError(f"unknown LIBERO-Elegant suite --env.task={self.task!r}; valid: {', '.join(SUITES)}")
         if self.obs_type not in OBS_TYPES:
             raise ValueError(f"--env.obs_type={self.obs_type!r} is not one of {list(OBS_TYPES)}")
-        if self.success_metric not in ("elegant", "task"):
-            raise ValueError(f"--env.success_metric={self.success_metric!r} is not one of ['elegant', 'task']")
+        if self.success_metric not in SUCCESS_METRICS:
+            raise ValueError(f"--env.success_metric={self.success_metric!r} is not one of {list(SUCCESS_METRICS)}")
         if self.obs_type == "state":
             if not self.hard_reset and not self.init_states:
                 raise ValueError("hard_reset=False requires init_states=True")

@@ -224,6 +224,10 @@ class ElegancyMonitor:
         self.manipulated = manipulated
         self.holder = holder
         self.neighbours = neighbours
+        self._clear()
+
+    def _clear(self) -> None:
+        """Forget the episode's record: violations, release, rest and step counters."""
         self.violations: list[Violation] = []
         self.release_step: int | None = None
         self._was_grasped = False
@@ -239,13 +243,7 @@ class ElegancyMonitor:
             for name in (self.manipulated, *self.neighbours)
         }
         setattr(env, REFERENCE_ATTRIBUTE, reference)
-        self.violations = []
-        self._was_grasped = False
-        self._ungrasped_steps = 0
-        self._released_checked = False
-        self._rest_steps = 0
-        self._step = 0
-        self.release_step: int | None = None
+        self._clear()
 
     def _flag(self, criterion: str, check: str, value: float, tolerance: float, detail: str = "") -> None:
         if not any(v.check == check and v.detail == detail for v in self.violations):  # first occurrence only

@@ -33,6 +33,7 @@ ensure_libero()  # before LeRobot's LIBERO module imports libero.libero (also in
 from lerobot.envs.libero import LiberoEnv  # noqa: E402
 from libero.libero import benchmark  # noqa: E402
 
+from lerobot_jiti.envs.libero_elegant.configuration import SUCCESS_METRICS  # noqa: E402
 from lerobot_jiti.envs.libero_elegant.constraints import (  # noqa: E402
     CRITERIA,
     PREDICATE_CRITERION,
@@ -50,7 +51,6 @@ from lerobot_jiti.envs.libero_elegant.tasks import (  # noqa: E402
 
 register_predicates()
 
-SUCCESS_METRICS = ("elegant", "task")
 EPISODES_FILE = "libero_elegant_episodes.jsonl"
 SCHEMATIC_SIZE, SCHEMATIC_HALF_EXTENT_M = 128, 0.6  # top-down view of the state-only type: pixels, metres
 
@@ -145,11 +145,7 @@ class LiberoElegantEnv(LiberoEnv):
     def _format_raw_obs(self, raw_obs: dict) -> dict:
         if self.obs_type != "state":
             return super()._format_raw_obs(raw_obs)
-        from robosuite.utils.transform_utils import quat2axisangle
-
-        agent_pos = np.concatenate(
-            [raw_obs["robot0_eef_pos"], quat2axisangle(raw_obs["robot0_eef_quat"]), raw_obs["robot0_gripper_qpos"]]
-        )
+        agent_pos = robot_state_vector(raw_obs["robot0_eef_pos"], raw_obs["robot0_eef_quat"], raw_obs["robot0_gripper_qpos"])
         return {"agent_pos": agent_pos, "environment_state": self._environment_state()}
 
     def render(self) -> np.ndarray:
@@ -237,6 +233,14 @@ class LiberoElegantEnv(LiberoEnv):
         }
         info.update({f"itc_{criterion}": criteria[criterion] for criterion in CRITERIA})
         return info
+
+
+def robot_state_vector(eef_pos: np.ndarray, eef_quat: np.ndarray, gripper_qpos: np.ndarray) -> np.ndarray:
+    """LeRobot's 8-D LIBERO state: end-effector position, its orientation as axis-angle, gripper joints
+    (what LeRobot's LIBERO processor computes from the camera observation type)."""
+    from robosuite.utils.transform_utils import quat2axisangle
+
+    return np.concatenate([eef_pos, quat2axisangle(eef_quat), gripper_qpos])
 
 
 def _body_quat(env: Any, name: str) -> np.ndarray:

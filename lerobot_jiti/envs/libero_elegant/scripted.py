@@ -63,7 +63,7 @@ class PickPlaceScript:
     def _move(self, target: np.ndarray, gripper: float, rotation: np.ndarray | None = None) -> tuple[np.ndarray, float]:
         error = target - self._eef()
         action = np.zeros(7)
-        action[:3] = np.clip(GAIN * error, -1.0, 1.0) + self.rng.normal(0.0, self.noise, 3) * (self.noise > 0)
+        action[:3] = np.clip(GAIN * error, -1.0, 1.0) + self.rng.normal(0.0, self.noise, 3)
         if rotation is not None:
             action[3:6] = rotation
         action[6] = gripper

@@ -19,6 +19,8 @@ from pathlib import Path
 
 import yaml
 
+from lerobot_jiti.atomic import atomic_write_text
+
 INSTALL_HINT = "install the LIBERO extra: pip install 'lerobot_policy_jiti[libero]'"
 _ready_assets: Path | None = None
 
@@ -60,10 +62,7 @@ def write_default_config(config_file: Path) -> None:
         "datasets": str(root.parent / "datasets"),
         "assets": str(assets_dir()),
     }
-    config_file.parent.mkdir(parents=True, exist_ok=True)
-    tmp = config_file.with_name(f".{config_file.name}.{os.getpid()}.tmp")
-    tmp.write_text(yaml.safe_dump(config))
-    os.replace(tmp, config_file)  # atomic: concurrent workers never read a half-written file
+    atomic_write_text(config_file, yaml.safe_dump(config))  # concurrent workers never read a half-written file
 
 
 def ensure_libero() -> Path:

@@ -364,8 +364,11 @@ class JitiPolicy(PreTrainedPolicy):
     def _prepare_training(self, dataset_meta: Any) -> None:
         """Check the dataset, read its per-frame rewards/returns, set the action box, build the feature cache."""
         config = self.config
+        from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
         check_dataset(dataset_meta, config.reward_scheme, config.binary_success_key, config.critic_chunk_length)
-        table = read_frame_table(dataset_meta, config.reward_scheme, config.binary_success_key, config.discount)
+        dataset = LeRobotDataset(dataset_meta.repo_id, root=dataset_meta.root)  # opened once, read twice
+        table = read_frame_table(dataset, config.reward_scheme, config.binary_success_key, config.discount)
         self._frame_table = table
         base_folder = resolve_checkpoint_folder(config.base_policy_path, config.base_policy_revision)
         preprocessor, _ = load_processors(base_folder, device=str(config.device))
@@ -376,13 +379,13 @@ class JitiPolicy(PreTrainedPolicy):
             table.num_frames, config.reward_scheme, int((table.rewards > 0).sum()), float(table.mc_returns.mean()),
         )
         if config.feature_cache:
-            self._feature_cache = self._load_feature_cache(dataset_meta, base_folder, preprocessor)
+            self._feature_cache = self._load_feature_cache(dataset, base_folder, preprocessor)
 
     @property
     def _uses_base_candidates(self) -> bool:
         return self.config.policy_samples == "base"
 
-    def _load_feature_cache(self, dataset_meta: Any, base_folder: Path, preprocessor: Any) -> CachedFeatures:
+    def _load_feature_cache(self, dataset: Any, base_folder: Path, preprocessor: Any) -> CachedFeatures:
         config = self.config
         settings = {
             "feature_source": "observation" if self._observation_summary is not None else self.sampler.name,
@@ -391,13 +394,13 @@ class JitiPolicy(PreTrainedPolicy):
             "chunk_length": config.critic_chunk_length,
             "seed": config.seed,
         }
-        root = Path(dataset_meta.root)
+        root = Path(dataset.root)
         cache_dir = Path(config.feature_cache_dir) if config.feature_cache_dir else default_cache_dir(root)
         settings_hash = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:12]
         name = f"features_{Path(config.base_policy_path).name}_{settings_hash}"  # one file per base + settings
 
         def build() -> tuple[Tensor, Tensor | None]:
-            return self._extract_dataset_features(dataset_meta, preprocessor)
+            return self._extract_dataset_features(dataset, preprocessor)
 
         return load_or_build(
             cache_dir,
@@ -409,13 +412,11 @@ class JitiPolicy(PreTrainedPolicy):
         )
 
     @torch.no_grad()
-    def _extract_dataset_features(self, dataset_meta: Any, preprocessor: Any) -> tuple[Tensor, Tensor | None]:
+    def _extract_dataset_features(self, dataset: Any, preprocessor: Any) -> tuple[Tensor, Tensor | None]:
         """Frozen features (T, F) [and base candidates (T, M, K, D)] of every frame, in frame order."""
-        from lerobot.datasets.lerobot_dataset import LeRobotDataset
         from torch.utils.data import DataLoader
         from tqdm import tqdm
 
-        dataset = LeRobotDataset(dataset_meta.repo_id, root=dataset_meta.root)
         loader = DataLoader(dataset, batch_size=self.config.feature_cache_batch_size, shuffle=False, num_workers=0)
         generator = torch.Generator().manual_seed(self.config.seed or 0)
         features, candidates = [], []

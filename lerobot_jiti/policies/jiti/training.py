@@ -74,11 +74,8 @@ def check_dataset(dataset_meta: Any, reward_scheme: str, binary_success_key: str
         )
 
 
-def read_frame_table(dataset_meta: Any, reward_scheme: str, binary_success_key: str | None, discount: float) -> FrameTable:
-    """Read rewards, episodes and actions of every frame, and compute the rewards and MC returns."""
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-    dataset = LeRobotDataset(dataset_meta.repo_id, root=dataset_meta.root)
+def read_frame_table(dataset: Any, reward_scheme: str, binary_success_key: str | None, discount: float) -> FrameTable:
+    """Read rewards, episodes and actions of every frame of a LeRobotDataset; compute rewards and MC returns."""
     columns = [ACTION, "episode_index", "index"]
     for key in (REWARD, binary_success_key):
         if key and key in dataset.hf_dataset.column_names:
@@ -87,7 +84,7 @@ def read_frame_table(dataset_meta: Any, reward_scheme: str, binary_success_key: 
     index = np.asarray(table["index"]).astype(np.int64)
     if not np.array_equal(index, np.arange(len(index))):
         raise ValueError(
-            f"dataset {dataset_meta.repo_id!r} frame indices are not 0..{len(index) - 1} in order; "
+            f"dataset {dataset.repo_id!r} frame indices are not 0..{len(index) - 1} in order; "
             "re-save it with LeRobot's dataset tools"
         )
     episode_index = np.asarray(table["episode_index"]).astype(np.int64)
@@ -105,7 +102,7 @@ def read_frame_table(dataset_meta: Any, reward_scheme: str, binary_success_key: 
         rewards = binary_rewards(episode_index, successful)
         logger.info("Binary rewards: %d successful episodes of %d", len(successful), len(np.unique(episode_index)))
     if not np.isfinite(rewards).all():
-        raise ValueError(f"dataset {dataset_meta.repo_id!r} has non-finite rewards; fix its `{REWARD}` column")
+        raise ValueError(f"dataset {dataset.repo_id!r} has non-finite rewards; fix its `{REWARD}` column")
     returns = monte_carlo_returns(rewards, episode_index, discount)
     return FrameTable(
         rewards=torch.from_numpy(rewards),
