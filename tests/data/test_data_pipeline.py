@@ -117,11 +117,16 @@ def test_annotate_refuses_to_write_into_the_source(tmp_path):
 
 
 def test_collect_is_seeded_resumable_and_styles_match_verdicts(tmp_path):
-    from lerobot_jiti.data.collect import collect
+    root = tmp_path / "ds"
 
-    root = collect(tmp_path / "ds", "local/c", ["T-0"], 3, seed=7)
+    def collect(episodes: int) -> subprocess.CompletedProcess:
+        return run([str(BIN / "lerobot-jiti-collect"), f"--output-root={root}", "--repo-id=local/c", "--tasks=T-0",
+                    f"--episodes-per-task={episodes}", "--seed=7"])
+
+    collect(3)
     first = json.loads((root / "meta" / "elegance_episodes.json").read_text())
-    collect(tmp_path / "ds", "local/c", ["T-0"], 5, seed=7)  # resumes after episode 3
+    result = collect(5)  # resumes after episode 3
+    assert "| T-0 | 5 |" in result.stdout  # the dataset table it prints
     records = json.loads((root / "meta" / "elegance_episodes.json").read_text())
     assert [r["episode"] for r in records] == list(range(5)) and records[:3] == first
     sample = json.loads((SAMPLE / "meta" / "elegance_episodes.json").read_text())
