@@ -23,8 +23,9 @@ from lerobot_jiti.critic.returns import binary_rewards, chunk_rewards, monte_car
 logger = logging.getLogger(__name__)
 
 ANNOTATION_HINT = (
-    "label elegant segments and write the reward column with `lerobot-jiti-annotate` (it writes a new dataset "
-    "copy with `next.reward`), or train with --policy.reward_scheme=binary --policy.binary_success_key=<column>"
+    "label elegant segments in the browser with `lerobot-jiti-annotator --dataset.repo_id=...` and export, or "
+    "write the reward column from a segments file with `lerobot-jiti-annotate` (both write a new dataset copy "
+    "with `next.reward`), or train with --policy.reward_scheme=binary --policy.binary_success_key=<column>"
 )
 
 
