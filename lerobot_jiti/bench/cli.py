@@ -3,11 +3,14 @@
     lerobot-jiti-bench sampling [--repeats R] [--output FILE]
     lerobot-jiti-bench env [--state-steps S] [--pixel-steps P] [--output FILE]
     lerobot-jiti-bench training [--repeats R] [--batch-size B] [--base-size tiny|smolvla] [--device D] [--output FILE]
+    lerobot-jiti-bench rollout [--decisions D] [--base-size tiny|smolvla] [--num-candidates N] [--device D] [--output FILE]
 
 `sampling`: decision latency of naive replication vs the shared prefix for N = 1, 4, 8, 16 candidates, and the
 critic's overhead on a non-intervening decision (see `lerobot_jiti.bench.sampling`). `training`: critic update
 steps per second with and without the feature cache (see `lerobot_jiti.bench.training`). `env`: LIBERO-Elegant
-step time with and without the constraint monitors (see `lerobot_jiti.bench.env`). Times are medians in
+step time with and without the constraint monitors (see `lerobot_jiti.bench.env`). `rollout`: decision latency
+of modes off / jiti / full in lerobot-rollout's synchronous loop on so100_sim (see `lerobot_jiti.bench.rollout`).
+Times are medians in
 milliseconds on the machine named in the output; ratios are computed within one run.
 """
 
@@ -35,27 +38,48 @@ def main(argv: list[str] | None = None) -> None:
         "feature cache",
     )
     training.add_argument("--batch-size", type=int, default=32, help="training batch size (the paper: 32)")
-    training.add_argument(
-        "--base-size",
-        choices=("tiny", "smolvla"),
-        default="tiny",
-        help="random-weight SmolVLA base: 'tiny' (seconds on a CPU) or 'smolvla' (the real SmolVLA's "
-        "dimensions: minutes on a CPU; use a small --batch-size there)",
-    )
-    training.add_argument("--device", default="cpu", help="torch device of the policy (cpu, cuda, ...)")
     env = sub.add_parser(
         "env", help="LIBERO-Elegant step time with and without the constraint monitors, state-only steps/s"
     )
     env.add_argument("--state-steps", type=int, default=200, help="timed steps of the state-only env")
     env.add_argument("--pixel-steps", type=int, default=30, help="timed steps of the 2-camera env")
+    rollout = sub.add_parser(
+        "rollout", help="decision latency of modes off / jiti / full in lerobot-rollout's loop on so100_sim"
+    )
+    rollout.add_argument("--decisions", type=int, default=8, help="timed decisions per mode (after one warm-up)")
+    rollout.add_argument("--num-candidates", type=int, default=8, help="candidates N of jiti / full decisions")
+    rollout.add_argument("--fps", type=float, default=30.0, help="control rate whose tick budget is checked")
+    rollout.add_argument("--camera-size", default="640x480",
+                         help="WIDTHxHEIGHT of both cameras (SO-100 recordings are usually 640x480)")
+    for command in (training, rollout):
+        command.add_argument(
+            "--base-size",
+            choices=("tiny", "smolvla"),
+            default="tiny",
+            help="random-weight SmolVLA base: 'tiny' (seconds on a CPU) or 'smolvla' (the real SmolVLA's "
+            "dimensions: minutes on a CPU)",
+        )
+        command.add_argument("--device", default="cpu", help="torch device of the policy (cpu, cuda, ...)")
     for command in (sampling, training, env):
         command.add_argument("--repeats", type=int, default=10, help="timed repetitions per figure (median)")
+    for command in (sampling, training, env, rollout):
         command.add_argument("--output", type=Path, default=None, help="also write the JSON to this file")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
-    if args.repeats < 1:
+    if getattr(args, "repeats", 1) < 1:
         parser.error("--repeats must be >= 1")
-    if args.command == "sampling":
+    if args.command == "rollout":
+        try:
+            width, height = (int(v) for v in args.camera_size.lower().split("x"))
+        except ValueError:
+            parser.error(f"--camera-size must be WIDTHxHEIGHT, e.g. 640x480 (got {args.camera_size!r})")
+        if args.decisions < 1 or args.num_candidates < 2 or args.fps <= 0:
+            parser.error("--decisions must be >= 1, --num-candidates >= 2 and --fps > 0")
+        from lerobot_jiti.bench.rollout import bench_rollout
+
+        result = bench_rollout(args.decisions, args.base_size, args.num_candidates, args.device, args.fps,
+                               (width, height))
+    elif args.command == "sampling":
         from lerobot_jiti.bench.sampling import bench_sampling
 
         result = bench_sampling(args.repeats)

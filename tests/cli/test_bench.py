@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 BENCH = str(Path(sys.executable).with_name("lerobot-jiti-bench"))
 
 
@@ -41,3 +43,18 @@ def test_bench_env_prints_json(tmp_path):
     for name in ("state", "pixels_256"):
         assert figures[f"{name}_step_ms_with_monitors"] > 0 and figures[f"{name}_step_ms_without_monitors"] > 0
     assert figures["state_steps_per_s"] > 0
+
+
+def test_bench_rollout_times_each_mode_in_the_control_loop(tmp_path):
+    figures = run_bench(tmp_path, "rollout", "--decisions", "2", "--camera-size", "64x48")
+    assert figures["num_candidates"] == 8 and figures["tick_budget_ms"] == pytest.approx(33.33, abs=0.01)
+    modes = figures["modes"]
+    assert set(modes) == {"off", "jiti", "full"}
+    for mode in modes.values():
+        assert mode["decision"]["count"] == 2
+        assert mode["queued_tick"]["count"] == 2 * (figures["n_action_steps"] - 1)
+        assert mode["decision"]["median_ms"] > 0 and isinstance(mode["decision_fits_tick"], bool)
+    assert modes["off"]["intervention_rate"] == 0.0 and modes["full"]["intervention_rate"] == 1.0
+    assert figures["decision_over_off"]["off"] == 1.0
+    bad = subprocess.run([BENCH, "rollout", "--camera-size", "big"], capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "--camera-size must be WIDTHxHEIGHT" in bad.stderr
