@@ -83,6 +83,16 @@ GENERIC_TASK = TaskPreset(
 
 _ALL = ("task_sequence", "target_pose", "pose_alignment", "collision_free")
 
+
+def _stacking(top: str, bottom: str) -> TaskPreset:
+    """The paper's two block-stacking tasks differ only by colours."""
+    return TaskPreset(
+        f"stack {top} on {bottom}", f"Stack the {top} block on the {bottom} block", (top, bottom),
+        f"The {top} block ends centred on the {bottom} block, faces aligned with it (not rotated), released once "
+        f"resting on it; the {bottom} block does not move.",
+        ("pose_alignment", "target_pose", "task_sequence", "collision_free"),
+    )
+
 SO100_REAL = Preset(
     "so100_real",
     "The paper's real-world suite: SO-100 arm, SmolVLA, 30 Hz.",
@@ -94,14 +104,8 @@ SO100_REAL = Preset(
                    "Place the corn on the plate, released just above it; it lies within the plate's rim, not "
                    "hanging over the edge; the plate does not slide.",
                    ("target_pose", "task_sequence", "collision_free", "pose_alignment")),
-        TaskPreset("stack red on green", "Stack the red block on the green block", ("red", "green"),
-                   "The red block ends centred on the green block, faces aligned with it (not rotated), released "
-                   "once resting on it; the green block does not move.",
-                   ("pose_alignment", "target_pose", "task_sequence", "collision_free")),
-        TaskPreset("stack blue on yellow", "Stack the blue block on the yellow block", ("blue", "yellow"),
-                   "The blue block ends centred on the yellow block, faces aligned with it (not rotated), "
-                   "released once resting on it; the yellow block does not move.",
-                   ("pose_alignment", "target_pose", "task_sequence", "collision_free")),
+        _stacking("red", "green"),
+        _stacking("blue", "yellow"),
         TaskPreset("bowl centred on plate", "Put the bowl in the centre of the plate", ("bowl", "plate"),
                    "The bowl ends in the middle of the plate (not touching its rim), upright, set down gently; "
                    "the plate is not pushed.", ("target_pose", "pose_alignment", "task_sequence", "collision_free")),
