@@ -1,0 +1,135 @@
+"""`lerobot-jiti-calibrate`: choose JITI's threshold tau (and window k) from observed critic fluctuations.
+
+Procedure (on TRAINING tasks or training-time rollouts, never on the evaluation episodes):
+
+1. Run the jiti checkpoint with interventions disabled but the critic still watching, and keep its per-decision
+   log: `lerobot-eval ... --policy.mode=jiti --policy.threshold=inf --policy.stats_dir=DIR` (or the same
+   `--policy.*` flags with `lerobot-rollout` on the arm). Every decision's q (critic value of the base's
+   default chunk) lands in `DIR/jiti_episodes.jsonl`.
+2. `lerobot-jiti-calibrate DIR --target-rate 0.3 --history-windows 3,5,8` replays those q sequences through the
+   same `InterventionController` the policy uses, for each window k, and returns the tau at which the given
+   fraction of decisions would intervene, with the dq distribution it came from.
+
+The q sequences come from the base policy acting alone; once JITI intervenes the trajectory (and so later q)
+changes, so the realized rate can differ from the target: check it in the evaluation's own statistics.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from lerobot_jiti.intervention import InterventionController, JitiMode
+
+STATS_FILE = "jiti_episodes.jsonl"
+PERCENTILES = (50, 75, 90, 95, 99)
+
+
+class CalibrationError(ValueError):
+    """The statistics cannot calibrate a threshold; the message says how to produce usable ones."""
+
+
+def read_q_sequences(paths: list[Path]) -> list[list[float]]:
+    """The per-episode q sequences of jiti statistics files (or folders holding `jiti_episodes.jsonl`)."""
+    sequences = []
+    for path in paths:
+        path = Path(path)
+        file = path / STATS_FILE if path.is_dir() else path
+        if not file.is_file():
+            raise CalibrationError(f"{file} does not exist: pass jiti statistics files or the --policy.stats_dir "
+                                   "folders that hold them")
+        for number, line in enumerate(file.read_text().splitlines(), start=1):
+            if not line.strip():
+                continue
+            try:
+                q = json.loads(line)["q"]
+            except (json.JSONDecodeError, KeyError, TypeError) as err:
+                raise CalibrationError(f"{file}:{number} is not a jiti episode record ({err})") from err
+            sequences.append([float(v) for v in q])
+    scored = [q for q in sequences if any(math.isfinite(v) for v in q)]
+    if not scored:
+        raise CalibrationError(
+            "no decision in these statistics was scored by the critic (they come from --policy.mode=off or full): "
+            "rerun with --policy.mode=jiti --policy.threshold=inf --policy.stats_dir=<dir>"
+        )
+    return scored
+
+
+def replay_fluctuations(q_sequences: list[list[float]], history_window: int) -> np.ndarray:
+    """dq of every scored decision, computed by the policy's own `InterventionController` with window k."""
+    controller = InterventionController(JitiMode.JITI, history_window, threshold=math.inf)
+    fluctuations = []
+    for sequence in q_sequences:
+        controller.reset()
+        for q in sequence:
+            _, dq = controller.decide(torch.tensor([q]), batch_size=1)
+            if math.isfinite(float(dq[0])):
+                fluctuations.append(float(dq[0]))
+    return np.asarray(fluctuations, dtype=np.float64)
+
+
+def threshold_for_rate(fluctuations: np.ndarray, target_rate: float) -> float:
+    """The smallest tau with at most `target_rate` of the decisions having dq > tau."""
+    if not 0.0 < target_rate < 1.0:
+        raise CalibrationError(f"--target-rate must be in (0, 1), got {target_rate}")
+    values = np.sort(fluctuations)
+    allowed = math.floor(target_rate * len(values))  # decisions that may exceed tau
+    return float(values[len(values) - allowed - 1]) if allowed < len(values) else 0.0
+
+
+def calibrate(q_sequences: list[list[float]], target_rate: float, history_windows: list[int]) -> dict:
+    """tau per window k for the target intervention rate, and the dq distribution behind it."""
+    results = []
+    for window in history_windows:
+        dq = replay_fluctuations(q_sequences, window)
+        tau = threshold_for_rate(dq, target_rate)
+        results.append({
+            "history_window": window,
+            "threshold": tau,
+            "rate_on_calibration_data": round(float((dq > tau).mean()), 4),
+            "decisions": int(len(dq)),
+            "dq_percentiles": {str(p): round(float(np.percentile(dq, p)), 6) for p in PERCENTILES},
+            "flags": f"--policy.history_window={window} --policy.threshold={tau!r}",
+        })
+    return {"episodes": len(q_sequences), "target_rate": target_rate, "windows": results}
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(
+        prog="lerobot-jiti-calibrate",
+        description="Choose JITI's threshold tau for a target intervention rate from critic statistics recorded "
+        "on training tasks with interventions off (--policy.mode=jiti --policy.threshold=inf "
+        "--policy.stats_dir=DIR). Prints one JSON object with tau per history window k.",
+    )
+    parser.add_argument("stats", nargs="+", type=Path,
+                        help="jiti_episodes.jsonl files, or the --policy.stats_dir folders holding them")
+    parser.add_argument("--target-rate", type=float, default=0.3,
+                        help="fraction of decisions that should intervene (default 0.3: under the paper's 40%% "
+                        "of Full-Guidance's interventions)")
+    parser.add_argument("--history-windows", default="5",
+                        help="comma-separated windows k to calibrate (the policy's --policy.history_window; "
+                        "default 5, its default)")
+    parser.add_argument("--output", type=Path, default=None, help="also write the JSON to this file")
+    args = parser.parse_args(argv)
+    try:
+        windows = [int(k) for k in args.history_windows.split(",") if k.strip()]
+        if not windows or min(windows) < 1:
+            raise CalibrationError("--history-windows must list integers >= 1, e.g. 3,5,8")
+        result = calibrate(read_q_sequences(args.stats), args.target_rate, windows)
+    except ValueError as err:  # CalibrationError, and int() on a bad --history-windows entry
+        parser.error(str(err))
+    text = json.dumps(result, indent=2)
+    if args.output is not None:
+        from lerobot_jiti.atomic import atomic_write_text
+
+        atomic_write_text(args.output, text + "\n")
+    print(text)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,87 @@
+"""`lerobot-jiti-calibrate`: tau from the dq distribution of non-intervening runs, with the policy's own rule."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from lerobot_jiti.calibration import CalibrationError, read_q_sequences, replay_fluctuations, threshold_for_rate
+from tests.policies.test_jiti_policy import make_policy
+from tests.sampling.test_samplers import smolvla_batch
+
+CALIBRATE = str(Path(sys.executable).with_name("lerobot-jiti-calibrate"))
+
+
+def test_fluctuations_and_threshold_by_hand():
+    np.testing.assert_allclose(replay_fluctuations([[1.0, 1.2, 0.8, 2.0]], history_window=2), [0.0, 0.2, 0.3, 1.0],
+                               rtol=1e-6)
+    dq = np.array([0.0, 0.2, 0.3, 1.0])
+    assert threshold_for_rate(dq, 0.5) == 0.2  # 0.3 and 1.0 exceed it: 2 of 4
+    assert threshold_for_rate(dq, 0.2) == 1.0  # floor(0.8) = 0 decisions may exceed
+    with pytest.raises(CalibrationError, match="in \\(0, 1\\)"):
+        threshold_for_rate(dq, 1.0)
+
+
+def run_episode(policy, batch: dict, decisions: int) -> list[dict]:
+    """`decisions` decisions on a fixed sequence of observations (the state drifts, seeded)."""
+    generator = torch.Generator().manual_seed(1)
+    policy.reset()
+    for _ in range(decisions):
+        observation = dict(batch)
+        observation["observation.state"] = batch["observation.state"] + torch.randn(
+            batch["observation.state"].shape, generator=generator)
+        policy.predict_action_chunk(observation)
+    return policy.episode_statistics
+
+
+def test_calibrated_tau_gives_the_target_rate_on_the_same_observations(tiny_smolvla, tmp_path):
+    batch = smolvla_batch(tiny_smolvla)
+    watching = make_policy(tiny_smolvla, mode="jiti", threshold=math.inf, history_window=3)
+    logged = run_episode(watching, batch, decisions=12)
+    assert not any(flag for row in logged for flag in row["intervened"])
+    np.testing.assert_allclose(replay_fluctuations([row["q"] for row in logged], 3),
+                               [dq for row in logged for dq in row["dq"]], rtol=1e-6)
+
+    stats = tmp_path / "stats"
+    stats.mkdir()
+    (stats / "jiti_episodes.jsonl").write_text("".join(json.dumps(row) + "\n" for row in logged))
+    result = subprocess.run([CALIBRATE, str(stats), "--target-rate", "0.25", "--history-windows", "3,5"],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    assert report["episodes"] == 2 and [w["history_window"] for w in report["windows"]] == [3, 5]
+    window = report["windows"][0]
+    assert window["decisions"] == 24 and window["rate_on_calibration_data"] <= 0.25
+
+    # The base's default chunks do not depend on what was executed (paired noise), so on the same
+    # observations the calibrated tau intervenes at exactly the calibration rate.
+    from lerobot.configs import PreTrainedConfig
+
+    from lerobot_jiti.policies.jiti.modeling_jiti import JitiPolicy
+
+    watching.save_pretrained(tmp_path / "checkpoint")  # the same critic, now run with the calibrated flags
+    config = PreTrainedConfig.from_pretrained(tmp_path / "checkpoint")
+    config.threshold, config.history_window = window["threshold"], window["history_window"]
+    acting = JitiPolicy.from_pretrained(tmp_path / "checkpoint", config=config)
+    rows = run_episode(acting, batch, decisions=12)
+    realized = sum(r["interventions"] for r in rows) / sum(r["decisions"] for r in rows)
+    assert realized == pytest.approx(window["rate_on_calibration_data"])
+    assert realized > 0
+
+
+def test_unusable_statistics_are_explained(tmp_path):
+    off = tmp_path / "off.jsonl"
+    off.write_text(json.dumps({"q": [float("nan")] * 3, "dq": [float("nan")] * 3}) + "\n")
+    with pytest.raises(CalibrationError, match="--policy.mode=jiti --policy.threshold=inf"):
+        read_q_sequences([off])
+    missing = subprocess.run([CALIBRATE, str(tmp_path / "nowhere")], capture_output=True, text=True, timeout=120)
+    assert missing.returncode == 2 and "does not exist" in missing.stderr
+    bad = subprocess.run([CALIBRATE, str(off), "--history-windows", "0"], capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "--history-windows must list integers >= 1" in bad.stderr
