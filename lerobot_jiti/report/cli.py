@@ -1,5 +1,8 @@
 """`lerobot-jiti-report <lerobot-eval output dir>`: per-task SR / ESR / violation table, and q-trace plots.
 
+`lerobot-jiti-report compare --variant NAME=DIR ... --pair A:B ...` puts several runs on the same episodes
+side by side with confidence intervals and McNemar tests (`report/compare.py`).
+
 Reads what the unchanged `lerobot-eval` wrote (`eval_info.json`: per-episode successes per task) plus the
 per-episode records this plugin adds next to it: `libero_elegant_episodes.jsonl` (written by the env wrapper
 at each episode end: task, task/elegant success, criteria flags, violations) and, for the `jiti` policy,
@@ -12,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import sys
 from collections import defaultdict
 from pathlib import Path
 
@@ -109,7 +113,45 @@ def plot_q_traces(eval_dir: Path, indices: list[int]) -> list[Path]:
     return written
 
 
+def compare_main(argv: list[str]) -> None:
+    from lerobot_jiti.atomic import atomic_write_text
+    from lerobot_jiti.report.compare import compare_runs
+    from lerobot_jiti.report.compare import to_markdown as compare_markdown
+
+    parser = argparse.ArgumentParser(
+        prog="lerobot-jiti-report compare",
+        description="Compare lerobot-eval runs of several variants on the same (paired) episodes: SR / ESR with "
+        "95%% Wilson intervals, interventions per episode, McNemar exact tests between chosen pairs.",
+    )
+    parser.add_argument("--variant", action="append", required=True, metavar="NAME=DIR",
+                        help="a variant's name and its lerobot-eval output folder (repeat for each variant)")
+    parser.add_argument("--pair", action="append", default=[], metavar="FIRST:SECOND",
+                        help="two variant names to test against each other (repeatable), e.g. jiti:base")
+    parser.add_argument("--output", type=Path, default=None,
+                        help="write the JSON here (and the Markdown table beside it, .md)")
+    args = parser.parse_args(argv)
+    try:
+        if any("=" not in item for item in args.variant):
+            raise ValueError("--variant must be NAME=DIR, e.g. --variant jiti=outputs/eval/jiti")
+        if any(":" not in item for item in args.pair):
+            raise ValueError("--pair must be FIRST:SECOND, e.g. --pair jiti:base")
+        variants = dict(item.split("=", 1) for item in args.variant)
+        pairs = [tuple(item.split(":", 1)) for item in args.pair]
+        result = compare_runs({k: Path(v) for k, v in variants.items()}, pairs)
+    except (FileNotFoundError, ValueError) as err:
+        parser.error(str(err))
+    markdown = compare_markdown(result)
+    if args.output is not None:
+        atomic_write_text(args.output, json.dumps(result, indent=2) + "\n")
+        atomic_write_text(args.output.with_suffix(".md"), markdown)
+    print(markdown, end="")
+
+
 def main(argv: list[str] | None = None) -> None:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["compare"]:
+        compare_main(argv[1:])
+        return
     parser = argparse.ArgumentParser(
         prog="lerobot-jiti-report",
         description="Per-task success (SR), Elegant Success Rate (ESR) and per-criterion violation rates of a "

@@ -1,0 +1,84 @@
+"""`lerobot-jiti-report compare`: variants evaluated on the same episodes, side by side, with significance.
+
+Each variant is one `lerobot-eval` output folder (with `--env.stats_dir` and, for jiti, `--policy.stats_dir`
+pointing into it). Per variant and task: episodes, SR and ESR with 95 % Wilson intervals, interventions and
+decisions per episode; per requested pair (e.g. jiti vs base, jiti vs full): McNemar's exact test on the
+paired ESR (and SR) outcomes, overall and per task.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from lerobot_jiti.report.cli import ENV_EPISODES, JITI_EPISODES, _read_jsonl
+from lerobot_jiti.report.significance import mcnemar_exact, pair_outcomes, wilson_interval
+
+METRICS = {"sr": "task_success", "esr": "elegant_success"}
+
+
+def _rates(records: list[dict]) -> dict:
+    n = len(records)
+    figures: dict = {"episodes": n}
+    for name, key in METRICS.items():
+        successes = sum(bool(r[key]) for r in records)
+        low, high = wilson_interval(successes, n)
+        figures[name] = round(100.0 * successes / n, 2)
+        figures[f"{name}_ci95"] = [round(100.0 * low, 2), round(100.0 * high, 2)]
+    return figures
+
+
+def _load(folder: Path) -> tuple[list[dict], list[dict]]:
+    records = _read_jsonl(folder / ENV_EPISODES)
+    if not records:
+        raise FileNotFoundError(f"{folder / ENV_EPISODES} is missing or empty: evaluate with "
+                                f"--env.stats_dir={folder} (and --policy.stats_dir={folder} for jiti)")
+    return records, _read_jsonl(folder / JITI_EPISODES)
+
+
+def compare_runs(variants: dict[str, Path], pairs: list[tuple[str, str]]) -> dict:
+    """Per-variant figures and paired tests; see the module docstring."""
+    unknown = {name for pair in pairs for name in pair} - set(variants)
+    if unknown:
+        raise ValueError(f"--pair names {sorted(unknown)} are not among the variants {sorted(variants)}")
+    loaded = {name: _load(Path(folder)) for name, folder in variants.items()}
+    result: dict = {"variants": {}, "pairs": []}
+    for name, (records, jiti) in loaded.items():
+        tasks = sorted({r["task"] for r in records})
+        entry = {"overall": _rates(records),
+                 "tasks": {t: _rates([r for r in records if r["task"] == t]) for t in tasks}}
+        if jiti:
+            entry["overall"]["interventions_per_episode"] = round(sum(e["interventions"] for e in jiti) / len(jiti), 3)
+            entry["overall"]["decisions_per_episode"] = round(sum(e["decisions"] for e in jiti) / len(jiti), 3)
+        result["variants"][name] = entry
+    for first, second in pairs:
+        records_a, records_b = loaded[first][0], loaded[second][0]
+        comparison: dict = {"first": first, "second": second}
+        for name, key in METRICS.items():
+            comparison[name] = mcnemar_exact(*pair_outcomes(records_a, records_b, key))
+        comparison["tasks"] = {}
+        for task in sorted({r["task"] for r in records_a} & {r["task"] for r in records_b}):
+            a = [r for r in records_a if r["task"] == task]
+            b = [r for r in records_b if r["task"] == task]
+            comparison["tasks"][task] = {"esr": mcnemar_exact(*pair_outcomes(a, b, "elegant_success"))}
+        interventions = [result["variants"][v]["overall"].get("interventions_per_episode") for v in (first, second)]
+        if None not in interventions and interventions[1] > 0:
+            comparison["intervention_ratio"] = round(interventions[0] / interventions[1], 4)
+        result["pairs"].append(comparison)
+    return result
+
+
+def to_markdown(result: dict) -> str:
+    lines = ["| variant | episodes | SR % [95 % CI] | ESR % [95 % CI] | interventions / episode |", "|---|---|---|---|---|"]
+    for name, entry in result["variants"].items():
+        o = entry["overall"]
+        lines.append(f"| {name} | {o['episodes']} | {o['sr']:.1f} [{o['sr_ci95'][0]:.1f}, {o['sr_ci95'][1]:.1f}] | "
+                     f"{o['esr']:.1f} [{o['esr_ci95'][0]:.1f}, {o['esr_ci95'][1]:.1f}] | "
+                     f"{o.get('interventions_per_episode', '-')} |")
+    if result["pairs"]:
+        lines += ["", "| pair | ESR: first only / second only | McNemar p (ESR) | McNemar p (SR) | intervention ratio |",
+                  "|---|---|---|---|---|"]
+        for pair in result["pairs"]:
+            esr = pair["esr"]
+            lines.append(f"| {pair['first']} vs {pair['second']} | {esr['first_only']} / {esr['second_only']} | "
+                         f"{esr['p_value']:.4g} | {pair['sr']['p_value']:.4g} | {pair.get('intervention_ratio', '-')} |")
+    return "\n".join(lines) + "\n"
