@@ -103,6 +103,7 @@ class EpisodeStatistics:
     chosen_index: list[int] = field(default_factory=list)  # 0 = the base policy's own chunk
     chosen_q: list[float] = field(default_factory=list)  # Q of the executed chunk (nan when not scored)
     critic_failures: int = 0  # decisions where the critic returned non-finite values
+    decision_ms: list[float] = field(default_factory=list)  # wall time of each decision (the whole batch)
 
     def to_dict(self) -> dict:
         return {
@@ -116,6 +117,7 @@ class EpisodeStatistics:
             "intervened": self.intervened,
             "chosen_index": self.chosen_index,
             "chosen_q": self.chosen_q,
+            "decision_ms": self.decision_ms,
         }
 
 
@@ -198,8 +200,12 @@ class InterventionController:
         intervene: Tensor,
         chosen_index: Tensor,
         chosen_q: Tensor | None,
+        decision_ms: float = float("nan"),
     ) -> None:
-        """Append one decision of every row to its episode statistics (all tensors shaped (B,))."""
+        """Append one decision of every row to its episode statistics (all tensors shaped (B,)).
+
+        `decision_ms` is the wall time of the (batched) decision, recorded for every row.
+        """
         batch_size = intervene.shape[0]
         self._ensure_rows(batch_size)
         nan = torch.full((batch_size,), torch.nan)
@@ -214,5 +220,6 @@ class InterventionController:
             stats.intervened.append(bool(intervene[row]))
             stats.chosen_index.append(int(chosen_index[row]))
             stats.chosen_q.append(chosen_q_list[row])
+            stats.decision_ms.append(decision_ms)
             if q_default is not None and not torch.isfinite(torch.tensor(q_list[row])):
                 stats.critic_failures += 1

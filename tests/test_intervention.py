@@ -120,8 +120,9 @@ def test_record_builds_episode_statistics():
         q_t = torch.tensor([q])
         intervene, dq = controller.decide(q_t, 1)
         chosen = torch.tensor([2 if intervene[0] else 0])
-        controller.record(step * 10, q_t, dq, intervene, chosen, q_t + 0.5)
+        controller.record(step * 10, q_t, dq, intervene, chosen, q_t + 0.5, decision_ms=12.5 + step)
     stats = controller.episodes[0].to_dict()
+    assert stats["decision_ms"] == [12.5, 13.5]
     assert stats["decisions"] == 2 and stats["interventions"] == 1
     assert stats["steps"] == [0, 10] and stats["intervened"] == [False, True]
     assert stats["chosen_index"] == [0, 2] and stats["chosen_q"] == pytest.approx([0.5, 1.5])

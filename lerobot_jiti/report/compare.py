@@ -2,12 +2,13 @@
 
 Each variant is one `lerobot-eval` output folder (with `--env.stats_dir` and, for jiti, `--policy.stats_dir`
 pointing into it). Per variant and task: episodes, SR and ESR with 95 % Wilson intervals, interventions and
-decisions per episode; per requested pair (e.g. jiti vs base, jiti vs full): McNemar's exact test on the
+decisions per episode, median decision latency (jiti's own per-decision timing); per requested pair (e.g. jiti vs base, jiti vs full): McNemar's exact test on the
 paired ESR (and SR) outcomes, overall and per task.
 """
 
 from __future__ import annotations
 
+import statistics
 from pathlib import Path
 
 from lerobot_jiti.report.cli import ENV_EPISODES, JITI_EPISODES, _read_jsonl
@@ -49,6 +50,9 @@ def compare_runs(variants: dict[str, Path], pairs: list[tuple[str, str]]) -> dic
         if jiti:
             entry["overall"]["interventions_per_episode"] = round(sum(e["interventions"] for e in jiti) / len(jiti), 3)
             entry["overall"]["decisions_per_episode"] = round(sum(e["decisions"] for e in jiti) / len(jiti), 3)
+            times = [t for e in jiti for t in e.get("decision_ms", []) if t == t]  # (t == t: not NaN)
+            if times:
+                entry["overall"]["decision_ms_median"] = round(statistics.median(times), 3)
         result["variants"][name] = entry
     for first, second in pairs:
         records_a, records_b = loaded[first][0], loaded[second][0]
@@ -68,12 +72,13 @@ def compare_runs(variants: dict[str, Path], pairs: list[tuple[str, str]]) -> dic
 
 
 def to_markdown(result: dict) -> str:
-    lines = ["| variant | episodes | SR % [95 % CI] | ESR % [95 % CI] | interventions / episode |", "|---|---|---|---|---|"]
+    lines = ["| variant | episodes | SR % [95 % CI] | ESR % [95 % CI] | interventions / episode | decision ms (median) |",
+             "|---|---|---|---|---|---|"]
     for name, entry in result["variants"].items():
         o = entry["overall"]
         lines.append(f"| {name} | {o['episodes']} | {o['sr']:.1f} [{o['sr_ci95'][0]:.1f}, {o['sr_ci95'][1]:.1f}] | "
                      f"{o['esr']:.1f} [{o['esr_ci95'][0]:.1f}, {o['esr_ci95'][1]:.1f}] | "
-                     f"{o.get('interventions_per_episode', '-')} |")
+                     f"{o.get('interventions_per_episode', '-')} | {o.get('decision_ms_median', '-')} |")
     if result["pairs"]:
         lines += ["", "| pair | ESR: first only / second only | McNemar p (ESR) | McNemar p (SR) | intervention ratio |",
                   "|---|---|---|---|---|"]

@@ -60,7 +60,7 @@ def test_compare_cli_table_and_json(tmp_path):
     full = write_run(tmp_path / "full", records("T-0", [True] * 7 + [False] * 3),
                      [{"interventions": 10, "decisions": 10}] * 10)
     jiti = write_run(tmp_path / "jiti", records("T-0", [True] * 8 + [False, True]),
-                     [{"interventions": 3, "decisions": 10}] * 10)
+                     [{"interventions": 3, "decisions": 10, "decision_ms": [4.0, 6.0, float("nan")]}] * 10)
     output = tmp_path / "compare.json"
     result = subprocess.run([REPORT, "compare", f"--variant=base={base}", f"--variant=full={full}",
                              f"--variant=jiti={jiti}", "--pair=jiti:base", "--pair=jiti:full", f"--output={output}"],
@@ -72,6 +72,7 @@ def test_compare_cli_table_and_json(tmp_path):
     jiti_vs_base, jiti_vs_full = report["pairs"]
     assert (jiti_vs_base["esr"]["first_only"], jiti_vs_base["esr"]["second_only"]) == (8, 1)
     assert jiti_vs_base["esr"]["p_value"] == pytest.approx(2 * (1 + 9) / 2**9)  # 2 * (C(9,0) + C(9,1)) / 2^9
+    assert report["variants"]["jiti"]["overall"]["decision_ms_median"] == 5.0
     assert jiti_vs_full["intervention_ratio"] == 0.3 and "intervention_ratio" not in jiti_vs_base
     assert math.isclose(jiti_vs_full["sr"]["p_value"], 1.0)
     assert "| jiti vs base | 8 / 1 |" in result.stdout and output.with_suffix(".md").read_text() == result.stdout

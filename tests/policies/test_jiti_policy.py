@@ -30,6 +30,7 @@ def test_queue_semantics_and_statistics(tiny_smolvla):
     assert [s["steps"] for s in stats] == [[0, 10, 20]] * 2
     assert all(s["interventions"] == 3 and s["decisions"] == 3 for s in stats)
     assert all(0 <= i < 4 for s in stats for i in s["chosen_index"])
+    assert all(len(s["decision_ms"]) == 3 and min(s["decision_ms"]) > 0 for s in stats)  # timed decisions
 
 
 def test_full_mode_executes_the_best_scored_candidate(tiny_smolvla):

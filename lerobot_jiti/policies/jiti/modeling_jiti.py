@@ -23,6 +23,7 @@ import hashlib
 import json
 import logging
 import shutil
+import time
 from collections import deque
 from pathlib import Path
 from typing import Any
@@ -300,6 +301,7 @@ class JitiPolicy(PreTrainedPolicy):
         (paired comparisons across variants with one seed).
         """
         config = self.config
+        started = time.perf_counter()
         encoding = self.sampler.encode(batch)
         batch_size = encoding.batch_size
         device = torch.device(config.device)
@@ -336,7 +338,8 @@ class JitiPolicy(PreTrainedPolicy):
             if q_default is None:
                 q_default = scores[:, 0]
             self.last_candidates, self.last_scores = candidates, scores
-        self.controller.record(self._step, q_default, dq, intervene, chosen_index, chosen_q)
+        self.controller.record(self._step, q_default, dq, intervene, chosen_index, chosen_q,
+                               decision_ms=(time.perf_counter() - started) * 1000.0)
         return chosen
 
     def _features(self, encoding, batch: dict[str, Any]) -> Tensor:
