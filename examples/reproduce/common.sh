@@ -1,0 +1,31 @@
+# Shared settings of the reproduction stages (sourced by every stage script). Override any of them in the
+# environment, e.g. `EPISODES_PER_TASK=10 EVAL_EPISODES=10 bash examples/reproduce/01_collect.sh` for a
+# quick pass. Every stage is a plain sequence of lerobot-jiti and LeRobot commands.
+set -euo pipefail
+repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
+if ! command -v lerobot-jiti-collect >/dev/null 2>&1; then  # no lerobot-jiti here: use the project's venv
+    venv="$("$repo/.ci/venv.sh")"
+    export PATH="$venv/bin:$PATH"
+fi
+export HF_HUB_OFFLINE=1 MUJOCO_GL="${MUJOCO_GL:-egl}" TOKENIZERS_PARALLELISM=false
+
+WORK="${WORK:-$repo/outputs/reproduce}"
+# The pick-and-place tasks the scripted demonstrator performs: the seen objects train the critic, the unseen
+# ones test its transfer (the paper's generalization split); the base policy learns all of them.
+SEEN_TASKS="${SEEN_TASKS:-T-0,G-milk,G-alphabet_soup}"
+UNSEEN_TASKS="${UNSEEN_TASKS:-G-salad_dressing,G-bbq_sauce,G-tomato_sauce,G-orange_juice}"
+EPISODES_PER_TASK="${EPISODES_PER_TASK:-50}"   # mixed-quality demonstrations per task
+BASE_STEPS="${BASE_STEPS:-20000}"              # diffusion base policy updates
+CRITIC_STEPS="${CRITIC_STEPS:-5000}"           # Cal-QL critic updates
+EVAL_EPISODES="${EVAL_EPISODES:-50}"           # per task: LIBERO's 50 init states, paired across variants
+EVAL_BATCH="${EVAL_BATCH:-10}"                 # parallel envs per lerobot-eval
+EVAL_SEED="${EVAL_SEED:-1000}"                 # one seed for every variant: paired episodes and noise
+NUM_CANDIDATES="${NUM_CANDIDATES:-8}"
+EVAL_TASK_IDS="${EVAL_TASK_IDS:-}"              # e.g. [0] to evaluate only the suites' first task (smoke runs)
+TASK_FLAG=()
+if [ -n "$EVAL_TASK_IDS" ]; then TASK_FLAG=(--env.task_ids="$EVAL_TASK_IDS"); fi
+
+BASE="$WORK/base/checkpoints/last/pretrained_model"
+CRITIC_SEGMENT="$WORK/critic_segment/checkpoints/last/pretrained_model"
+CRITIC_BINARY="$WORK/critic_binary/checkpoints/last/pretrained_model"
+mkdir -p "$WORK"
