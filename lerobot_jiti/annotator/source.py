@@ -77,6 +77,8 @@ class DatasetSource:
         self._images = None
         self._image_lock = threading.Lock()
         self.episodes = self._read_episodes(dataset)
+        if not self.episodes:
+            raise DatasetOpenError(f"dataset {repo_id!r} ({self.root}) has no episodes: nothing to annotate")
         self.video_files = {span.path for ep in self.episodes.values() for span in ep.videos.values()}
 
     def _read_episodes(self, dataset) -> dict[int, Episode]:
