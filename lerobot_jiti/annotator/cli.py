@@ -153,10 +153,10 @@ def serve(argv: list[str]) -> None:
         logger.info("Segments file %s (%s, %d segments); preset %s", path,
                     {"file": "loaded", "dataset": "starting from the dataset's labels", "empty": "new"}[store.origin],
                     len(store.segments), preset.name if preset else "none")
+        signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))  # before "ready": a stop right after must be clean
         print(f"Annotator ready: {url}", flush=True)
         if args.open:
             webbrowser.open(url)
-        signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
         try:
             server.serve_forever()
         except KeyboardInterrupt:
