@@ -74,12 +74,18 @@ def replay_fluctuations(q_sequences: list[list[float]], history_window: int) -> 
 
 
 def threshold_for_rate(fluctuations: np.ndarray, target_rate: float) -> float:
-    """The smallest tau with at most `target_rate` of the decisions having dq > tau."""
+    """A tau with at most `target_rate` of the decisions having dq > tau.
+
+    tau lies halfway between the last dq allowed to stay below and the first allowed to exceed, so a rerun
+    whose q differ in the last bits (other thread counts, another machine) makes the same decisions.
+    """
     if not 0.0 < target_rate < 1.0:
         raise CalibrationError(f"--target-rate must be in (0, 1), got {target_rate}")
     values = np.sort(fluctuations)
     allowed = math.floor(target_rate * len(values))  # decisions that may exceed tau
-    return float(values[len(values) - allowed - 1]) if allowed < len(values) else 0.0
+    if allowed == 0:
+        return float(values[-1])
+    return float((values[len(values) - allowed - 1] + values[len(values) - allowed]) / 2)
 
 
 def calibrate(q_sequences: list[list[float]], target_rate: float, history_windows: list[int]) -> dict:

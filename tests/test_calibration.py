@@ -23,7 +23,7 @@ def test_fluctuations_and_threshold_by_hand():
     np.testing.assert_allclose(replay_fluctuations([[1.0, 1.2, 0.8, 2.0]], history_window=2), [0.0, 0.2, 0.3, 1.0],
                                rtol=1e-6)
     dq = np.array([0.0, 0.2, 0.3, 1.0])
-    assert threshold_for_rate(dq, 0.5) == 0.2  # 0.3 and 1.0 exceed it: 2 of 4
+    assert threshold_for_rate(dq, 0.5) == pytest.approx(0.25)  # halfway 0.2 .. 0.3: 0.3 and 1.0 exceed it
     assert threshold_for_rate(dq, 0.2) == 1.0  # floor(0.8) = 0 decisions may exceed
     with pytest.raises(CalibrationError, match="in \\(0, 1\\)"):
         threshold_for_rate(dq, 1.0)
