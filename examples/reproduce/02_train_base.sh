@@ -4,7 +4,8 @@
 # it is a real LeRobot policy that trains on a CPU in about two hours (4.8 M parameters with down_dims
 # 64/128/256, ~2.9 updates/s at batch 64 on 2 cores with the full data set), and it samples chunks
 # stochastically, so its N candidates genuinely differ (jiti's diffusion sampler draws them with explicit
-# noise); DDIM with 10 steps keeps N = 8 decisions cheap. Checkpoints every BASE_SAVE_FREQ steps; an interrupted run resumes where it stopped.
+# noise); DDIM with 10 steps keeps N = 8 decisions cheap. Checkpoints every BASE_SAVE_FREQ steps; an
+# interrupted run resumes where it stopped.
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
 final="$WORK/base/checkpoints/$(printf %06d "$BASE_STEPS")/pretrained_model"
 [ -f "$final/model.safetensors" ] && { echo "base exists: $final"; exit 0; }
