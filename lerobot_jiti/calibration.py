@@ -25,8 +25,7 @@ import numpy as np
 import torch
 
 from lerobot_jiti.intervention import InterventionController, JitiMode
-
-STATS_FILE = "jiti_episodes.jsonl"
+from lerobot_jiti.report.cli import JITI_EPISODES
 PERCENTILES = (50, 75, 90, 95, 99)
 
 
@@ -39,7 +38,7 @@ def read_q_sequences(paths: list[Path]) -> list[list[float]]:
     sequences = []
     for path in paths:
         path = Path(path)
-        file = path / STATS_FILE if path.is_dir() else path
+        file = path / JITI_EPISODES if path.is_dir() else path
         if not file.is_file():
             raise CalibrationError(f"{file} does not exist: pass jiti statistics files or the --policy.stats_dir "
                                    "folders that hold them")

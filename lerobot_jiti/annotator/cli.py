@@ -199,9 +199,9 @@ def plot(argv: list[str]) -> None:
                                                stored[episode] if stored else None)
         written.append(plots.plot_episode(
             episode_curves, store.episode_segments(episode), episode=episode, fps=source.fps,
-            title=presets.task_preset(preset, ep.task).title if preset else ep.task, gamma=args.gamma,
+            title=presets.episode_title(preset, ep.task), gamma=args.gamma,
             path=args.output_dir / f"episode_{episode:03d}.png"))
-    tasks = {e: ep.task for e, ep in source.episodes.items()}
+    tasks = {e: presets.episode_title(preset, ep.task) for e, ep in source.episodes.items()}
     summary = curves.dataset_summary(store.segments, lengths, tasks, args.gamma, args.reward_scheme)
     written.append(plots.plot_summary(summary, args.output_dir / "summary.png"))
     print(json.dumps({"segments": str(path) if store.origin == "file" else store.origin,

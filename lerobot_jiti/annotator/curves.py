@@ -23,10 +23,6 @@ def check_settings(gamma: float, scheme: str) -> None:
         raise ValueError(f"reward scheme must be one of {list(SCHEMES)}, got {scheme!r}")
 
 
-def episode_rewards(segments: list[seg.Segment], lengths: dict[int, int], scheme: str) -> dict[int, np.ndarray]:
-    return (seg.segment_rewards if scheme == "segment" else seg.binary_rewards)(segments, lengths)
-
-
 def episode_return(rewards: np.ndarray, gamma: float) -> np.ndarray:
     """(T,) MC return of every frame of one episode."""
     return monte_carlo_returns(rewards, np.zeros(len(rewards), dtype=np.int64), gamma)
@@ -36,8 +32,8 @@ def episode_curves(segments: list[seg.Segment], lengths: dict[int, int], episode
                    scheme: str, stored: np.ndarray | None = None) -> dict:
     """Reward and return per frame of `episode` (and of the dataset's stored reward column, if given)."""
     check_settings(gamma, scheme)
-    rewards = episode_rewards([s for s in segments if s.episode == episode], {episode: lengths[episode]},
-                              scheme)[episode]
+    rewards = seg.scheme_rewards([s for s in segments if s.episode == episode], {episode: lengths[episode]},
+                                 scheme)[episode]
     curves = {"reward": rewards.tolist(), "mc_return": episode_return(rewards, gamma).tolist()}
     if stored is not None:
         curves["stored_reward"] = stored.astype(float).tolist()
@@ -49,7 +45,7 @@ def dataset_summary(segments: list[seg.Segment], lengths: dict[int, int], tasks:
                     scheme: str) -> dict:
     """Per-episode labelling state and return at the first frame, and dataset totals."""
     check_settings(gamma, scheme)
-    rewards = episode_rewards(segments, lengths, scheme)
+    rewards = seg.scheme_rewards(segments, lengths, scheme)
     rows = []
     for episode in sorted(lengths):
         own = [s for s in segments if s.episode == episode]

@@ -176,6 +176,12 @@ def choose_preset(name: str, task_texts: list[str]) -> Preset | None:
     return PRESETS[best] if counts[best] else None
 
 
+def episode_title(preset: Preset | None, task_text: str) -> str:
+    """What lists and plots call an episode: its preset task's title, else its own instruction."""
+    match = preset.match(task_text) if preset else None
+    return match.title if match else task_text
+
+
 def task_preset(preset: Preset | None, task_text: str) -> TaskPreset:
     """The preset task for an episode's instruction (the generic one when nothing matches)."""
     return (preset.match(task_text) if preset else None) or GENERIC_TASK

@@ -62,7 +62,6 @@ class AnnotatorApp:
         self.preset = preset
         self.gamma = gamma
         self.reward_scheme = reward_scheme
-        self._stored_rewards = source.stored_rewards()
         self._export_lock = threading.Lock()
 
     def _episode(self, episode: int):
@@ -75,7 +74,7 @@ class AnnotatorApp:
         own = self.store.episode_segments(episode)
         return {
             "episode": episode, "length": ep.length, "task": ep.task,
-            "title": presets.task_preset(self.preset, ep.task).title,
+            "title": presets.episode_title(self.preset, ep.task),
             "labelled": bool(own), "segments": len(own),
             "elegant_frames": sum(s["end"] - s["start"] for s in own if s["label"] == "elegant"),
         }
@@ -129,7 +128,8 @@ class AnnotatorApp:
 
     def curves(self, episode: int, gamma: float, scheme: str) -> dict:
         self._episode(episode)
-        stored = self._stored_rewards[episode] if self._stored_rewards is not None else None
+        stored_rewards = self.source.stored_rewards()
+        stored = stored_rewards[episode] if stored_rewards is not None else None
         try:
             return curves.episode_curves(self.store.segments, self.source.episode_lengths, episode, gamma, scheme,
                                          stored)
@@ -137,8 +137,7 @@ class AnnotatorApp:
             raise ApiError(HTTPStatus.BAD_REQUEST, str(err)) from err
 
     def summary(self, gamma: float, scheme: str) -> dict:
-        tasks = {e: presets.task_preset(self.preset, ep.task).title if self.preset else ep.task
-                 for e, ep in self.source.episodes.items()}
+        tasks = {e: presets.episode_title(self.preset, ep.task) for e, ep in self.source.episodes.items()}
         try:
             return curves.dataset_summary(self.store.segments, self.source.episode_lengths, tasks, gamma, scheme)
         except ValueError as err:
@@ -164,7 +163,7 @@ class AnnotatorApp:
         finally:
             self._export_lock.release()
         rewarded = sum(int((r > 0).sum()) for r in
-                       curves.episode_rewards(self.store.segments, self.source.episode_lengths, scheme).values())
+                       seg.scheme_rewards(self.store.segments, self.source.episode_lengths, scheme).values())
         logger.info("Exported %s (%d rewarded frames)", out, rewarded)
         return {"output_root": str(out), "reward_scheme": scheme, "segments_file": str(segments_path),
                 "rewarded_frames": rewarded, "segments": len(self.store.segments)}

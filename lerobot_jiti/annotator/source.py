@@ -75,6 +75,7 @@ class DatasetSource:
         self.has_reward_column = REWARD in dataset.meta.features
         self._hf_dataset = dataset.hf_dataset
         self._images = None
+        self._stored_rewards: dict[int, np.ndarray] | None = None
         self._image_lock = threading.Lock()
         self.episodes = self._read_episodes(dataset)
         if not self.episodes:
@@ -130,13 +131,15 @@ class DatasetSource:
         return data, "image/png" if data[:8] == b"\x89PNG\r\n\x1a\n" else "image/jpeg"
 
     def stored_rewards(self) -> dict[int, np.ndarray] | None:
-        """The dataset's own `next.reward` column per episode, or None when it has none."""
+        """The dataset's own `next.reward` column per episode (read once), or None when it has none."""
         if not self.has_reward_column:
             return None
-        columns = self._hf_dataset.select_columns(["episode_index", REWARD]).with_format("numpy")
-        episode_index = np.asarray(columns["episode_index"]).reshape(-1)
-        rewards = np.asarray(columns[REWARD], dtype=np.float32).reshape(-1)
-        return {ep: rewards[episode_index == ep] for ep in self.episodes}
+        if self._stored_rewards is None:
+            columns = self._hf_dataset.select_columns(["episode_index", REWARD]).with_format("numpy")
+            episode_index = np.asarray(columns["episode_index"]).reshape(-1)
+            rewards = np.asarray(columns[REWARD], dtype=np.float32).reshape(-1)
+            self._stored_rewards = {ep: rewards[episode_index == ep] for ep in self.episodes}
+        return self._stored_rewards
 
     def stored_segments(self) -> list[seg.Segment] | None:
         """The dataset's own segments file (`meta/elegance_segments.json`), validated, or None."""

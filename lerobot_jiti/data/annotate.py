@@ -50,7 +50,7 @@ def annotate(
     source = LeRobotDataset(repo_id, root=source_root)
     lengths = {int(e): int(n) for e, n in zip(source.meta.episodes["episode_index"], source.meta.episodes["length"], strict=True)}
     seg.validate(segments, lengths, where=str(segments_path))
-    per_episode = (seg.segment_rewards if reward_scheme == "segment" else seg.binary_rewards)(segments, lengths)
+    per_episode = seg.scheme_rewards(segments, lengths, reward_scheme)
     index = source.hf_dataset.select_columns(["episode_index", "frame_index"]).with_format("numpy")
     episode_index, frame_index = np.asarray(index["episode_index"]), np.asarray(index["frame_index"])
     values = np.array([per_episode[int(e)][int(f)] for e, f in zip(episode_index, frame_index, strict=True)],

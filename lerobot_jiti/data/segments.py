@@ -132,6 +132,11 @@ def binary_rewards(segments: list[Segment], episode_lengths: dict[int, int]) -> 
     return rewards
 
 
+def scheme_rewards(segments: list[Segment], episode_lengths: dict[int, int], scheme: str) -> dict[int, np.ndarray]:
+    """Per-episode rewards of a reward scheme: "segment" (`segment_rewards`) or "binary" (`binary_rewards`)."""
+    return (segment_rewards if scheme == "segment" else binary_rewards)(segments, episode_lengths)
+
+
 def segments_from_rewards(rewards: dict[int, np.ndarray], labelled_by: str = "") -> list[Segment]:
     """Elegant segments reconstructed from a reward column (maximal runs of positive rewards)."""
     segments = []

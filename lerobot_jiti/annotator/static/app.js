@@ -368,7 +368,7 @@ function renderEpisodeList() {
     item.classList.toggle("current", state.episode && row.episode === state.episode.episode);
     item.title = `${row.task} (${row.length} frames)`;
     item.innerHTML = `<span class="dot"></span><span class="title"></span><span class="count"></span>`;
-    item.querySelector(".title").textContent = `${row.episode} · ${row.title !== "(no preset)" ? row.title : row.task}`;
+    item.querySelector(".title").textContent = `${row.episode} · ${row.title}`;
     item.querySelector(".count").textContent = row.labelled ? `${row.segments} seg` : `${row.length} fr`;
     item.addEventListener("click", () => loadEpisode(row.episode));
     list.append(item);
