@@ -91,7 +91,7 @@ def _time_mode(checkpoint: Path, mode: str, decisions: int, device: str, camera_
                 continue
             if tick % steps == 0:
                 decision_ms["all"].append(elapsed)
-                intervened = policy.last_scores is not None and policy.last_candidates.shape[1] > 1
+                intervened = policy.last_scores is not None  # scores are kept only when it intervened
                 decision_ms["intervening" if intervened else "not_intervening"].append(elapsed)
             else:
                 queued_ms.append(elapsed)
