@@ -4,13 +4,15 @@
     lerobot-jiti-bench env [--state-steps S] [--pixel-steps P] [--output FILE]
     lerobot-jiti-bench training [--repeats R] [--batch-size B] [--base-size tiny|smolvla] [--device D] [--output FILE]
     lerobot-jiti-bench rollout [--decisions D] [--base-size tiny|smolvla] [--num-candidates N] [--device D] [--output FILE]
+    lerobot-jiti-bench all [--output-dir DIR] [--reuse FILE ...] [--base-size tiny|smolvla] [--repeats R] [--decisions D]
 
 `sampling`: decision latency of naive replication vs the shared prefix for N = 1, 4, 8, 16 candidates, and the
 critic's overhead on a non-intervening decision (see `lerobot_jiti.bench.sampling`). `training`: critic update
 steps per second with and without the feature cache (see `lerobot_jiti.bench.training`). `env`: LIBERO-Elegant
 step time with and without the constraint monitors (see `lerobot_jiti.bench.env`). `rollout`: decision latency
 of modes off / jiti / full in lerobot-rollout's synchronous loop on so100_sim (see `lerobot_jiti.bench.rollout`).
-Times are medians in
+`all`: every one of them (or the reused JSON of earlier runs) into `benchmarks.json` + `benchmarks.md` (see
+`lerobot_jiti.bench.summary`). Times are medians in
 milliseconds on the machine named in the output; ratios are computed within one run.
 """
 
@@ -51,7 +53,18 @@ def main(argv: list[str] | None = None) -> None:
     rollout.add_argument("--fps", type=float, default=30.0, help="control rate whose tick budget is checked")
     rollout.add_argument("--camera-size", default="640x480",
                          help="WIDTHxHEIGHT of both cameras (SO-100 recordings are usually 640x480)")
-    for command in (training, rollout):
+    everything = sub.add_parser(
+        "all", help="run every benchmark (or reuse earlier JSON) into one benchmarks.json + benchmarks.md"
+    )
+    everything.add_argument("--output-dir", type=Path, default=Path("docs/bench"),
+                            help="where benchmarks.json and benchmarks.md are written")
+    everything.add_argument("--reuse", type=Path, nargs="*", default=[],
+                            help="JSON files of earlier `lerobot-jiti-bench <command> --output` runs to include "
+                            "instead of re-measuring that benchmark (e.g. a real-size or GPU run)")
+    everything.add_argument("--decisions", type=int, default=8, help="rollout: timed decisions per mode")
+    everything.add_argument("--state-steps", type=int, default=200, help="env: timed state-only steps")
+    everything.add_argument("--pixel-steps", type=int, default=30, help="env: timed 2-camera steps")
+    for command in (training, rollout, everything):
         command.add_argument(
             "--base-size",
             choices=("tiny", "smolvla"),
@@ -60,7 +73,7 @@ def main(argv: list[str] | None = None) -> None:
             "dimensions: minutes on a CPU)",
         )
         command.add_argument("--device", default="cpu", help="torch device of the policy (cpu, cuda, ...)")
-    for command in (sampling, training, env):
+    for command in (sampling, training, env, everything):
         command.add_argument("--repeats", type=int, default=10, help="timed repetitions per figure (median)")
     for command in (sampling, training, env, rollout):
         command.add_argument("--output", type=Path, default=None, help="also write the JSON to this file")
@@ -68,6 +81,9 @@ def main(argv: list[str] | None = None) -> None:
     logging.basicConfig(level=logging.WARNING)
     if getattr(args, "repeats", 1) < 1:
         parser.error("--repeats must be >= 1")
+    if args.command == "all":
+        _run_all(parser, args)
+        return
     if args.command == "rollout":
         try:
             width, height = (int(v) for v in args.camera_size.lower().split("x"))
@@ -98,6 +114,32 @@ def main(argv: list[str] | None = None) -> None:
         args.output.parent.mkdir(parents=True, exist_ok=True)
         args.output.write_text(text + "\n")
     print(text)
+
+
+def _run_all(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """`all`: measure what --reuse does not cover, write the two files, print the Markdown."""
+    from lerobot_jiti.bench.env import bench_env
+    from lerobot_jiti.bench.rollout import bench_rollout
+    from lerobot_jiti.bench.sampling import bench_sampling
+    from lerobot_jiti.bench.summary import collect, load_runs, write_summary
+    from lerobot_jiti.bench.training import bench_training
+
+    if args.decisions < 1 or args.state_steps < 1 or args.pixel_steps < 1:
+        parser.error("--decisions, --state-steps and --pixel-steps must be >= 1")
+    try:
+        reused = load_runs(args.reuse)
+    except ValueError as error:
+        parser.error(str(error))
+    size = args.base_size
+    runners = {
+        ("sampling", "-"): lambda: bench_sampling(args.repeats),
+        ("training", size): lambda: bench_training(args.repeats, 32 if size == "tiny" else 4, size, args.device),
+        ("env", "-"): lambda: bench_env(args.state_steps, args.pixel_steps),
+        ("rollout", size): lambda: bench_rollout(args.decisions, size, 8, args.device, 30.0, (640, 480)),
+    }
+    json_path, md_path = write_summary(collect(runners, reused), args.output_dir)
+    print(md_path.read_text())
+    print(f"written: {json_path} and {md_path}")
 
 
 if __name__ == "__main__":

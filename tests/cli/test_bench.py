@@ -58,3 +58,36 @@ def test_bench_rollout_times_each_mode_in_the_control_loop(tmp_path):
     assert figures["decision_over_off"]["off"] == 1.0
     bad = subprocess.run([BENCH, "rollout", "--camera-size", "big"], capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "--camera-size must be WIDTHxHEIGHT" in bad.stderr
+
+
+def test_bench_all_collects_every_benchmark_into_json_and_markdown(tmp_path):
+    """`all` measures sampling / training / env and reuses the shipped rollout runs instead of re-measuring."""
+    repo = Path(__file__).resolve().parents[2]
+    reused = [repo / "docs/bench/rollout_tiny_cpu.json", repo / "docs/bench/rollout_smolvla_cpu.json"]
+    result = subprocess.run(
+        [BENCH, "all", "--output-dir", str(tmp_path), "--repeats", "1", "--state-steps", "5", "--pixel-steps", "2",
+         "--reuse", *map(str, reused)],
+        capture_output=True, text=True, timeout=900,
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    summary = json.loads((tmp_path / "benchmarks.json").read_text())
+    runs = {(run["benchmark"], run.get("base_size") or run.get("base")): run for run in summary["runs"]}
+    assert [run["benchmark"] for run in summary["runs"]] == ["sampling", "training", "env", "rollout", "rollout"]
+    rollouts = [run for run in summary["runs"] if run["benchmark"] == "rollout"]
+    assert {run["source"] for run in rollouts} == set(map(str, reused))
+    smolvla = json.loads(reused[1].read_text())
+    assert [run for run in rollouts if "real SmolVLA" in run["base"]][0]["modes"] == smolvla["modes"]
+    assert runs[("training", "tiny")]["cache_speedup"] > 0
+    markdown = (tmp_path / "benchmarks.md").read_text()
+    for title in ("Candidate sampling", "feature cache", "LIBERO-Elegant env", "lerobot-rollout's loop"):
+        assert title in markdown
+    off = smolvla["modes"]["off"]["decision"]["median_ms"]
+    assert f"| {off:.1f} |" in markdown  # the reused figure, verbatim
+    assert markdown in result.stdout
+
+    bad = tmp_path / "not_bench.json"
+    bad.write_text('{"episodes": 3}')
+    refused = subprocess.run([BENCH, "all", "--output-dir", str(tmp_path / "x"), "--reuse", str(bad)],
+                             capture_output=True, text=True, timeout=120)
+    assert refused.returncode == 2 and "not a lerobot-jiti-bench result" in refused.stderr
+    assert not (tmp_path / "x").exists()
