@@ -9,6 +9,10 @@ Procedure (on TRAINING tasks or training-time rollouts, never on the evaluation 
 2. `lerobot-jiti-calibrate DIR --target-rate 0.3 --history-windows 3,5,8` replays those q sequences through the
    same `InterventionController` the policy uses, for each window k, and returns the tau at which the given
    fraction of decisions would intervene, with the dq distribution it came from.
+3. Optionally `--checkpoint CKPT --window K --save NEW` writes a copy of the jiti checkpoint that runs JITI with
+   that k and its tau (`lerobot-eval --policy.path=NEW` / `lerobot-rollout --policy.path=NEW` need no flags);
+   `--embed-base` also copies the base policy into it, so the folder is self-contained (ship it to the robot
+   or push it to the Hub as is).
 
 The q sequences come from the base policy acting alone; once JITI intervenes the trajectory (and so later q)
 changes, so the realized rate can differ from the target: check it in the evaluation's own statistics.
@@ -19,6 +23,8 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -104,6 +110,45 @@ def calibrate(q_sequences: list[list[float]], target_rate: float, history_window
     return {"episodes": len(q_sequences), "target_rate": target_rate, "windows": results}
 
 
+def write_calibrated_checkpoint(checkpoint: Path, window: dict, output: Path, embed_base: bool = False) -> Path:
+    """A copy of a jiti checkpoint whose config runs JITI with the calibrated k and tau (never in place);
+    with `embed_base`, the base policy it wraps is copied in as well (`base_policy/`)."""
+    from lerobot.configs import PreTrainedConfig
+
+    from lerobot_jiti.policies.jiti.base_loading import EMBEDDED_BASE_DIR, resolve_checkpoint_folder
+
+    config_file = checkpoint / "config.json"
+    if not config_file.is_file():
+        raise CalibrationError(f"--checkpoint {checkpoint} has no config.json: pass a saved jiti checkpoint folder "
+                               "(e.g. outputs/train/<run>/checkpoints/last/pretrained_model)")
+    config = json.loads(config_file.read_text())
+    if config.get("type") != "jiti":
+        raise CalibrationError(f"--checkpoint {checkpoint} is a {config.get('type')!r} policy, not a jiti checkpoint")
+    if output.exists():
+        raise CalibrationError(f"--save {output} already exists; pick a new folder (a checkpoint is never "
+                               "overwritten)")
+    config.update(mode="jiti", history_window=window["history_window"], threshold=window["threshold"])
+    if config.get("num_candidates", 1) < 2:
+        config["num_candidates"] = 8
+    partial = output.with_name(output.name + ".partial")
+    shutil.rmtree(partial, ignore_errors=True)
+    shutil.copytree(checkpoint, partial)
+    try:
+        if embed_base and not (partial / EMBEDDED_BASE_DIR).is_dir():
+            base = resolve_checkpoint_folder(config["base_policy_path"], config.get("base_policy_revision"),
+                                             what="base policy")
+            shutil.copytree(base, partial / EMBEDDED_BASE_DIR, ignore=shutil.ignore_patterns("README.md", ".cache"))
+        if embed_base:
+            config["embed_base_policy"] = True
+        (partial / "config.json").write_text(json.dumps(config, indent=4) + "\n")
+        PreTrainedConfig.from_pretrained(partial)  # the edited config must still validate
+    except Exception:
+        shutil.rmtree(partial, ignore_errors=True)
+        raise
+    os.replace(partial, output)
+    return output
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
         prog="lerobot-jiti-calibrate",
@@ -120,12 +165,30 @@ def main(argv: list[str] | None = None) -> None:
                         help="comma-separated windows k to calibrate (the policy's --policy.history_window; "
                         "default 5, its default)")
     parser.add_argument("--output", type=Path, default=None, help="also write the JSON to this file")
+    parser.add_argument("--checkpoint", type=Path, default=None,
+                        help="a jiti checkpoint folder to copy with the calibrated settings (needs --save)")
+    parser.add_argument("--window", type=int, default=None,
+                        help="which calibrated k goes into the copy (default: the first of --history-windows)")
+    parser.add_argument("--save", type=Path, default=None,
+                        help="new folder for the calibrated copy of --checkpoint (mode jiti, its k and tau)")
+    parser.add_argument("--embed-base", action="store_true",
+                        help="with --save: copy the base policy into the new folder too (self-contained)")
     args = parser.parse_args(argv)
+    if (args.checkpoint is None) != (args.save is None):
+        parser.error("--checkpoint and --save go together: the copy of CHECKPOINT is written to SAVE")
+    if args.embed_base and args.save is None:
+        parser.error("--embed-base applies to the copy written by --checkpoint ... --save ...; add them")
     try:
         windows = [int(k) for k in args.history_windows.split(",") if k.strip()]
         if not windows or min(windows) < 1:
             raise CalibrationError("--history-windows must list integers >= 1, e.g. 3,5,8")
+        window = windows[0] if args.window is None else args.window
+        if window not in windows:
+            raise CalibrationError(f"--window {window} is not among --history-windows {args.history_windows}")
         result = calibrate(read_q_sequences(args.stats), args.target_rate, windows)
+        if args.checkpoint is not None:
+            chosen = next(w for w in result["windows"] if w["history_window"] == window)
+            result["checkpoint"] = str(write_calibrated_checkpoint(args.checkpoint, chosen, args.save, args.embed_base))
     except ValueError as err:  # CalibrationError, and int() on a bad --history-windows entry
         parser.error(str(err))
     text = json.dumps(result, indent=2)

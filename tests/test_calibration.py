@@ -66,10 +66,20 @@ def test_calibrated_tau_gives_the_target_rate_on_the_same_observations(tiny_smol
 
     from lerobot_jiti.policies.jiti.modeling_jiti import JitiPolicy
 
-    watching.save_pretrained(tmp_path / "checkpoint")  # the same critic, now run with the calibrated flags
-    config = PreTrainedConfig.from_pretrained(tmp_path / "checkpoint")
-    config.threshold, config.history_window = window["threshold"], window["history_window"]
-    acting = JitiPolicy.from_pretrained(tmp_path / "checkpoint", config=config)
+    watching.save_pretrained(tmp_path / "checkpoint")  # the same critic, copied with the calibrated settings
+    saved = subprocess.run([CALIBRATE, str(stats), "--target-rate", "0.25", "--history-windows", "3,5",
+                            "--checkpoint", str(tmp_path / "checkpoint"), "--save", str(tmp_path / "calibrated"),
+                            "--embed-base"],
+                           capture_output=True, text=True, timeout=120)
+    assert saved.returncode == 0, saved.stderr
+    assert json.loads(saved.stdout)["checkpoint"] == str(tmp_path / "calibrated")
+    config = PreTrainedConfig.from_pretrained(tmp_path / "calibrated")
+    assert (config.mode.value if hasattr(config.mode, "value") else config.mode) == "jiti"
+    assert (config.threshold, config.history_window) == (window["threshold"], window["history_window"])
+    assert PreTrainedConfig.from_pretrained(tmp_path / "checkpoint").threshold == math.inf  # source untouched
+    assert (tmp_path / "calibrated" / "base_policy" / "model.safetensors").is_file() and config.embed_base_policy
+    acting = JitiPolicy.from_pretrained(tmp_path / "calibrated")
+    assert Path(acting.config.base_policy_path) == tmp_path / "calibrated" / "base_policy"  # self-contained
     rows = run_episode(acting, batch, decisions=12)
     realized = sum(r["interventions"] for r in rows) / sum(r["decisions"] for r in rows)
     assert realized == pytest.approx(window["rate_on_calibration_data"])
@@ -85,3 +95,17 @@ def test_unusable_statistics_are_explained(tmp_path):
     assert missing.returncode == 2 and "does not exist" in missing.stderr
     bad = subprocess.run([CALIBRATE, str(off), "--history-windows", "0"], capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "--history-windows must list integers >= 1" in bad.stderr
+    good = tmp_path / "good.jsonl"
+    good.write_text(json.dumps({"q": [1.0, 1.5, 0.5, 2.0], "dq": []}) + "\n")
+    alone = subprocess.run([CALIBRATE, str(good), "--checkpoint", str(tmp_path)], capture_output=True, text=True,
+                           timeout=120)
+    assert alone.returncode == 2 and "--checkpoint and --save go together" in alone.stderr
+    window = subprocess.run([CALIBRATE, str(good), "--history-windows", "3", "--window", "5"], capture_output=True,
+                            text=True, timeout=120)
+    assert window.returncode == 2 and "--window 5 is not among" in window.stderr
+    (tmp_path / "ckpt").mkdir()
+    (tmp_path / "ckpt" / "config.json").write_text(json.dumps({"type": "diffusion"}))
+    not_jiti = subprocess.run([CALIBRATE, str(good), "--checkpoint", str(tmp_path / "ckpt"), "--save",
+                               str(tmp_path / "new")], capture_output=True, text=True, timeout=120)
+    assert not_jiti.returncode == 2 and "not a jiti checkpoint" in not_jiti.stderr
+    assert not (tmp_path / "new").exists()
