@@ -79,11 +79,21 @@ def to_markdown(result: dict) -> str:
         lines.append(f"| {name} | {o['episodes']} | {o['sr']:.1f} [{o['sr_ci95'][0]:.1f}, {o['sr_ci95'][1]:.1f}] | "
                      f"{o['esr']:.1f} [{o['esr_ci95'][0]:.1f}, {o['esr_ci95'][1]:.1f}] | "
                      f"{o.get('interventions_per_episode', '-')} | {o.get('decision_ms_median', '-')} |")
+    names = list(result["variants"])
+    tasks = sorted({t for entry in result["variants"].values() for t in entry["tasks"]})
+    lines += ["", "| task | " + " | ".join(f"{n} SR / ESR %" for n in names) + " |", "|---|" + "---|" * len(names)]
+    for task in tasks:
+        cells = []
+        for name in names:
+            figures = result["variants"][name]["tasks"].get(task)
+            cells.append("-" if figures is None else f"{figures['sr']:.0f} / {figures['esr']:.0f} (n={figures['episodes']})")
+        lines.append(f"| {task} | " + " | ".join(cells) + " |")
     if result["pairs"]:
-        lines += ["", "| pair | ESR: first only / second only | McNemar p (ESR) | McNemar p (SR) | intervention ratio |",
-                  "|---|---|---|---|---|"]
+        lines += ["", "| pair | paired episodes | ESR: first only / second only | McNemar p (ESR) | McNemar p (SR) "
+                  "| intervention ratio |", "|---|---|---|---|---|---|"]
         for pair in result["pairs"]:
             esr = pair["esr"]
-            lines.append(f"| {pair['first']} vs {pair['second']} | {esr['first_only']} / {esr['second_only']} | "
+            lines.append(f"| {pair['first']} vs {pair['second']} | {esr['pairs']} | {esr['first_only']} / "
+                         f"{esr['second_only']} | "
                          f"{esr['p_value']:.4g} | {pair['sr']['p_value']:.4g} | {pair.get('intervention_ratio', '-')} |")
     return "\n".join(lines) + "\n"

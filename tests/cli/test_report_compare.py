@@ -75,7 +75,8 @@ def test_compare_cli_table_and_json(tmp_path):
     assert report["variants"]["jiti"]["overall"]["decision_ms_median"] == 5.0
     assert jiti_vs_full["intervention_ratio"] == 0.3 and "intervention_ratio" not in jiti_vs_base
     assert math.isclose(jiti_vs_full["sr"]["p_value"], 1.0)
-    assert "| jiti vs base | 8 / 1 |" in result.stdout and output.with_suffix(".md").read_text() == result.stdout
+    assert "| jiti vs base | 10 | 8 / 1 |" in result.stdout
+    assert "| T-0 | 100 / 20 (n=10) | 100 / 70 (n=10) | 100 / 90 (n=10) |" in result.stdout and output.with_suffix(".md").read_text() == result.stdout
     bad = subprocess.run([REPORT, "compare", f"--variant=base={base}", "--pair=jiti:base"], capture_output=True,
                          text=True, timeout=120)
     assert bad.returncode == 2 and "not among the variants" in bad.stderr
