@@ -10,12 +10,14 @@ source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
 final="$WORK/base/checkpoints/$(printf %06d "$BASE_STEPS")/pretrained_model"
 [ -f "$final/model.safetensors" ] && { echo "base exists: $final"; exit 0; }
 if [ -f "$WORK/base/checkpoints/last/pretrained_model/train_config.json" ]; then
-    lerobot-train --config_path="$WORK/base/checkpoints/last/pretrained_model/train_config.json" --resume=true
+    # (a larger BASE_STEPS extends a finished run: the cosine schedule is rebuilt for the new length)
+    lerobot-train --config_path="$WORK/base/checkpoints/last/pretrained_model/train_config.json" --resume=true \
+        --steps="$BASE_STEPS"
     exit 0
 fi
 rm -rf "$WORK/base"
 lerobot-train --policy.type=diffusion --policy.device="${DEVICE:-cpu}" --policy.push_to_hub=false \
-    "--policy.down_dims=[64,128,256]" --policy.noise_scheduler_type=DDIM --policy.num_inference_steps=10 \
+    "--policy.down_dims=[32,64,128]" --policy.noise_scheduler_type=DDIM --policy.num_inference_steps=10 \
     --policy.n_obs_steps=2 --policy.horizon=16 --policy.n_action_steps=8 \
     --dataset.repo_id=local/libero_elegant_all --dataset.root="$WORK/data/all" \
     --steps="$BASE_STEPS" --batch_size=64 --save_freq="${BASE_SAVE_FREQ:-5000}" --log_freq=200 --num_workers=2 \

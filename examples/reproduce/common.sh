@@ -15,12 +15,15 @@ WORK="${WORK:-$repo/outputs/reproduce}"
 SEEN_TASKS="${SEEN_TASKS:-T-0,G-milk,G-alphabet_soup}"
 UNSEEN_TASKS="${UNSEEN_TASKS:-G-salad_dressing,G-bbq_sauce,G-tomato_sauce,G-orange_juice}"
 EPISODES_PER_TASK="${EPISODES_PER_TASK:-50}"   # mixed-quality demonstrations per task
-BASE_STEPS="${BASE_STEPS:-20000}"              # diffusion base policy updates
-CRITIC_STEPS="${CRITIC_STEPS:-5000}"           # Cal-QL critic updates
+BASE_STEPS="${BASE_STEPS:-12000}"             # diffusion base policy updates
+CRITIC_STEPS="${CRITIC_STEPS:-2000}"           # Cal-QL critic updates
 EVAL_EPISODES="${EVAL_EPISODES:-50}"           # per task: LIBERO's 50 init states, paired across variants
+ABLATION_EPISODES="${ABLATION_EPISODES:-$EVAL_EPISODES}"  # the same first init states, for the ablations
 EVAL_BATCH="${EVAL_BATCH:-10}"                 # parallel envs per lerobot-eval
+ASYNC_ENVS="${ASYNC_ENVS:-true}"               # step the batch's envs in subprocesses (uses every core)
 EVAL_SEED="${EVAL_SEED:-1000}"                 # one seed for every variant: paired episodes and noise
 NUM_CANDIDATES="${NUM_CANDIDATES:-8}"
+CRITICS="${CRITICS:-segment binary}"            # reward schemes whose critics stages 3-4 train and calibrate
 EVAL_TASK_IDS="${EVAL_TASK_IDS:-}"              # e.g. [0] to evaluate only the suites' first task (smoke runs)
 TASK_FLAG=()
 if [ -n "$EVAL_TASK_IDS" ]; then TASK_FLAG=(--env.task_ids="$EVAL_TASK_IDS"); fi
@@ -28,4 +31,7 @@ if [ -n "$EVAL_TASK_IDS" ]; then TASK_FLAG=(--env.task_ids="$EVAL_TASK_IDS"); fi
 BASE="$WORK/base/checkpoints/last/pretrained_model"
 CRITIC_SEGMENT="$WORK/critic_segment/checkpoints/last/pretrained_model"
 CRITIC_BINARY="$WORK/critic_binary/checkpoints/last/pretrained_model"
+# The critics with their calibrated tau / k (stage 4): what `lerobot-eval --policy.path=...` runs as JITI.
+JITI_SEGMENT="$WORK/jiti_segment"
+JITI_BINARY="$WORK/jiti_binary"
 mkdir -p "$WORK"
