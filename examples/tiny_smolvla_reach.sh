@@ -1,13 +1,14 @@
 #!/usr/bin/env bash
-# The main job on the embedded default: builds a tiny offline SmolVLA (random weights, no Hub access) and
+# Plumbing demo on a vision-language base: builds a tiny offline SmolVLA (random weights, no Hub access) and
 # evaluates it wrapped by jiti, in modes off / full / jiti, with LeRobot's unchanged `lerobot-eval` on the
-# plugin's `jiti_reach` env; prints the per-mode success rate and interventions per episode.
-# (Until the reproduction ships a trained checkpoint on LIBERO-Elegant, this is the tiny demo.)
+# plugin's `jiti_reach` env; prints the per-mode success rate and interventions per episode (random weights:
+# the rates mean nothing, the flow through SmolVLA's shared-prefix sampler does). The main job with a trained
+# checkpoint is examples/quickstart.sh.
 set -euo pipefail
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 venv="$("$repo/.ci/venv.sh")"
 export PATH="$venv/bin:$PATH" HF_HUB_OFFLINE=1
-out="${1:-$repo/outputs/quickstart}"
+out="${1:-$repo/outputs/tiny_smolvla_reach}"
 base="$out/tiny_smolvla"
 [ -f "$base/model.safetensors" ] || lerobot-jiti-make-tiny-smolvla "$base" >/dev/null
 for mode in off full jiti; do

@@ -138,8 +138,8 @@ def write_calibrated_checkpoint(checkpoint: Path, window: dict, output: Path, em
             base = resolve_checkpoint_folder(config["base_policy_path"], config.get("base_policy_revision"),
                                              what="base policy")
             shutil.copytree(base, partial / EMBEDDED_BASE_DIR, ignore=shutil.ignore_patterns("README.md", ".cache"))
-        if embed_base:
-            config["embed_base_policy"] = True
+        if embed_base:  # loading prefers the embedded copy; the trainer's local path must not travel along
+            config.update(embed_base_policy=True, base_policy_path=EMBEDDED_BASE_DIR, base_policy_revision=None)
         (partial / "config.json").write_text(json.dumps(config, indent=4) + "\n")
         PreTrainedConfig.from_pretrained(partial)  # the edited config must still validate
     except Exception:
