@@ -8,10 +8,7 @@
 # default on a 2-core CPU. (The shipped base does not solve the tasks yet: see README "Results".)
 set -euo pipefail
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-if ! command -v lerobot-jiti-report >/dev/null 2>&1; then  # no lerobot-jiti here: use the project's venv
-    venv="$("$repo/.ci/venv.sh")"
-    export PATH="$venv/bin:$PATH"
-fi
+source "$repo/examples/use_project_venv.sh"
 export HF_HUB_OFFLINE=1 MUJOCO_GL="${MUJOCO_GL:-egl}" TOKENIZERS_PARALLELISM=false
 checkpoint="${CHECKPOINT:-$repo/examples/checkpoints/jiti_libero_elegant}"
 out="${1:-$repo/outputs/quickstart}"

@@ -6,8 +6,8 @@
 # checkpoint is examples/quickstart.sh.
 set -euo pipefail
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-venv="$("$repo/.ci/venv.sh")"
-export PATH="$venv/bin:$PATH" HF_HUB_OFFLINE=1
+source "$repo/examples/use_project_venv.sh"
+export HF_HUB_OFFLINE=1
 out="${1:-$repo/outputs/tiny_smolvla_reach}"
 base="$out/tiny_smolvla"
 [ -f "$base/model.safetensors" ] || lerobot-jiti-make-tiny-smolvla "$base" >/dev/null

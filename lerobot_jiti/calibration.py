@@ -115,7 +115,11 @@ def write_calibrated_checkpoint(checkpoint: Path, window: dict, output: Path, em
     with `embed_base`, the base policy it wraps is copied in as well (`base_policy/`)."""
     from lerobot.configs import PreTrainedConfig
 
-    from lerobot_jiti.policies.jiti.base_loading import EMBEDDED_BASE_DIR, resolve_checkpoint_folder
+    from lerobot_jiti.policies.jiti.base_loading import (
+        EMBEDDED_BASE_DIR,
+        embed_base_checkpoint,
+        resolve_checkpoint_folder,
+    )
 
     config_file = checkpoint / "config.json"
     if not config_file.is_file():
@@ -137,7 +141,7 @@ def write_calibrated_checkpoint(checkpoint: Path, window: dict, output: Path, em
         if embed_base and not (partial / EMBEDDED_BASE_DIR).is_dir():
             base = resolve_checkpoint_folder(config["base_policy_path"], config.get("base_policy_revision"),
                                              what="base policy")
-            shutil.copytree(base, partial / EMBEDDED_BASE_DIR, ignore=shutil.ignore_patterns("README.md", ".cache"))
+            embed_base_checkpoint(base, partial)
         if embed_base:  # loading prefers the embedded copy; the trainer's local path must not travel along
             config.update(embed_base_policy=True, base_policy_path=EMBEDDED_BASE_DIR, base_policy_revision=None)
         (partial / "config.json").write_text(json.dumps(config, indent=4) + "\n")
@@ -189,8 +193,8 @@ def main(argv: list[str] | None = None) -> None:
         if args.checkpoint is not None:
             chosen = next(w for w in result["windows"] if w["history_window"] == window)
             result["checkpoint"] = str(write_calibrated_checkpoint(args.checkpoint, chosen, args.save, args.embed_base))
-    except ValueError as err:  # CalibrationError, and int() on a bad --history-windows entry
-        parser.error(str(err))
+    except (ValueError, FileNotFoundError) as err:  # CalibrationError, int() on a bad --history-windows entry,
+        parser.error(str(err))  # and a base policy that --embed-base cannot find
     text = json.dumps(result, indent=2)
     if args.output is not None:
         from lerobot_jiti.atomic import atomic_write_text

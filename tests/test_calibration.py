@@ -109,3 +109,8 @@ def test_unusable_statistics_are_explained(tmp_path):
                                str(tmp_path / "new")], capture_output=True, text=True, timeout=120)
     assert not_jiti.returncode == 2 and "not a jiti checkpoint" in not_jiti.stderr
     assert not (tmp_path / "new").exists()
+    (tmp_path / "ckpt" / "config.json").write_text(json.dumps({"type": "jiti", "base_policy_path": str(tmp_path / "gone")}))
+    no_base = subprocess.run([CALIBRATE, str(good), "--checkpoint", str(tmp_path / "ckpt"), "--save",
+                              str(tmp_path / "new"), "--embed-base"], capture_output=True, text=True, timeout=120)
+    assert no_base.returncode == 2 and "is not a local folder" in no_base.stderr and "Traceback" not in no_base.stderr
+    assert not (tmp_path / "new").exists() and not (tmp_path / "new.partial").exists()

@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
 # Stage 2: the base policy, a LeRobot diffusion policy on the state observation (8-D robot state + 45-D object
 # poses), trained on all tasks' mixed-quality demonstrations with the unchanged lerobot-train. Why diffusion:
-# it is a real LeRobot policy that trains on a CPU in about two hours (4.8 M parameters with down_dims
-# 64/128/256, ~2.9 updates/s at batch 64 on 2 cores with the full data set), and it samples chunks
-# stochastically, so its N candidates genuinely differ (jiti's diffusion sampler draws them with explicit
-# noise); DDIM with 10 steps keeps N = 8 decisions cheap. Checkpoints every BASE_SAVE_FREQ steps; an
-# interrupted run resumes where it stopped.
+# it is a real LeRobot policy small enough to train on a CPU and to ship (1.5 M parameters with down_dims
+# 32/64/128, 6 MB; ~3.6 updates/s at batch 64 on 2 cores, bound by data loading, so 12 000 updates take
+# ~72 min), and it samples chunks stochastically, so its N candidates genuinely differ (jiti's diffusion
+# sampler draws them with explicit noise); DDIM with 10 steps keeps N = 8 decisions cheap. At 12 000 updates
+# it does not yet solve the tasks (README "Results"): it needs many more. Checkpoints every BASE_SAVE_FREQ
+# steps; an interrupted run resumes where it stopped.
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
 final="$WORK/base/checkpoints/$(printf %06d "$BASE_STEPS")/pretrained_model"
 [ -f "$final/model.safetensors" ] && { echo "base exists: $final"; exit 0; }

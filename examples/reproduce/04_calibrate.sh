@@ -3,8 +3,7 @@
 # sampled initial layouts (--env.init_states=false, another seed), each critic watching and never intervening
 # (--policy.threshold=inf); lerobot-jiti-calibrate picks tau per k for a target intervention rate and writes a
 # self-contained copy of the critic's checkpoint (base embedded) that runs JITI with k = HISTORY_WINDOW and its
-# tau. Each critic is calibrated
-# on its own q values (the segment and binary critics' q scales differ).
+# tau. Each critic is calibrated on its own q values (the segment and binary critics' q scales differ).
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
 for scheme in $CRITICS; do
     critic="$CRITIC_SEGMENT"; calibrated="$JITI_SEGMENT"

@@ -3,10 +3,7 @@
 # quick pass. Every stage is a plain sequence of lerobot-jiti and LeRobot commands.
 set -euo pipefail
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
-if ! command -v lerobot-jiti-collect >/dev/null 2>&1; then  # no lerobot-jiti here: use the project's venv
-    venv="$("$repo/.ci/venv.sh")"
-    export PATH="$venv/bin:$PATH"
-fi
+source "$repo/examples/use_project_venv.sh"
 export HF_HUB_OFFLINE=1 MUJOCO_GL="${MUJOCO_GL:-egl}" TOKENIZERS_PARALLELISM=false
 
 WORK="${WORK:-$repo/outputs/reproduce}"

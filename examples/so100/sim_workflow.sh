@@ -5,10 +5,7 @@
 # SmolVLA; see examples/so100/README.md for the real-arm commands.
 set -euo pipefail
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
-if ! command -v lerobot-jiti-annotate >/dev/null 2>&1; then  # no lerobot-jiti here: use the project's venv
-    venv="$("$repo/.ci/venv.sh")"
-    export PATH="$venv/bin:$PATH"
-fi
+source "$repo/examples/use_project_venv.sh"
 export HF_HUB_OFFLINE=1
 work="${1:-$repo/outputs/so100_sim_workflow}"
 demo_episodes="${DEMO_EPISODES:-4}" train_steps="${TRAIN_STEPS:-100}" jiti_episodes="${JITI_EPISODES:-2}"

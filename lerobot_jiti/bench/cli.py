@@ -137,9 +137,9 @@ def _run_all(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
         ("env", "-"): lambda: bench_env(args.state_steps, args.pixel_steps),
         ("rollout", size): lambda: bench_rollout(args.decisions, size, 8, args.device, 30.0, (640, 480)),
     }
-    json_path, md_path = write_summary(collect(runners, reused), args.output_dir)
-    print(md_path.read_text())
-    print(f"written: {json_path} and {md_path}")
+    folder, markdown = write_summary(collect(runners, reused), args.output_dir)
+    print(markdown)
+    print(f"written: {folder / 'benchmarks.json'} and {folder / 'benchmarks.md'}")
 
 
 if __name__ == "__main__":

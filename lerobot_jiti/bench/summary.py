@@ -154,10 +154,10 @@ def to_markdown(summary: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_summary(summary: dict, output_dir: Path) -> tuple[Path, Path]:
-    """`benchmarks.json` and `benchmarks.md` under `output_dir`."""
+def write_summary(summary: dict, output_dir: Path) -> tuple[Path, str]:
+    """Write `benchmarks.json` and `benchmarks.md` under `output_dir`; the folder and the Markdown text."""
     output_dir.mkdir(parents=True, exist_ok=True)
-    json_path, md_path = output_dir / "benchmarks.json", output_dir / "benchmarks.md"
-    json_path.write_text(json.dumps(summary, indent=2) + "\n")
-    md_path.write_text(to_markdown(summary))
-    return json_path, md_path
+    markdown = to_markdown(summary)
+    (output_dir / "benchmarks.json").write_text(json.dumps(summary, indent=2) + "\n")
+    (output_dir / "benchmarks.md").write_text(markdown)
+    return output_dir, markdown

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import logging
+import shutil
 from pathlib import Path
 
 from huggingface_hub import snapshot_download
@@ -45,6 +46,16 @@ def resolve_checkpoint_folder(path_or_repo_id: str, revision: str | None = None,
             f"Hub ({type(err).__name__}: {err}). Pass an existing checkpoint folder (the one holding "
             "config.json and model.safetensors) or a Hub repo id you can reach."
         ) from err
+
+
+def embed_base_checkpoint(base_folder: Path, checkpoint_folder: Path) -> Path:
+    """Copy the base policy's checkpoint into `checkpoint_folder/base_policy` (replacing an older copy), so the
+    jiti checkpoint loads without the base's original path; its model card and Hub cache stay behind."""
+    target = checkpoint_folder / EMBEDDED_BASE_DIR
+    if target.resolve() != base_folder.resolve():
+        shutil.rmtree(target, ignore_errors=True)
+        shutil.copytree(base_folder, target, ignore=shutil.ignore_patterns("README.md", ".cache"))
+    return target
 
 
 def load_base_policy(path_or_repo_id: str, revision: str | None, device: str) -> PreTrainedPolicy:

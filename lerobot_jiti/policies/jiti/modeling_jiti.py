@@ -22,7 +22,6 @@ import atexit
 import hashlib
 import json
 import logging
-import shutil
 import time
 from collections import deque
 from pathlib import Path
@@ -44,6 +43,7 @@ from lerobot_jiti.critic.networks import EleganceCritic
 from lerobot_jiti.intervention import InterventionController, JitiMode, SelectionRule, select_candidates
 from lerobot_jiti.policies.jiti.base_loading import (
     EMBEDDED_BASE_DIR,
+    embed_base_checkpoint,
     load_base_policy,
     load_processors,
     resolve_checkpoint_folder,
@@ -503,10 +503,7 @@ class JitiPolicy(PreTrainedPolicy):
         preprocessor.save_pretrained(save_directory)
         postprocessor.save_pretrained(save_directory)
         if self.config.embed_base_policy:
-            target = save_directory / EMBEDDED_BASE_DIR
-            if target.resolve() != base_folder.resolve():
-                shutil.rmtree(target, ignore_errors=True)
-                shutil.copytree(base_folder, target, ignore=shutil.ignore_patterns("README.md", ".cache"))
+            embed_base_checkpoint(base_folder, save_directory)
 
     def generate_model_card(
         self,
