@@ -4,6 +4,7 @@
     lerobot-jiti-bench env [--state-steps S] [--pixel-steps P] [--output FILE]
     lerobot-jiti-bench training [--repeats R] [--batch-size B] [--base-size tiny|smolvla] [--device D] [--output FILE]
     lerobot-jiti-bench rollout [--decisions D] [--base-size tiny|smolvla] [--num-candidates N] [--device D] [--output FILE]
+    lerobot-jiti-bench dataloading [--dataset-root DIR] [--samples S] [--repeats R] [--output FILE]
     lerobot-jiti-bench all [--output-dir DIR] [--reuse FILE ...] [--base-size tiny|smolvla] [--repeats R] [--decisions D]
 
 `sampling`: decision latency of naive replication vs the shared prefix for N = 1, 4, 8, 16 candidates, and the
@@ -11,6 +12,8 @@ critic's overhead on a non-intervening decision (see `lerobot_jiti.bench.samplin
 steps per second with and without the feature cache (see `lerobot_jiti.bench.training`). `env`: LIBERO-Elegant
 step time with and without the constraint monitors (see `lerobot_jiti.bench.env`). `rollout`: decision latency
 of modes off / jiti / full in lerobot-rollout's synchronous loop on so100_sim (see `lerobot_jiti.bench.rollout`).
+`dataloading`: time per diffusion training sample from LeRobot's dataset reader vs lerobot-jiti-train's
+in-memory columns (see `lerobot_jiti.bench.dataloading`).
 `all`: every one of them (or the reused JSON of earlier runs) into `benchmarks.json` + `benchmarks.md` (see
 `lerobot_jiti.bench.summary`). Times are medians in
 milliseconds on the machine named in the output; ratios are computed within one run.
@@ -53,6 +56,14 @@ def main(argv: list[str] | None = None) -> None:
     rollout.add_argument("--fps", type=float, default=30.0, help="control rate whose tick budget is checked")
     rollout.add_argument("--camera-size", default="640x480",
                          help="WIDTHxHEIGHT of both cameras (SO-100 recordings are usually 640x480)")
+    dataloading = sub.add_parser(
+        "dataloading",
+        help="ms per training sample (2 observation + 16 action rows): LeRobot's reader vs lerobot-jiti-train's "
+        "in-memory columns",
+    )
+    dataloading.add_argument("--dataset-root", type=Path, default=None,
+                             help="a local LeRobot dataset to read (default: a synthetic state-only dataset)")
+    dataloading.add_argument("--samples", type=int, default=200, help="random items read per timed pass")
     everything = sub.add_parser(
         "all", help="run every benchmark (or reuse earlier JSON) into one benchmarks.json + benchmarks.md"
     )
@@ -73,9 +84,9 @@ def main(argv: list[str] | None = None) -> None:
             "dimensions: minutes on a CPU)",
         )
         command.add_argument("--device", default="cpu", help="torch device of the policy (cpu, cuda, ...)")
-    for command in (sampling, training, env, everything):
+    for command in (sampling, training, env, dataloading, everything):
         command.add_argument("--repeats", type=int, default=10, help="timed repetitions per figure (median)")
-    for command in (sampling, training, env, rollout):
+    for command in (sampling, training, env, rollout, dataloading):
         command.add_argument("--output", type=Path, default=None, help="also write the JSON to this file")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
@@ -99,6 +110,14 @@ def main(argv: list[str] | None = None) -> None:
         from lerobot_jiti.bench.sampling import bench_sampling
 
         result = bench_sampling(args.repeats)
+    elif args.command == "dataloading":
+        if args.samples < 1:
+            parser.error("--samples must be >= 1")
+        if args.dataset_root is not None and not (args.dataset_root / "meta" / "info.json").is_file():
+            parser.error(f"--dataset-root {args.dataset_root} is not a LeRobot dataset (no meta/info.json)")
+        from lerobot_jiti.bench.dataloading import bench_dataloading
+
+        result = bench_dataloading(args.samples, args.repeats, args.dataset_root)
     elif args.command == "env":
         from lerobot_jiti.bench.env import bench_env
 
@@ -118,6 +137,7 @@ def main(argv: list[str] | None = None) -> None:
 
 def _run_all(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     """`all`: measure what --reuse does not cover, write the two files, print the Markdown."""
+    from lerobot_jiti.bench.dataloading import bench_dataloading
     from lerobot_jiti.bench.env import bench_env
     from lerobot_jiti.bench.rollout import bench_rollout
     from lerobot_jiti.bench.sampling import bench_sampling
@@ -136,6 +156,7 @@ def _run_all(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
         ("training", size): lambda: bench_training(args.repeats, 32 if size == "tiny" else 4, size, args.device),
         ("env", "-"): lambda: bench_env(args.state_steps, args.pixel_steps),
         ("rollout", size): lambda: bench_rollout(args.decisions, size, 8, args.device, 30.0, (640, 480)),
+        ("dataloading", "-"): lambda: bench_dataloading(200, args.repeats),
     }
     folder, markdown = write_summary(collect(runners, reused), args.output_dir)
     print(markdown)

@@ -1,9 +1,9 @@
 """`lerobot-jiti-bench all`: every benchmark figure in one JSON file and one Markdown table set.
 
-Runs the sampling, training, env and rollout benchmarks (or reuses the JSON of earlier runs, e.g. the
-minutes-long real-size SmolVLA runs or a GPU run from another machine) and writes `benchmarks.json` (the runs,
-verbatim, in a list) and `benchmarks.md` (one table per benchmark, the machine of every run named) so the
-README can point at one place. Ratios are always taken within one run; runs from different machines are
+Runs the sampling, training, env, rollout and dataloading benchmarks (or reuses the JSON of earlier runs,
+e.g. the minutes-long real-size SmolVLA runs or a GPU run from another machine) and writes `benchmarks.json`
+(the runs, verbatim, in a list) and `benchmarks.md` (one table per benchmark, the machine of every run named)
+so the README can point at one place. Ratios are always taken within one run; runs from different machines are
 listed side by side, never divided by each other.
 """
 
@@ -17,7 +17,7 @@ from pathlib import Path
 
 import torch
 
-BENCHMARKS = ("sampling", "training", "env", "rollout")
+BENCHMARKS = ("sampling", "training", "env", "rollout", "dataloading")
 
 
 def run_key(run: dict) -> tuple[str, str]:
@@ -133,6 +133,19 @@ def _rollout_rows(runs: list[dict]) -> list[str]:
     return lines
 
 
+def _dataloading_table(run: dict) -> list[str]:
+    windows = ", ".join(f"{key} x {rows}" for key, rows in run["delta_keys"].items())
+    return [
+        f"**Training-sample reads** ({run['dataset']}, {run['frames']} frames; rows per sample: {windows}; "
+        f"{run['machine']}, median of {run['repeats']} passes over {run['samples']} random items):",
+        "",
+        "| LeRobot's reader (ms / sample) | lerobot-jiti-train's in-memory columns (ms / sample) | speed-up |",
+        "| --- | --- | --- |",
+        f"| {run['lerobot_reader_ms_per_sample']:.2f} | {run['in_memory_columns_ms_per_sample']:.3f} | "
+        f"{run['speedup']:.1f}x |",
+    ]
+
+
 def to_markdown(summary: dict) -> str:
     """The summary's runs as Markdown tables, one section per benchmark."""
     lines = ["# lerobot-jiti benchmarks", "",
@@ -149,6 +162,8 @@ def to_markdown(summary: dict) -> str:
         lines += _env_table(run) + [""]
     if by_benchmark["rollout"]:
         lines += _rollout_rows(by_benchmark["rollout"]) + [""]
+    for run in by_benchmark["dataloading"]:
+        lines += _dataloading_table(run) + [""]
     sources = sorted({run["source"] for run in summary["runs"]})
     lines.append("Sources: " + "; ".join(f"`{source}`" for source in sources) + ".")
     return "\n".join(lines) + "\n"

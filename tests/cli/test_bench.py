@@ -60,6 +60,21 @@ def test_bench_rollout_times_each_mode_in_the_control_loop(tmp_path):
     assert bad.returncode == 2 and "--camera-size must be WIDTHxHEIGHT" in bad.stderr
 
 
+def test_bench_dataloading_times_both_readers_on_a_dataset(tmp_path):
+    """Per-sample reads of LeRobot's reader and of the in-memory columns, on a given dataset; bad root refused."""
+    sample = Path(__file__).resolve().parents[1] / "fixtures" / "libero_elegant_sample"
+    figures = run_bench(tmp_path, "dataloading", "--dataset-root", str(sample), "--samples", "20", "--repeats", "2")
+    assert figures["benchmark"] == "dataloading" and figures["dataset"] == str(sample)
+    assert figures["delta_keys"]["action"] == 16 and figures["delta_keys"]["observation.state"] == 2
+    assert figures["samples"] == 20 and figures["frames"] > 20
+    assert figures["lerobot_reader_ms_per_sample"] > 0 and figures["in_memory_columns_ms_per_sample"] > 0
+    ratio = figures["lerobot_reader_ms_per_sample"] / figures["in_memory_columns_ms_per_sample"]
+    assert figures["speedup"] == pytest.approx(ratio)
+    bad = subprocess.run([BENCH, "dataloading", "--dataset-root", str(tmp_path)], capture_output=True, text=True,
+                         timeout=120)
+    assert bad.returncode == 2 and "is not a LeRobot dataset" in bad.stderr
+
+
 def test_bench_all_collects_every_benchmark_into_json_and_markdown(tmp_path):
     """`all` measures sampling / training / env and reuses the shipped rollout runs instead of re-measuring."""
     repo = Path(__file__).resolve().parents[2]
@@ -72,14 +87,16 @@ def test_bench_all_collects_every_benchmark_into_json_and_markdown(tmp_path):
     assert result.returncode == 0, result.stderr[-3000:]
     summary = json.loads((tmp_path / "benchmarks.json").read_text())
     runs = {(run["benchmark"], run.get("base_size") or run.get("base")): run for run in summary["runs"]}
-    assert [run["benchmark"] for run in summary["runs"]] == ["sampling", "training", "env", "rollout", "rollout"]
+    assert [run["benchmark"] for run in summary["runs"]] == [
+        "sampling", "training", "env", "rollout", "rollout", "dataloading"]
     rollouts = [run for run in summary["runs"] if run["benchmark"] == "rollout"]
     assert {run["source"] for run in rollouts} == set(map(str, reused))
     smolvla = json.loads(reused[1].read_text())
     assert [run for run in rollouts if "real SmolVLA" in run["base"]][0]["modes"] == smolvla["modes"]
     assert runs[("training", "tiny")]["cache_speedup"] > 0
     markdown = (tmp_path / "benchmarks.md").read_text()
-    for title in ("Candidate sampling", "feature cache", "LIBERO-Elegant env", "lerobot-rollout's loop"):
+    for title in ("Candidate sampling", "feature cache", "LIBERO-Elegant env", "lerobot-rollout's loop",
+                  "Training-sample reads"):
         assert title in markdown
     off = smolvla["modes"]["off"]["decision"]["median_ms"]
     assert f"| {off:.1f} |" in markdown  # the reused figure, verbatim
