@@ -1,24 +1,26 @@
 #!/usr/bin/env bash
 # Stage 3: Elegance Critics (Cal-QL on the frozen base's features) on the SEEN tasks only, with segment
-# rewards (the method) and binary rewards (the ablation). Critic chunk K = the base's n_action_steps (8).
-# Learning rates are CORL's Cal-QL defaults for MLP critics (Q 3e-4, actor 1e-4): the config file's 1e-5 is
+# rewards (the method) and binary rewards (the ablation), one after the other (side by side they share two
+# cores and each ran ~1.1 updates/s instead of ~5). Critic chunk K = the base's n_action_steps (8).
+# The Q learning rate is CORL's Cal-QL default for MLP critics (3e-4): the config file's 1e-5 is
 # the paper's rate for a critic on a VLM's features and barely moves a small MLP in a few thousand updates.
+# The CQL term's "policy" samples are the frozen base's own candidates (--policy.policy_samples=base), not
+# the auxiliary actor: two of the demonstrator's seven action dimensions never vary, which makes the actor's
+# importance weights degenerate (measured with the actor: log density of random chunks +71.7, actor entropy
+# -72, CQL difference -66, TD targets below zero although every reward is >= 0); the base's candidates are
+# also exactly what JITI ranks at inference. The feature cache then holds 4 base candidates per frame.
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
-train_critic() {  # scheme
-    local scheme="$1" out="$WORK/critic_$1" data="$WORK/data/seen"
-    [ -f "$out/checkpoints/last/pretrained_model/model.safetensors" ] && return 0
+for scheme in $CRITICS; do
+    out="$WORK/critic_$scheme" data="$WORK/data/seen"
+    [ -f "$out/checkpoints/last/pretrained_model/model.safetensors" ] && continue
     [ "$scheme" = binary ] && data="$WORK/data/seen_binary"
+    rm -rf "$out"
     lerobot-train --config_path="$repo/policies/jiti_critic_train.json" \
         --policy.base_policy_path="$BASE" --policy.device="${DEVICE:-cpu}" --policy.critic_chunk_length=8 \
-        --policy.reward_scheme="$scheme" --policy.num_candidates="$NUM_CANDIDATES" \
-        --policy.optimizer_lr=3e-4 --policy.optimizer_actor_lr=1e-4 \
+        --policy.reward_scheme="$scheme" --policy.num_candidates="$NUM_CANDIDATES" --policy.policy_samples=base \
+        --policy.optimizer_lr=3e-4 \
         --dataset.repo_id="local/libero_elegant_seen_$scheme" --dataset.root="$data" \
         --steps="$CRITIC_STEPS" --save_freq="$CRITIC_STEPS" --log_freq=200 --num_workers=1 \
-        --output_dir="$out" --wandb.enable=false >"$WORK/critic_$scheme.log" 2>&1
-}
-# The critics train side by side (data loading dominates; one loader worker each); logs in $WORK.
-pids=()
-for scheme in $CRITICS; do train_critic "$scheme" & pids+=("$!:$scheme"); done
-for entry in "${pids[@]}"; do
-    wait "${entry%%:*}" || { tail -20 "$WORK/critic_${entry#*:}.log" >&2; exit 1; }
+        --output_dir="$out" --wandb.enable=false >"$WORK/critic_$scheme.log" 2>&1 \
+        || { tail -20 "$WORK/critic_$scheme.log" >&2; exit 1; }
 done

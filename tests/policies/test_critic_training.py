@@ -225,3 +225,23 @@ def test_critic_loads_by_hub_id_from_the_local_hub_cache(tiny_smolvla, reward_da
     loaded = JitiPolicy.from_pretrained("me/jiti_critic")
     assert loaded.critic.q_heads[0][-1].bias.item() == 3.0
     assert Path(loaded.config.base_policy_path).parts[-1] == "base_policy"
+
+
+def test_constant_action_dimensions_are_reported_for_the_actor_source(tiny_smolvla, reward_dataset, tmp_path, caplog):
+    """A never-varying action dimension makes the importance weights degenerate: say so, name the remedy."""
+    policy = make_policy(tiny_smolvla, reward_dataset, tmp_path / "cache")
+    with caplog.at_level(logging.WARNING, logger="lerobot_jiti.policies.jiti.modeling_jiti"):
+        policy._warn_on_degenerate_box()
+    assert "constant action dimensions" not in caplog.text  # the synthetic actions vary in every dimension
+    low, high = policy.calql.box.low.clone(), policy.calql.box.high.clone()
+    high[:, 3] = low[:, 3]  # dimension 3 constant over the dataset, as LIBERO's rotation axes
+    policy.calql.box.set(low, high)
+    with caplog.at_level(logging.WARNING, logger="lerobot_jiti.policies.jiti.modeling_jiti"):
+        policy._warn_on_degenerate_box()
+    assert "3 of 21 action-chunk entries never vary" in caplog.text
+    assert "--policy.policy_samples=base" in caplog.text
+    caplog.clear()
+    policy.config.policy_samples = "base"
+    with caplog.at_level(logging.WARNING, logger="lerobot_jiti.policies.jiti.modeling_jiti"):
+        policy._warn_on_degenerate_box()
+    assert "never vary" not in caplog.text

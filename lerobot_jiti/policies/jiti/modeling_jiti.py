@@ -377,12 +377,31 @@ class JitiPolicy(PreTrainedPolicy):
         preprocessor, _ = load_processors(base_folder, device=str(config.device))
         normalized = _normalize_actions(preprocessor, table.actions)
         self.calql.box.set(*chunk_action_box(normalized, config.critic_chunk_length))
+        self._warn_on_degenerate_box()
         logger.info(
             "Critic training data: %d frames, reward scheme %s, %d rewarded frames, mean MC return %.4f",
             table.num_frames, config.reward_scheme, int((table.rewards > 0).sum()), float(table.mc_returns.mean()),
         )
         if config.feature_cache:
             self._feature_cache = self._load_feature_cache(dataset, base_folder, preprocessor)
+
+    def _warn_on_degenerate_box(self) -> None:
+        """Say when constant action dimensions make the actor's importance weights meaningless.
+
+        A dimension the dataset never varies gets a 2e-3-wide box, so the uniform density of random chunks
+        becomes huge (log U = +6.2 per such entry) and the squashed actor collapses into it: the importance-
+        sampled logsumexp is then dominated by these constants, not by Q. Measured on the LIBERO-Elegant
+        demos (two constant rotation axes, K = 8): log U = +71.7, actor entropy -72, CQL difference -66.
+        """
+        width = self.calql.box.high - self.calql.box.low
+        constant = int((width <= 2.5e-3).sum())
+        if constant and self.config.policy_samples == "actor":
+            logger.warning(
+                "%d of %d action-chunk entries never vary in the dataset (constant action dimensions); the "
+                "actor's importance-sampled CQL term is degenerate there (log density of random chunks %+.1f). "
+                "Consider --policy.policy_samples=base (the frozen base's candidates, no densities).",
+                constant, width.numel(), float(self.calql.box.log_density()),
+            )
 
     @property
     def _uses_base_candidates(self) -> bool:
