@@ -21,6 +21,7 @@ changes, so the realized rate can differ from the target: check it in the evalua
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -120,6 +121,7 @@ def write_calibrated_checkpoint(checkpoint: Path, window: dict, output: Path, em
         embed_base_checkpoint,
         resolve_checkpoint_folder,
     )
+    from lerobot_jiti.policies.jiti.configuration_jiti import JitiConfig
 
     config_file = checkpoint / "config.json"
     if not config_file.is_file():
@@ -132,8 +134,9 @@ def write_calibrated_checkpoint(checkpoint: Path, window: dict, output: Path, em
         raise CalibrationError(f"--save {output} already exists; pick a new folder (a checkpoint is never "
                                "overwritten)")
     config.update(mode="jiti", history_window=window["history_window"], threshold=window["threshold"])
-    if config.get("num_candidates", 1) < 2:
-        config["num_candidates"] = 8
+    if config.get("num_candidates", 1) < 2:  # trained with 1 (JITI needs >= 2): the config's own default
+        config["num_candidates"] = next(
+            field.default for field in dataclasses.fields(JitiConfig) if field.name == "num_candidates")
     partial = output.with_name(output.name + ".partial")
     shutil.rmtree(partial, ignore_errors=True)
     shutil.copytree(checkpoint, partial)

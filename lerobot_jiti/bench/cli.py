@@ -26,6 +26,8 @@ import json
 import logging
 from pathlib import Path
 
+from lerobot_jiti.bench.dataloading import DEFAULT_SAMPLES
+
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
@@ -63,7 +65,7 @@ def main(argv: list[str] | None = None) -> None:
     )
     dataloading.add_argument("--dataset-root", type=Path, default=None,
                              help="a local LeRobot dataset to read (default: a synthetic state-only dataset)")
-    dataloading.add_argument("--samples", type=int, default=200, help="random items read per timed pass")
+    dataloading.add_argument("--samples", type=int, default=DEFAULT_SAMPLES, help="random items read per timed pass")
     everything = sub.add_parser(
         "all", help="run every benchmark (or reuse earlier JSON) into one benchmarks.json + benchmarks.md"
     )
@@ -156,7 +158,7 @@ def _run_all(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
         ("training", size): lambda: bench_training(args.repeats, 32 if size == "tiny" else 4, size, args.device),
         ("env", "-"): lambda: bench_env(args.state_steps, args.pixel_steps),
         ("rollout", size): lambda: bench_rollout(args.decisions, size, 8, args.device, 30.0, (640, 480)),
-        ("dataloading", "-"): lambda: bench_dataloading(200, args.repeats),
+        ("dataloading", "-"): lambda: bench_dataloading(DEFAULT_SAMPLES, args.repeats),
     }
     folder, markdown = write_summary(collect(runners, reused), args.output_dir)
     print(markdown)

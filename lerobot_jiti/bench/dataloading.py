@@ -16,6 +16,9 @@ from pathlib import Path
 
 from lerobot_jiti.bench.timing import median_ms
 
+#: random items read per timed pass (the sub-command's default, and what `bench all` reads)
+DEFAULT_SAMPLES = 200
+
 
 def _delta_timestamps(features: dict, fps: float) -> dict[str, list[float]]:
     """Diffusion's windows (n_obs_steps 2, horizon 16) over the dataset's state-like keys and its action."""
@@ -27,10 +30,11 @@ def _delta_timestamps(features: dict, fps: float) -> dict[str, list[float]]:
 
 def bench_dataloading(samples: int, repeats: int, dataset_root: Path | None = None) -> dict:
     """Median ms per sample (over `repeats` passes of `samples` random items) for both readers, and the ratio."""
+    from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
     from lerobot.datasets.dataset_reader import DatasetReader
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    from lerobot_jiti.data.in_memory_columns import InMemoryColumnsReader
+    from lerobot_jiti.data.in_memory_columns import read_from_memory
 
     with tempfile.TemporaryDirectory(prefix="lerobot_jiti_bench_data_") as scratch:
         if dataset_root is None:
@@ -41,8 +45,8 @@ def bench_dataloading(samples: int, repeats: int, dataset_root: Path | None = No
             source = "synthetic state-only dataset (20 episodes x 100 frames, 8-D state, 7-D action)"
         else:
             source = str(dataset_root)
-        dataset = LeRobotDataset("local/bench", root=dataset_root)
-        deltas = _delta_timestamps(dataset.meta.features, dataset.meta.fps)
+        meta = LeRobotDatasetMetadata("local/bench", root=dataset_root)
+        deltas = _delta_timestamps(meta.features, meta.fps)
         dataset = LeRobotDataset("local/bench", root=dataset_root, delta_timestamps=deltas)
         indices = random.Random(0).sample(range(len(dataset)), min(samples, len(dataset)))
 
@@ -54,7 +58,7 @@ def bench_dataloading(samples: int, repeats: int, dataset_root: Path | None = No
             raise RuntimeError("LeRobot's DatasetReader is replaced in this process (lerobot-jiti-train's install()); "
                                "run the benchmark in a fresh process")
         lerobot_ms = median_ms(read_all, repeats, warmup=1) / len(indices)
-        dataset.reader.__class__ = InMemoryColumnsReader  # the same reader object, its queries from memory
+        read_from_memory(dataset.reader)  # the same reader object, its queries from memory
         in_memory_ms = median_ms(read_all, repeats, warmup=1) / len(indices)
         frames = len(dataset)
     return {

@@ -20,6 +20,8 @@ from torch import Tensor, nn
 from lerobot_jiti.critic.networks import mlp
 
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
+#: half-width a constant action dimension is widened to, so the box's density stays finite
+MIN_HALF_WIDTH = 1e-3
 
 
 class ActionBox(nn.Module):
@@ -41,9 +43,13 @@ class ActionBox(nn.Module):
     def set(self, low: Tensor, high: Tensor) -> None:
         """Set the (K, D) box, widened where a dimension is constant so densities stay finite."""
         low, high = low.to(self.low), high.to(self.high)
-        centre, half = (high + low) / 2, ((high - low) / 2).clamp(min=1e-3)
+        centre, half = (high + low) / 2, ((high - low) / 2).clamp(min=MIN_HALF_WIDTH)
         self.low.copy_(centre - half)
         self.high.copy_(centre + half)
+
+    def constant_entries(self) -> Tensor:
+        """(K, D) mask of the entries `set` widened because the dataset never varied them (with float headroom)."""
+        return (self.high - self.low) <= 2.5 * MIN_HALF_WIDTH
 
     def log_density(self) -> Tensor:
         """log of the uniform density over the box (the importance weight of random chunks)."""

@@ -34,28 +34,30 @@ class InMemoryColumnsReader(DatasetReader):
     workers, LeRobot's default, keeps this behaviour there: unpickling imports this module.
     """
 
-    def _column(self, key: str) -> torch.Tensor:
-        """The whole column `key` as one tensor (rows in the hf_dataset's order), built on first use."""
-        columns: dict[str, torch.Tensor] = self.__dict__.setdefault(_COLUMNS_ATTRIBUTE, {})
+    def _column(self, key: str) -> torch.Tensor | None:
+        """The whole column `key` as one tensor (rows in the hf_dataset's order), built on first use; None
+        (remembered, so it is tried once) for a column that cannot be stacked into one tensor (e.g. strings)."""
+        columns: dict[str, torch.Tensor | None] = self.__dict__.setdefault(_COLUMNS_ATTRIBUTE, {})
         if key not in columns:
-            columns[key] = torch.stack(list(self.hf_dataset[key]))
-            logger.debug("in-memory column %s: %s (%.1f MB)", key, tuple(columns[key].shape),
-                         columns[key].numel() * columns[key].element_size() / 1e6)
+            try:
+                columns[key] = torch.stack(list(self.hf_dataset[key]))
+            except (TypeError, RuntimeError):
+                columns[key] = None
+                logger.debug("column %s cannot be held as one tensor: LeRobot's query reads it", key)
         return columns[key]
 
     def _query_hf_dataset(self, query_indices: dict[str, list[int]]) -> dict[str, Any]:
         """The rows LeRobot's query returns, read from the column tensors.
 
-        Video keys are skipped as LeRobot skips them; a column that cannot be stacked into one tensor
-        (e.g. strings) is read by LeRobot's own query.
+        Video keys are skipped as LeRobot skips them; a column that cannot be stacked into one tensor is read
+        by LeRobot's own query.
         """
         result: dict[str, Any] = {}
         for key, absolute in query_indices.items():
             if key in self._meta.video_keys:
                 continue
-            try:
-                column = self._column(key)
-            except (TypeError, RuntimeError):
+            column = self._column(key)
+            if column is None:
                 result.update(super()._query_hf_dataset({key: absolute}))
                 continue
             relative = absolute if self._absolute_to_relative_idx is None else [
@@ -65,13 +67,18 @@ class InMemoryColumnsReader(DatasetReader):
         return result
 
 
+def read_from_memory(reader: DatasetReader) -> None:
+    """Turn one LeRobot `DatasetReader` (already built) into an `InMemoryColumnsReader`."""
+    reader.__class__ = InMemoryColumnsReader
+
+
 _original_init = DatasetReader.__init__
 
 
 def _init_in_memory(self: DatasetReader, *args: Any, **kwargs: Any) -> None:
     _original_init(self, *args, **kwargs)
     if type(self) is DatasetReader:
-        self.__class__ = InMemoryColumnsReader
+        read_from_memory(self)
 
 
 def install() -> None:

@@ -393,14 +393,14 @@ class JitiPolicy(PreTrainedPolicy):
         sampled logsumexp is then dominated by these constants, not by Q. Measured on the LIBERO-Elegant
         demos (two constant rotation axes, K = 8): log U = +71.7, actor entropy -72, CQL difference -66.
         """
-        width = self.calql.box.high - self.calql.box.low
-        constant = int((width <= 2.5e-3).sum())
+        constant_entries = self.calql.box.constant_entries()
+        constant = int(constant_entries.sum())
         if constant and self.config.policy_samples == "actor":
             logger.warning(
                 "%d of %d action-chunk entries never vary in the dataset (constant action dimensions); the "
                 "actor's importance-sampled CQL term is degenerate there (log density of random chunks %+.1f). "
                 "Consider --policy.policy_samples=base (the frozen base's candidates, no densities).",
-                constant, width.numel(), float(self.calql.box.log_density()),
+                constant, constant_entries.numel(), float(self.calql.box.log_density()),
             )
 
     @property
