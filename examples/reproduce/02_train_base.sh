@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Stage 2: the base policy, a LeRobot diffusion policy on the state observation (8-D robot state + 45-D object
+# Stage 2: the base policy, a LeRobot diffusion policy on the state observation (8-D robot state + 51-D object
 # poses), trained on all tasks' mixed-quality demonstrations. Why diffusion: it is a real LeRobot policy small
 # enough to train on a CPU and to ship (1.5 M parameters with down_dims 32/64/128, 6 MB), and it samples
 # chunks stochastically, so its N candidates genuinely differ (jiti's diffusion sampler draws them with
@@ -9,6 +9,9 @@
 # updates/s at batch 64 on 2 cores), with it ~10 updates/s; items are identical (tests/data/
 # test_in_memory_columns.py). Checkpoints every BASE_SAVE_FREQ steps; a larger BASE_STEPS extends a finished
 # run (the cosine schedule is rebuilt for the new length); an interrupted run resumes where it stopped.
+# Normalization: LeRobot's diffusion default maps only VISUAL / STATE / ACTION, so the ENV feature
+# (observation.environment_state) would reach the network in raw metres, where the few-millimetre offsets
+# that decide a grasp are ~0.005; ENV is min-max normalized like the robot state.
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
 final="$WORK/base/checkpoints/$(printf %06d "$BASE_STEPS")/pretrained_model"
 [ -f "$final/model.safetensors" ] && { echo "base exists: $final"; exit 0; }
@@ -21,6 +24,7 @@ rm -rf "$WORK/base"
 lerobot-jiti-train --policy.type=diffusion --policy.device="${DEVICE:-cpu}" --policy.push_to_hub=false \
     "--policy.down_dims=[32,64,128]" --policy.noise_scheduler_type=DDIM --policy.num_inference_steps=10 \
     --policy.n_obs_steps=2 --policy.horizon=16 --policy.n_action_steps=8 \
+    '--policy.normalization_mapping={"VISUAL": "MEAN_STD", "STATE": "MIN_MAX", "ENV": "MIN_MAX", "ACTION": "MIN_MAX"}' \
     --dataset.repo_id=local/libero_elegant_all --dataset.root="$WORK/data/all" \
     --steps="$BASE_STEPS" --batch_size=64 --save_freq="${BASE_SAVE_FREQ:-5000}" --log_freq=200 --num_workers=2 \
     --output_dir="$WORK/base" --wandb.enable=false

@@ -4,7 +4,7 @@ Per episode a quality style is drawn (half `elegant`, the rest split over the fl
 `envs/libero_elegant/scripted.py`, plus `jittery`: heavy action noise) and a small action noise; the scripted
 demonstrator runs in the `libero_elegant` env, whose monitors give the verdict. Output: a LeRobotDataset v3 with
 LeRobot's LIBERO features (8-D `observation.state`, 7-D `action`, task strings, 20 fps; two cameras
-`observation.images.image/image2` with `--cameras`, else the 45-D `observation.environment_state`), and:
+`observation.images.image/image2` with `--cameras`, else the 51-D `observation.environment_state`), and:
 
 - `next.reward`: 1 on a 25-frame window around the release of each elegant episode, 0 elsewhere;
 - `meta/elegance_segments.json`: those windows, plus one `violation` segment per violation (the source of

@@ -44,7 +44,7 @@ def test_sample_dataset_loads_with_lerobot_and_has_the_libero_layout():
     assert info["codebase_version"].startswith("v3") and info["fps"] == 20 and info["robot_type"] == "panda"
     frame = dataset[0]
     assert frame["observation.state"].shape == (8,) and frame["action"].shape == (7,)
-    assert frame["observation.environment_state"].shape == (45,)
+    assert frame["observation.environment_state"].shape == (51,)
     assert frame["task"] == "pick up the ketchup and place it in the basket"
     assert dataset.meta.total_episodes == 6 and sum(p.stat().st_size for p in SAMPLE.rglob("*") if p.is_file()) < 2e6
 

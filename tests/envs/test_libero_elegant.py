@@ -41,13 +41,26 @@ def test_shipped_bddl_files_match_the_generator():
 def test_every_task_builds_resets_and_steps_state_only(envs, task):
     env = envs(task)
     observation, info = env.reset(seed=0)
-    assert observation["agent_pos"].shape == (8,) and observation["environment_state"].shape == (45,)
+    assert observation["agent_pos"].shape == (8,) and observation["environment_state"].shape == (51,)
     assert info["is_success"] is False and all(info[f"itc_{c}"] for c in ("task_sequence", "target_pose"))
     for _ in range(3):
         observation, _, terminated, truncated, info = env.step(NOOP)
     assert not terminated and not truncated and info["violations"] == []
     itc = {state[0] for state in env._itc_states}
     assert {"ispreciselyon", "isorientationaligned", "positionunchanged"} <= itc
+
+
+def test_state_observation_carries_the_hand_to_object_and_object_to_target_offsets(envs):
+    from lerobot_jiti.envs.libero_elegant.tasks import HAND_TO_OBJECT_SLICE, OBJECT_TO_TARGET_SLICE
+
+    env = envs("T-0")
+    observation, _ = env.reset(seed=0)
+    for _ in range(2):
+        observation, *_ = env.step(np.array([0.5, -0.5, 0.3, 0, 0, 0, -1.0]))
+    state, eef = observation["environment_state"], observation["agent_pos"][:3]
+    np.testing.assert_allclose(state[HAND_TO_OBJECT_SLICE], state[:3] - eef, atol=1e-6)
+    np.testing.assert_allclose(state[OBJECT_TO_TARGET_SLICE], state[7:10] - state[:3], atol=1e-9)
+    assert np.linalg.norm(state[HAND_TO_OBJECT_SLICE]) > 0.05  # the hand starts away from the object
 
 
 @pytest.mark.parametrize("task", [f"T-{i}" for i in range(8)])
@@ -60,13 +73,15 @@ def test_tasks_build_with_cameras(envs, task):
     assert observation["pixels"]["image"].std() > 0  # rendered, not blank
 
 
-def run_script(env, style: str, max_steps: int = 400) -> dict:
+def run_script(env, style: str, max_steps: int | None = None) -> dict:
+    """One scripted episode from LIBERO init state 0, within the task's own step limit by default (the
+    collector's limit: a demonstration that needs more steps never succeeds in the dataset)."""
     from lerobot_jiti.envs.libero_elegant.scripted import PickPlaceScript
 
     env.init_state_id = 0  # LIBERO init state 0, whatever ran on this env before
     env.reset(seed=0)
     script = PickPlaceScript(env, style)
-    for _ in range(max_steps):
+    for _ in range(max_steps or env.elegant_task.max_steps):
         _, _, terminated, _, info = env.step(script.act())
         if terminated:
             return info
@@ -87,7 +102,8 @@ CRITERION_OF_STYLE = {
     + [("G-milk", s) for s in ("elegant", "premature_release", "misaligned")]
     + [("G-tomato_sauce", s) for s in ("elegant", "premature_release", "misaligned", "collision")]
     + [("G-salad_dressing", s) for s in ("elegant", "off_centre", "misaligned", "collision")]
-    + [("G-orange_juice", s) for s in ("elegant", "premature_release")],
+    + [("G-orange_juice", s) for s in ("elegant", "premature_release")]
+    + [("G-alphabet_soup", "elegant")],
 )
 def test_each_scripted_flaw_flips_exactly_its_criterion(envs, task, style):
     info = run_script(envs(task), style)

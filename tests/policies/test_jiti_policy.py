@@ -203,6 +203,16 @@ def test_act_base_runs_with_the_fallback(tiny_act):
     assert policy.predict_action_chunk(batch).shape == (1, 8, 7)
 
 
+def test_observation_of_another_layout_is_refused_before_the_base_runs(tiny_act):
+    """An env whose state layout changed since the checkpoint (e.g. 45 -> 51 values) gets a clear error."""
+    policy = make_policy(tiny_act, mode="full", num_candidates=3, critic_chunk_length=8)
+    batch = {"observation.state": torch.randn(1, 8), "observation.environment_state": torch.randn(1, 9)}
+    for decide in (policy.predict_action_chunk, policy.select_action):
+        with pytest.raises(ValueError, match="observation.environment_state has 9 values per step but the base "
+                                             "policy of this checkpoint was trained on 6"):
+            decide(dict(batch))
+
+
 @pytest.mark.parametrize(
     ("settings", "message"),
     [

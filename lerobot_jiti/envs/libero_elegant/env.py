@@ -14,7 +14,8 @@ goal's ITC predicates hold at that moment. The episode terminates at task succes
 Observation types: "pixels_agent_pos" (LeRobot's LIBERO layout: two cameras + robot state, turned into the
 8-D `observation.state` by LeRobot's LIBERO processor, so LIBERO checkpoints of SmolVLA / pi0.5 run as is) and
 "state" (no rendering at all): `agent_pos` = the same 8-D state, `environment_state` = the manipulated
-object's pose, its target's centre and the neighbours' poses (zero-padded to `MAX_NEIGHBOURS`).
+object's pose, its target's centre, the neighbours' poses (zero-padded to `MAX_NEIGHBOURS`), then the
+hand-to-object and object-to-target offsets (51-D, layout in `tasks.py`).
 """
 
 from __future__ import annotations
@@ -43,7 +44,9 @@ from lerobot_jiti.envs.libero_elegant.constraints import (  # noqa: E402
 )
 from lerobot_jiti.envs.libero_elegant.tasks import (  # noqa: E402
     ENV_STATE_DIM,
+    HAND_TO_OBJECT_SLICE,
     MAX_NEIGHBOURS,
+    OBJECT_TO_TARGET_SLICE,
     STATE_DIM,
     TASKS,
     ElegantTask,
@@ -146,7 +149,8 @@ class LiberoElegantEnv(LiberoEnv):
         if self.obs_type != "state":
             return super()._format_raw_obs(raw_obs)
         agent_pos = robot_state_vector(raw_obs["robot0_eef_pos"], raw_obs["robot0_eef_quat"], raw_obs["robot0_gripper_qpos"])
-        return {"agent_pos": agent_pos, "environment_state": self._environment_state()}
+        environment_state = self._environment_state(np.asarray(raw_obs["robot0_eef_pos"]))
+        return {"agent_pos": agent_pos, "environment_state": environment_state}
 
     def render(self) -> np.ndarray:
         """Camera view; for the state-only type a top-down schematic (no renderer): manipulated object red,
@@ -156,8 +160,8 @@ class LiberoElegantEnv(LiberoEnv):
         self._ensure_env()
         size, half_extent = SCHEMATIC_SIZE, SCHEMATIC_HALF_EXTENT_M
         image = np.full((size, size, 3), 235, dtype=np.uint8)
-        state = self._environment_state()
         eef = np.array(self._env.env.robots[0].controller.ee_pos)
+        state = self._environment_state(eef)
         points = [(state[7:10], (40, 160, 60)), (state[:3], (210, 40, 40)), (eef, (0, 0, 0))]
         points += [(state[10 + 7 * i : 13 + 7 * i], (50, 80, 200)) for i in range(len(self.elegant_task.neighbours[:MAX_NEIGHBOURS]))]
         for position, colour in points:
@@ -166,7 +170,9 @@ class LiberoElegantEnv(LiberoEnv):
             image[max(row - 3, 0) : row + 4, max(col - 3, 0) : col + 4] = colour
         return image
 
-    def _environment_state(self) -> np.ndarray:
+    def _environment_state(self, eef_position: np.ndarray) -> np.ndarray:
+        """The state-only `environment_state` (layout in `tasks.py`); `eef_position` is the observation's own
+        end-effector position, so the hand-to-object offset agrees exactly with `agent_pos`."""
         inner = self._env.env
         task = self.elegant_task
         state = np.zeros(ENV_STATE_DIM)
@@ -177,6 +183,8 @@ class LiberoElegantEnv(LiberoEnv):
             offset = 10 + 7 * i
             state[offset : offset + 3] = body_position(inner, name)
             state[offset + 3 : offset + 7] = _body_quat(inner, name)
+        state[HAND_TO_OBJECT_SLICE] = state[:3] - eef_position
+        state[OBJECT_TO_TARGET_SLICE] = state[7:10] - state[:3]
         return state
 
     # --- episode ---------------------------------------------------------------------------------------

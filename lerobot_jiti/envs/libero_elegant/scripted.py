@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from lerobot_jiti.envs.libero_elegant.constraints import body_position, is_grasping, touches
+from lerobot_jiti.envs.libero_elegant.constraints import body_position, contacts_of, is_grasping, touches, touches_robot
 
 STYLES = ("elegant", "premature_release", "off_centre", "misaligned", "collision")
 OFF_CENTRE_M = 0.05
@@ -122,7 +122,12 @@ class PickPlaceScript:
             action[:3] = np.clip(action[:3], -0.3, 0.3)
             self._heights.append(self._eef()[2])
             stalled = len(self._heights) > 6 and self._heights[-7] - self._heights[-1] < 0.002
-            resting = task.holder is not None and touches(sim, task.manipulated, task.holder) and stalled
+            # Resting: the object sits on the holder, or the hand itself is stopped by the holder (a short
+            # object such as the alphabet soup can hangs below a hand that meets the basket's rim first).
+            on_holder = task.holder is not None and (
+                touches(sim, task.manipulated, task.holder) or touches_robot(contacts_of(sim, task.holder))
+            )
+            resting = on_holder and stalled
             if resting or self.counter > 150:
                 self.phase, self.counter = "open", 0
         elif self.phase == "open":

@@ -13,10 +13,16 @@ from pathlib import Path
 
 BDDL_DIR = Path(__file__).parent / "bddl"
 #: Observation sizes of the state-only type: the 8-D robot state (eef position, axis-angle, gripper) and the
-#: environment state (manipulated object pose 7, its target centre 3, up to MAX_NEIGHBOURS neighbour poses 7).
+#: environment state: manipulated object pose 7, its target centre 3, up to MAX_NEIGHBOURS neighbour poses 7,
+#: then the hand-to-object offset 3 (object minus end effector) and the object-to-target offset 3 (target centre
+#: minus object). The offsets repeat what the absolute positions imply, because the skill is relative: a policy
+#: fed only absolute positions, min-max normalized over the whole table, must learn those subtractions to
+#: millimetre precision (the measured 36 000-update diffusion base never did, see examples/reproduce).
 STATE_DIM = 8
 MAX_NEIGHBOURS = 5
-ENV_STATE_DIM = 7 + 3 + 7 * MAX_NEIGHBOURS
+HAND_TO_OBJECT_SLICE = slice(7 + 3 + 7 * MAX_NEIGHBOURS, 7 + 3 + 7 * MAX_NEIGHBOURS + 3)
+OBJECT_TO_TARGET_SLICE = slice(HAND_TO_OBJECT_SLICE.stop, HAND_TO_OBJECT_SLICE.stop + 3)
+ENV_STATE_DIM = OBJECT_TO_TARGET_SLICE.stop
 
 
 @dataclass(frozen=True)

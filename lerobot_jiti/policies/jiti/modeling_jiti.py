@@ -265,6 +265,7 @@ class JitiPolicy(PreTrainedPolicy):
     def select_action(self, batch: dict[str, Any], **kwargs: Any) -> Tensor:
         """One action per call, re-deciding (and possibly intervening) whenever the chunk is used up."""
         self._reject_kwargs(kwargs)
+        self._check_observation_shapes(batch)
         self.eval()
         batch = self.sampler.observe(_without_action(batch))
         if not self._action_queue:
@@ -277,9 +278,26 @@ class JitiPolicy(PreTrainedPolicy):
     def predict_action_chunk(self, batch: dict[str, Any], **kwargs: Any) -> Tensor:
         """The chunk JITI would execute now: (B, H, D) normalized actions (makes one decision)."""
         self._reject_kwargs(kwargs)
+        self._check_observation_shapes(batch)
         self.eval()
         batch = self.sampler.observe(_without_action(batch))
         return self._decide(batch)
+
+    def _check_observation_shapes(self, batch: dict[str, Any]) -> None:
+        """Refuse vector observations (state, environment state) whose size differs from what the base policy
+        was trained on (an env whose observation layout changed since the checkpoint was made), instead of a
+        matmul error deep in the base's network. Images are not checked: VLA bases resize them themselves."""
+        for key, feature in self.base.config.input_features.items():
+            value = batch.get(key)
+            if not isinstance(value, Tensor) or feature.shape is None or len(feature.shape) != 1:
+                continue
+            if value.shape[-1] != feature.shape[0]:
+                raise ValueError(
+                    f"{key} has {value.shape[-1]} values per step but the base policy of this checkpoint was "
+                    f"trained on {feature.shape[0]}: the environment's observation layout differs from the training "
+                    "data's. Evaluate with the env the checkpoint was trained on, or retrain the base (and critic) "
+                    "on data recorded with this env."
+                )
 
     def _reject_kwargs(self, kwargs: dict) -> None:
         if kwargs.get("noise") is not None:
