@@ -4,8 +4,8 @@
 # and the tau / k calibrated on training rollouts) evaluated by LeRobot's unchanged lerobot-eval on the
 # LIBERO-Elegant seen-object tasks: the base alone (--policy.mode=off) and with JITI, on the same episodes
 # (LIBERO's first init states, one seed). Prints each run's per-task SR / ESR / violation table and the paired
-# comparison (Wilson intervals, McNemar test). EPISODES_PER_TASK (default 5) sets the size: 6 min 40 s at the
-# default on a 2-core CPU. (The shipped base does not solve the tasks yet: see README "Results".)
+# comparison (Wilson intervals, McNemar test). EPISODES_PER_TASK (default 5) sets the size (README "Set-up"
+# gives the time on a 2-core CPU); README "Results" has the same comparison at larger size.
 set -euo pipefail
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 source "$repo/examples/use_project_venv.sh"

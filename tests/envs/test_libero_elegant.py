@@ -73,15 +73,15 @@ def test_tasks_build_with_cameras(envs, task):
     assert observation["pixels"]["image"].std() > 0  # rendered, not blank
 
 
-def run_script(env, style: str, max_steps: int | None = None) -> dict:
-    """One scripted episode from LIBERO init state 0, within the task's own step limit by default (the
-    collector's limit: a demonstration that needs more steps never succeeds in the dataset)."""
+def run_script(env, style: str, max_steps: int = 400) -> dict:
+    """One scripted episode from LIBERO init state 0 (at most `max_steps`; the flawed styles' detours can
+    need more than a task's own limit)."""
     from lerobot_jiti.envs.libero_elegant.scripted import PickPlaceScript
 
     env.init_state_id = 0  # LIBERO init state 0, whatever ran on this env before
     env.reset(seed=0)
     script = PickPlaceScript(env, style)
-    for _ in range(max_steps or env.elegant_task.max_steps):
+    for _ in range(max_steps):
         _, _, terminated, _, info = env.step(script.act())
         if terminated:
             return info
@@ -102,8 +102,7 @@ CRITERION_OF_STYLE = {
     + [("G-milk", s) for s in ("elegant", "premature_release", "misaligned")]
     + [("G-tomato_sauce", s) for s in ("elegant", "premature_release", "misaligned", "collision")]
     + [("G-salad_dressing", s) for s in ("elegant", "off_centre", "misaligned", "collision")]
-    + [("G-orange_juice", s) for s in ("elegant", "premature_release")]
-    + [("G-alphabet_soup", "elegant")],
+    + [("G-orange_juice", s) for s in ("elegant", "premature_release")],
 )
 def test_each_scripted_flaw_flips_exactly_its_criterion(envs, task, style):
     info = run_script(envs(task), style)
@@ -114,6 +113,15 @@ def test_each_scripted_flaw_flips_exactly_its_criterion(envs, task, style):
     assert info["elegant_success"] is (style == "elegant") and info["is_success"] is (style == "elegant")
     for violation in info["violations"]:
         assert violation["criterion"] == CRITERION_OF_STYLE[style] and violation["step"] > 0
+
+
+@pytest.mark.parametrize("task", ["G-alphabet_soup", "G-milk", "T-0"])
+def test_elegant_demonstration_fits_the_tasks_step_limit(envs, task):
+    """The collector stops at the task's limit: an elegant demo that needs more steps never reaches the data
+    (alphabet soup did, until the demonstrator let go when its hand met the basket's rim)."""
+    env = envs(task)
+    info = run_script(env, "elegant", max_steps=env.elegant_task.max_steps)
+    assert info["elegant_success"], info["violations"]
 
 
 def test_success_waits_for_release_and_settling(envs):
