@@ -21,7 +21,6 @@ changes, so the realized rate can differ from the target: check it in the evalua
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import math
 import os
@@ -135,8 +134,7 @@ def write_calibrated_checkpoint(checkpoint: Path, window: dict, output: Path, em
                                "overwritten)")
     config.update(mode="jiti", history_window=window["history_window"], threshold=window["threshold"])
     if config.get("num_candidates", 1) < 2:  # trained with 1 (JITI needs >= 2): the config's own default
-        config["num_candidates"] = next(
-            field.default for field in dataclasses.fields(JitiConfig) if field.name == "num_candidates")
+        config["num_candidates"] = JitiConfig.num_candidates
     partial = output.with_name(output.name + ".partial")
     shutil.rmtree(partial, ignore_errors=True)
     shutil.copytree(checkpoint, partial)

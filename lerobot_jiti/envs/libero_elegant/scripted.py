@@ -19,7 +19,14 @@ from typing import Any
 
 import numpy as np
 
-from lerobot_jiti.envs.libero_elegant.constraints import body_position, contacts_of, is_grasping, touches, touches_robot
+from lerobot_jiti.envs.libero_elegant.constraints import (
+    body_position,
+    contact_map,
+    contacts_of,
+    is_grasping,
+    touches,
+    touches_robot,
+)
 
 STYLES = ("elegant", "premature_release", "off_centre", "misaligned", "collision")
 OFF_CENTRE_M = 0.05
@@ -124,8 +131,10 @@ class PickPlaceScript:
             stalled = len(self._heights) > 6 and self._heights[-7] - self._heights[-1] < 0.002
             # Resting: the object sits on the holder, or the hand itself is stopped by the holder (a short
             # object such as the alphabet soup can hangs below a hand that meets the basket's rim first).
+            contacts = contact_map(sim)  # one pass over MuJoCo's contacts for both checks
             on_holder = task.holder is not None and (
-                touches(sim, task.manipulated, task.holder) or touches_robot(contacts_of(sim, task.holder))
+                touches(sim, task.manipulated, task.holder, contacts)
+                or touches_robot(contacts_of(sim, task.holder, contacts))
             )
             resting = on_holder and stalled
             if resting or self.counter > 150:

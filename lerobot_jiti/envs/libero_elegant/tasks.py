@@ -16,11 +16,12 @@ BDDL_DIR = Path(__file__).parent / "bddl"
 #: environment state: manipulated object pose 7, its target centre 3, up to MAX_NEIGHBOURS neighbour poses 7,
 #: then the hand-to-object offset 3 (object minus end effector) and the object-to-target offset 3 (target centre
 #: minus object). The offsets repeat what the absolute positions imply, because the skill is relative: a policy
-#: fed only absolute positions, min-max normalized over the whole table, must learn those subtractions to
-#: millimetre precision (the measured 36 000-update diffusion base never did, see examples/reproduce).
+#: fed only absolute positions must learn those subtractions to millimetre precision (the measured
+#: 36 000-update diffusion base never did, see README "Results").
 STATE_DIM = 8
 MAX_NEIGHBOURS = 5
-HAND_TO_OBJECT_SLICE = slice(7 + 3 + 7 * MAX_NEIGHBOURS, 7 + 3 + 7 * MAX_NEIGHBOURS + 3)
+POSES_DIM = 7 + 3 + 7 * MAX_NEIGHBOURS  # the absolute part: object pose, target centre, neighbour poses
+HAND_TO_OBJECT_SLICE = slice(POSES_DIM, POSES_DIM + 3)
 OBJECT_TO_TARGET_SLICE = slice(HAND_TO_OBJECT_SLICE.stop, HAND_TO_OBJECT_SLICE.stop + 3)
 ENV_STATE_DIM = OBJECT_TO_TARGET_SLICE.stop
 

@@ -264,10 +264,7 @@ class JitiPolicy(PreTrainedPolicy):
     @torch.no_grad()
     def select_action(self, batch: dict[str, Any], **kwargs: Any) -> Tensor:
         """One action per call, re-deciding (and possibly intervening) whenever the chunk is used up."""
-        self._reject_kwargs(kwargs)
-        self._check_observation_shapes(batch)
-        self.eval()
-        batch = self.sampler.observe(_without_action(batch))
+        batch = self._observe(batch, kwargs)
         if not self._action_queue:
             chunk = self._decide(batch)
             self._action_queue.extend(chunk.transpose(0, 1))
@@ -277,11 +274,15 @@ class JitiPolicy(PreTrainedPolicy):
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Any], **kwargs: Any) -> Tensor:
         """The chunk JITI would execute now: (B, H, D) normalized actions (makes one decision)."""
+        return self._decide(self._observe(batch, kwargs))
+
+    def _observe(self, batch: dict[str, Any], kwargs: dict) -> dict[str, Any]:
+        """What both inference entry points do first: refuse bad arguments and observations, switch to eval
+        mode, and feed the observation to the sampler (which keeps the base's observation history)."""
         self._reject_kwargs(kwargs)
         self._check_observation_shapes(batch)
         self.eval()
-        batch = self.sampler.observe(_without_action(batch))
-        return self._decide(batch)
+        return self.sampler.observe(_without_action(batch))
 
     def _check_observation_shapes(self, batch: dict[str, Any]) -> None:
         """Refuse vector observations (state, environment state) whose size differs from what the base policy
