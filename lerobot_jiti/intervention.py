@@ -47,14 +47,15 @@ class SelectionRule(StrEnum):
 
 
 def select_candidates(
-    scores: Tensor, rule: SelectionRule, generator: torch.Generator | None = None
+    scores: Tensor, rule: SelectionRule, random_indices: Tensor | None = None
 ) -> tuple[Tensor, Tensor]:
     """Pick one candidate per row.
 
     Args:
         scores: (B, N) critic values of the N candidates of each row.
         rule: the selection rule.
-        generator: randomness for ``SelectionRule.RANDOM`` (reproducible when seeded).
+        random_indices: (B,) the uniform draws ``SelectionRule.RANDOM`` returns (the caller draws them from
+            its per-episode streams, so they do not depend on the other rows); required for that rule.
 
     Returns:
         indices: (B,) long, index of the chosen candidate in [0, N).
@@ -66,10 +67,11 @@ def select_candidates(
     finite = torch.isfinite(scores)
     fell_back = ~finite.any(dim=1)
     if rule is SelectionRule.RANDOM:
-        indices = torch.randint(
-            num_candidates, (batch_size,), generator=generator, device=torch.device("cpu")
-        ).to(scores.device)
-        return indices, torch.zeros_like(fell_back)
+        if random_indices is None or random_indices.shape != (batch_size,):
+            raise ValueError(f"the random rule needs random_indices shaped ({batch_size},), one per row")
+        if bool(((random_indices < 0) | (random_indices >= num_candidates)).any()):
+            raise ValueError(f"random_indices must lie in [0, {num_candidates})")
+        return random_indices.to(scores.device), torch.zeros_like(fell_back)
 
     if rule is SelectionRule.BEST:
         masked = torch.where(finite, scores, torch.full_like(scores, -torch.inf))

@@ -88,14 +88,14 @@ def test_median_of_even_count_is_lower_median():
     assert index.tolist() == [3]  # sorted 1,2,3,4 -> lower median 2 at index 3
 
 
-def test_random_selection_is_uniform_and_seeded():
-    generator = torch.Generator().manual_seed(0)
-    scores = torch.zeros(4000, 4)
-    index, _ = select_candidates(scores, SelectionRule.RANDOM, generator)
-    counts = torch.bincount(index, minlength=4).float() / 4000
-    assert torch.all((counts - 0.25).abs() < 0.03)
-    again, _ = select_candidates(scores, SelectionRule.RANDOM, torch.Generator().manual_seed(0))
-    assert torch.equal(index, again)
+def test_random_selection_returns_the_callers_draws_and_checks_them():
+    indices = torch.tensor([3, 0, 2])
+    index, fell_back = select_candidates(torch.zeros(3, 4), SelectionRule.RANDOM, indices)
+    assert index.tolist() == [3, 0, 2] and not fell_back.any()
+    with pytest.raises(ValueError, match="random_indices"):
+        select_candidates(torch.zeros(3, 4), SelectionRule.RANDOM)
+    with pytest.raises(ValueError, match=r"\[0, 4\)"):
+        select_candidates(torch.zeros(3, 4), SelectionRule.RANDOM, torch.tensor([0, 4, 1]))
 
 
 @pytest.mark.parametrize("rule", [SelectionRule.BEST, SelectionRule.MEDIAN, SelectionRule.WORST])

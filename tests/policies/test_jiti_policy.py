@@ -7,6 +7,7 @@ import torch
 
 from lerobot_jiti.policies.jiti.configuration_jiti import JitiConfig
 from lerobot_jiti.policies.jiti.modeling_jiti import JitiPolicy
+from lerobot_jiti.sampling.noise_streams import EpisodeNoiseStreams
 from tests.sampling.test_samplers import smolvla_batch
 
 
@@ -62,13 +63,32 @@ def test_default_chunk_is_paired_across_modes(tiny_smolvla):
     torch.testing.assert_close(defaults[0], defaults[2])
 
 
+def rows(batch: dict, start: int, stop: int) -> dict:
+    return {k: v[start:stop] if isinstance(v, (torch.Tensor, list)) else v for k, v in batch.items()}
+
+
+@pytest.mark.parametrize("selection", ["best", "random"])
+def test_an_episode_decides_alike_in_any_batch(tiny_smolvla, selection):
+    """The second episode of a task gets the same chunks whether it runs as row 1 of a batch of two or alone
+    after the first: lerobot-eval runs with other batch sizes or episode counts stay paired."""
+    batch = smolvla_batch(tiny_smolvla)
+    together = make_policy(tiny_smolvla, mode="full", num_candidates=4, selection=selection)
+    both = run_decisions(together, batch, 25)
+    alone = make_policy(tiny_smolvla, mode="full", num_candidates=4, selection=selection)
+    alone.critic.load_state_dict(together.critic.state_dict())  # one critic (both are randomly initialised)
+    first, second = run_decisions(alone, rows(batch, 0, 1), 25), run_decisions(alone, rows(batch, 1, 2), 25)
+    torch.testing.assert_close(torch.cat([first, second], dim=1), both)
+    assert [s["chosen_index"] for s in alone.episode_statistics] == [s["chosen_index"] for s in together.episode_statistics]
+
+
 def test_off_mode_equals_the_base_policy(tiny_smolvla):
     policy = make_policy(tiny_smolvla, mode="off", num_candidates=1)
     batch = smolvla_batch(tiny_smolvla)
     chunk = policy.predict_action_chunk(dict(batch))
-    noise = torch.randn((2, 1, 10, 32), generator=torch.Generator().manual_seed(0))  # seed 0, episode batch 0
+    streams = EpisodeNoiseStreams(0, policy.sampler.noise_shape)  # seed 0, the first two episodes of the task
+    streams.start_episodes(batch["task"])
     policy.base.reset()
-    own = policy.base.predict_action_chunk(dict(batch), noise=noise[:, 0])
+    own = policy.base.predict_action_chunk(dict(batch), noise=streams.default_noise(torch.device("cpu")))
     torch.testing.assert_close(chunk, own, atol=1e-5, rtol=1e-4)
     assert all(s["interventions"] == 0 for s in policy.episode_statistics)
 

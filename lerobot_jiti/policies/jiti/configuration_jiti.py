@@ -109,9 +109,9 @@ class JitiConfig(PreTrainedConfig):
     # Which candidate to execute when intervening: "best" (argmax Q), "median", "worst" (case study) or
     # "random" (uniform, ignores Q: the random-choice baseline).
     selection: str = "best"
-    # Seed of the candidate noise and of random selection. None: draw from torch's global RNG, so
-    # `lerobot-eval --seed` governs reproducibility; an int: a private generator seeded at construction
-    # (reseeded at every `reset()` with seed + episode batch index), independent of other RNG use.
+    # Seed of the sampling noise and of random selection: every episode gets private streams seeded from
+    # (seed, task, episode number of that task), independent of batch size and other RNG use
+    # (`sampling/noise_streams.py`). None: torch's seed when the policy is built, i.e. `lerobot-eval --seed`.
     seed: int | None = None
     # Folder where per-episode JITI statistics (decisions, interventions, q/dq traces, chosen indices)
     # are appended as JSON lines (`jiti_episodes.jsonl`) at every reset and at exit; typically the same

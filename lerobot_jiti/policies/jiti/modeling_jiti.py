@@ -61,13 +61,12 @@ from lerobot_jiti.policies.jiti.training import (
     split_time,
 )
 from lerobot_jiti.sampling import CandidateSampler, make_sampler
+from lerobot_jiti.sampling.noise_streams import EpisodeNoiseStreams
 from lerobot_jiti.sampling.observation_features import ObservationSummary
 
 logger = logging.getLogger(__name__)
 
 STATS_FILE = "jiti_episodes.jsonl"
-# Offset between the seeds of the default-chunk and the candidate noise streams.
-CANDIDATE_STREAM_OFFSET = 1_000_003
 
 
 class JitiPolicy(PreTrainedPolicy):
@@ -130,9 +129,11 @@ class JitiPolicy(PreTrainedPolicy):
         self.controller = InterventionController(
             JitiMode(config.mode), config.history_window, config.threshold
         )
-        # Two noise streams (see `_decide`); None = torch's global RNG, governed by lerobot's --seed.
-        self._default_generator = None if config.seed is None else torch.Generator()
-        self._candidate_generator = None if config.seed is None else torch.Generator()
+        # Per-episode noise streams (see `sampling/noise_streams.py`), seeded by --policy.seed or, when unset,
+        # by torch's seed at construction (what `lerobot-eval --seed` sets before building the policy).
+        self._noise = EpisodeNoiseStreams(
+            torch.initial_seed() if config.seed is None else config.seed, self.sampler.noise_shape
+        )
         self.last_candidates: Tensor | None = None  # (B, N, H, D) of the latest decision, for inspection
         self.last_scores: Tensor | None = None  # (B, N) critic values of those candidates (None: not scored)
         self._episode_log = EpisodeLog(config.stats_dir)
@@ -250,10 +251,7 @@ class JitiPolicy(PreTrainedPolicy):
         self._action_queue: deque[Tensor] = deque()
         self._step = 0
         self.sampler.reset()
-        if self.config.seed is not None:
-            episode_seed = self.config.seed + self._episode_log.batch_index
-            self._default_generator.manual_seed(episode_seed)
-            self._candidate_generator.manual_seed(episode_seed + CANDIDATE_STREAM_OFFSET)
+        self._noise.end_episodes()
 
     @property
     def episode_statistics(self) -> list[dict]:
@@ -303,7 +301,7 @@ class JitiPolicy(PreTrainedPolicy):
     def _reject_kwargs(self, kwargs: dict) -> None:
         if kwargs.get("noise") is not None:
             raise ValueError(
-                "jiti draws its own candidate noise (seeded by --policy.seed or torch's RNG); do not pass noise"
+                "jiti draws its own candidate noise (seeded by --policy.seed or lerobot's --seed); do not pass noise"
             )
         rtc_keys = {"inference_delay", "prev_chunk_left_over", "execution_horizon"} & kwargs.keys()
         if rtc_keys:
@@ -315,17 +313,25 @@ class JitiPolicy(PreTrainedPolicy):
     def _decide(self, batch: dict[str, Any]) -> Tensor:
         """One new-chunk decision for every batch row: (B, H, D) chunk to execute.
 
-        The default chunk's noise and the other candidates' noise come from separate streams, so the
-        default chunk of every decision is the same whatever the mode, N or the interventions so far
-        (paired comparisons across variants with one seed).
+        The noise comes from per-episode streams (`sampling/noise_streams.py`): the default chunk of every
+        decision is the same whatever the mode, N, the interventions so far or the batch it runs in, so
+        variants evaluated with one seed are paired in their noise as well as their initial states.
         """
         config = self.config
         started = time.perf_counter()
         encoding = self.sampler.encode(batch)
         batch_size = encoding.batch_size
         device = torch.device(config.device)
-        default_noise = self.sampler.draw_noise(batch_size, 1, device, self._default_generator)
-        default = self.sampler.decode_default(encoding, default_noise[:, 0]).unsqueeze(1)  # (B, 1, H, D)
+        if self._noise.batch_size != batch_size:  # the first decision after a reset (or a new batch)
+            self._noise.start_episodes(_episode_tasks(batch, batch_size))
+        default_noise = self._noise.default_noise(device)  # (B, H_model, D_model)
+        default = self.sampler.decode_default(encoding, default_noise).unsqueeze(1)  # (B, 1, H, D)
+        # Drawn at every decision so each row's stream advances alike, intervening or not.
+        candidate_noise = self._noise.candidate_noise(config.num_candidates - 1, device)
+        selection = SelectionRule(config.selection)
+        random_indices = (
+            self._noise.random_indices(config.num_candidates, device) if selection is SelectionRule.RANDOM else None
+        )
         mode = self.controller.mode
         features = None if mode is JitiMode.OFF else self._features(encoding, batch)
 
@@ -339,12 +345,11 @@ class JitiPolicy(PreTrainedPolicy):
         chosen_q = q_default
         self.last_candidates, self.last_scores = default, None
         if bool(intervene.any()):
-            noise = self.sampler.draw_noise(batch_size, config.num_candidates - 1, device, self._candidate_generator)
-            candidates = torch.cat([default, self.sampler.decode(encoding, noise)], dim=1)  # (B, N, H, D)
+            candidates = torch.cat([default, self.sampler.decode(encoding, candidate_noise)], dim=1)  # (B, N, H, D)
             scores = self._score(features, candidates)
             if scores is None:
                 scores = torch.full((batch_size, candidates.shape[1]), torch.nan, device=candidates.device)
-            index, fell_back = select_candidates(scores, SelectionRule(config.selection), self._candidate_generator)
+            index, fell_back = select_candidates(scores, selection, random_indices)
             if bool(fell_back[intervene.to(fell_back.device)].any()):
                 self._warn_once(
                     "nonfinite",
@@ -633,6 +638,16 @@ def _read_safetensors(path: Path) -> dict[str, Tensor]:
             f"cannot read {path} ({type(err).__name__}: {err}); the file is corrupt or truncated: "
             "re-download or re-save the checkpoint"
         ) from err
+
+
+def _episode_tasks(batch: dict[str, Any], batch_size: int) -> list[str]:
+    """Each row's task string (lerobot-eval and lerobot-rollout pass it as `task`), "" where there is none."""
+    tasks = batch.get("task")
+    if isinstance(tasks, str):
+        return [tasks] * batch_size
+    if isinstance(tasks, (list, tuple)) and len(tasks) == batch_size:
+        return [str(task) for task in tasks]
+    return [""] * batch_size
 
 
 class EpisodeLog:
