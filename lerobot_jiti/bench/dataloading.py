@@ -9,12 +9,12 @@ state-only dataset built in a temporary folder (so the benchmark runs offline on
 
 from __future__ import annotations
 
-import platform
 import random
 import tempfile
 from pathlib import Path
 
 from lerobot_jiti.bench.timing import median_ms
+from lerobot_jiti.machine import machine_label
 
 #: random items read per timed pass (the sub-command's default, and what `bench all` reads)
 DEFAULT_SAMPLES = 200
@@ -63,7 +63,7 @@ def bench_dataloading(samples: int, repeats: int, dataset_root: Path | None = No
         frames = len(dataset)
     return {
         "benchmark": "dataloading",
-        "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
+        "machine": machine_label(),
         "dataset": source,
         "frames": frames,
         "delta_keys": {key: len(values) for key, values in deltas.items()},

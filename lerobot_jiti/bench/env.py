@@ -6,9 +6,10 @@ on and off, in the state-only type (no rendering) and with two 256 px cameras; p
 
 from __future__ import annotations
 
-import platform
 import statistics
 import time
+
+from lerobot_jiti.machine import machine_label
 
 
 def _episode_step_ms(env, steps: int) -> float:
@@ -34,7 +35,7 @@ def bench_env(state_steps: int, pixel_steps: int) -> dict:
     results: dict = {
         "benchmark": "env",
         "task": "T-0",
-        "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
+        "machine": machine_label(),
         "renderer": "MuJoCo EGL (offscreen)",
     }
     for obs_type, steps, size in (("state", state_steps, 64), ("pixels_agent_pos", pixel_steps, 256)):

@@ -14,7 +14,6 @@ value fluctuates; decisions split into intervening / not), `full` (N candidates 
 
 from __future__ import annotations
 
-import platform
 import statistics
 import tempfile
 import time
@@ -22,6 +21,8 @@ from pathlib import Path
 
 import numpy as np
 import torch
+
+from lerobot_jiti.machine import machine_label
 
 MODES = ("off", "jiti", "full")
 
@@ -122,8 +123,7 @@ def bench_rollout(decisions: int, base_size: str, num_candidates: int, device: s
         "num_candidates": num_candidates,
         "decisions_per_mode": decisions,
         "device": device,
-        "machine": f"{platform.machine()} {platform.processor() or ''}".strip()
-        + (f", {torch.cuda.get_device_name()}" if device.startswith("cuda") else ""),
+        "machine": machine_label(device),
         "torch_threads": torch.get_num_threads(),
         "fps": fps,
         "tick_budget_ms": round(budget_ms, 2),

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import platform
 import tempfile
 from pathlib import Path
 
 import torch
 
 from lerobot_jiti.bench.timing import median_ms
+from lerobot_jiti.machine import machine_label
 
 CANDIDATE_COUNTS = (1, 4, 8, 16)
 
@@ -52,7 +52,7 @@ def bench_sampling(repeats: int) -> dict:
         "chunk_size": base.config.chunk_size,
         "flow_steps": base.config.num_steps,
         "repeats": repeats,
-        "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
+        "machine": machine_label(),
         "torch_threads": torch.get_num_threads(),
         "naive_ms": {},
         "shared_prefix_ms": {},

@@ -11,11 +11,12 @@ from __future__ import annotations
 
 import datetime
 import json
-import platform
 from collections.abc import Callable
 from pathlib import Path
 
 import torch
+
+from lerobot_jiti.machine import machine_label
 
 BENCHMARKS = ("sampling", "training", "env", "rollout", "dataloading")
 
@@ -56,7 +57,7 @@ def collect(runners: dict[tuple[str, str], Callable[[], dict]], reused: list[dic
     runs.sort(key=lambda run: (BENCHMARKS.index(run["benchmark"]), run_key(run)[1]))
     return {
         "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-        "collector_machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
+        "collector_machine": machine_label(),
         "torch": torch.__version__,
         "runs": runs,
     }

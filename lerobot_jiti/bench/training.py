@@ -13,7 +13,6 @@ tokens at 128 px, 4-layer 64-wide LM), on 4 episodes x 40 frames; `smolvla`, the
 
 from __future__ import annotations
 
-import platform
 import tempfile
 import time
 from pathlib import Path
@@ -21,6 +20,7 @@ from pathlib import Path
 import torch
 
 from lerobot_jiti.bench.timing import median_ms
+from lerobot_jiti.machine import machine_label
 
 
 BASE_SIZES = {
@@ -52,7 +52,7 @@ def bench_training(repeats: int, batch_size: int, base_size: str = "tiny", devic
         "critic_chunk_length": 10,
         "batch_size": batch_size,
         "repeats": repeats,
-        "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
+        "machine": machine_label(),
         "torch_threads": torch.get_num_threads(),
     }
     with tempfile.TemporaryDirectory() as tmp:

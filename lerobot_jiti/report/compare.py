@@ -1,9 +1,10 @@
 """`lerobot-jiti-report compare`: variants evaluated on the same episodes, side by side, with significance.
 
 Each variant is one `lerobot-eval` output folder (with `--env.stats_dir` and, for jiti, `--policy.stats_dir`
-pointing into it). Per variant and task: episodes, SR and ESR with 95 % Wilson intervals, interventions and
+pointing into it; a `command.txt` there, as the reproduction's stage 5 writes, is copied into the result). Per variant and task: episodes, SR and ESR with 95 % Wilson intervals, interventions and
 decisions per episode, median decision latency (jiti's own per-decision timing); per requested pair (e.g. jiti vs base, jiti vs full): McNemar's exact test on the
-paired ESR (and SR) outcomes, overall and per task.
+paired ESR (and SR) outcomes, overall and per task. `provenance` names the machine and software that
+collected the figures (latencies are only comparable on one machine) and each variant's command.
 """
 
 from __future__ import annotations
@@ -11,10 +12,12 @@ from __future__ import annotations
 import statistics
 from pathlib import Path
 
+from lerobot_jiti.machine import describe_machine
 from lerobot_jiti.report.cli import ENV_EPISODES, JITI_EPISODES, _read_jsonl
 from lerobot_jiti.report.significance import mcnemar_exact, pair_outcomes, wilson_interval
 
 METRICS = {"sr": "task_success", "esr": "elegant_success"}
+COMMAND_FILE = "command.txt"  # the lerobot-eval command line that produced a variant's folder
 
 
 def _rates(records: list[dict]) -> dict:
@@ -42,7 +45,10 @@ def compare_runs(variants: dict[str, Path], pairs: list[tuple[str, str]]) -> dic
     if unknown:
         raise ValueError(f"--pair names {sorted(unknown)} are not among the variants {sorted(variants)}")
     loaded = {name: _load(Path(folder)) for name, folder in variants.items()}
-    result: dict = {"variants": {}, "pairs": []}
+    commands = {name: (Path(folder) / COMMAND_FILE).read_text().strip() for name, folder in variants.items()
+                if (Path(folder) / COMMAND_FILE).is_file()}
+    result: dict = {"variants": {}, "pairs": [],
+                    "provenance": {"collected_on": describe_machine(), "commands": commands}}
     for name, (records, jiti) in loaded.items():
         tasks = sorted({r["task"] for r in records})
         entry = {"overall": _rates(records),
@@ -96,4 +102,9 @@ def to_markdown(result: dict) -> str:
             lines.append(f"| {pair['first']} vs {pair['second']} | {esr['pairs']} | {esr['first_only']} / "
                          f"{esr['second_only']} | "
                          f"{esr['p_value']:.4g} | {pair['sr']['p_value']:.4g} | {pair.get('intervention_ratio', '-')} |")
+    machine = result.get("provenance", {}).get("collected_on")
+    if machine:
+        lines += ["", f"Collected on {machine['machine']} ({machine['cpu_cores']} cores), torch {machine['torch']}, "
+                  f"lerobot {machine['lerobot']}, lerobot_policy_jiti {machine['lerobot_policy_jiti']} "
+                  f"(commit {machine['git_commit']})."]
     return "\n".join(lines) + "\n"

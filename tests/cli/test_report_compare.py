@@ -61,6 +61,7 @@ def test_compare_cli_table_and_json(tmp_path):
                      [{"interventions": 10, "decisions": 10}] * 10)
     jiti = write_run(tmp_path / "jiti", records("T-0", [True] * 8 + [False, True]),
                      [{"interventions": 3, "decisions": 10, "decision_ms": [4.0, 6.0, float("nan")]}] * 10)
+    (jiti / "command.txt").write_text("lerobot-eval --policy.path=ckpt --env.type=libero_elegant\n")
     output = tmp_path / "compare.json"
     result = subprocess.run([REPORT, "compare", f"--variant=base={base}", f"--variant=full={full}",
                              f"--variant=jiti={jiti}", "--pair=jiti:base", "--pair=jiti:full", f"--output={output}"],
@@ -75,6 +76,10 @@ def test_compare_cli_table_and_json(tmp_path):
     assert report["variants"]["jiti"]["overall"]["decision_ms_median"] == 5.0
     assert jiti_vs_full["intervention_ratio"] == 0.3 and "intervention_ratio" not in jiti_vs_base
     assert math.isclose(jiti_vs_full["sr"]["p_value"], 1.0)
+    provenance = report["provenance"]
+    assert provenance["commands"] == {"jiti": "lerobot-eval --policy.path=ckpt --env.type=libero_elegant"}
+    assert provenance["collected_on"]["cpu_cores"] >= 1 and provenance["collected_on"]["torch"]
+    assert f"Collected on {provenance['collected_on']['machine']}" in result.stdout
     assert "| jiti vs base | 10 | 8 / 1 |" in result.stdout
     assert "| T-0 | 100 / 20 (n=10) | 100 / 70 (n=10) | 100 / 90 (n=10) |" in result.stdout and output.with_suffix(".md").read_text() == result.stdout
     bad = subprocess.run([REPORT, "compare", f"--variant=base={base}", "--pair=jiti:base"], capture_output=True,
