@@ -5,7 +5,8 @@
 # LIBERO-Elegant seen-object tasks: the base alone (--policy.mode=off) and with JITI, on the same episodes
 # (LIBERO's first init states, one seed). Prints each run's per-task SR / ESR / violation table and the paired
 # comparison (Wilson intervals, McNemar test). EPISODES_PER_TASK (default 5) sets the size (README "Set-up"
-# gives the time on a 2-core CPU); README "Results" has the same comparison at larger size.
+# gives the time on a 2-core CPU); README "Results" has the same comparison at larger size. ASYNC_ENVS=true
+# steps the envs in subprocesses: worth it with many cores, twice as slow on 2 (examples/reproduce/common.sh).
 set -euo pipefail
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 source "$repo/examples/use_project_venv.sh"
@@ -21,7 +22,7 @@ for variant in base jiti; do
     echo "lerobot-eval: $variant on libero_elegant_seen, $episodes episodes per task (log: $out/$variant.log)"
     lerobot-eval --policy.path="$checkpoint" "${flags[@]}" --policy.stats_dir="$out/$variant" \
         --env.type=libero_elegant --env.task=libero_elegant_seen --env.obs_type=state --env.stats_dir="$out/$variant" \
-        --eval.n_episodes="$episodes" --eval.batch_size="$episodes" --eval.use_async_envs=true --seed=1000 \
+        --eval.n_episodes="$episodes" --eval.batch_size="$episodes" --eval.use_async_envs="${ASYNC_ENVS:-false}" --seed=1000 \
         --output_dir="$out/$variant" >"$out/$variant.log" 2>&1 || { tail -20 "$out/$variant.log" >&2; exit 1; }
 done
 for variant in base jiti; do

@@ -17,7 +17,10 @@ CRITIC_STEPS="${CRITIC_STEPS:-2000}"           # Cal-QL critic updates
 EVAL_EPISODES="${EVAL_EPISODES:-50}"           # per task: LIBERO's 50 init states, paired across variants
 ABLATION_EPISODES="${ABLATION_EPISODES:-$EVAL_EPISODES}"  # the same first init states, for the ablations
 EVAL_BATCH="${EVAL_BATCH:-10}"                 # parallel envs per lerobot-eval
-ASYNC_ENVS="${ASYNC_ENVS:-true}"               # step the batch's envs in subprocesses (uses every core)
+# Step the batch's envs in subprocesses? On the 2-core CPU one process is twice as fast (10 episodes of one
+# task: 64 s vs 129 s; the 10 subprocesses spend the difference importing and building LIBERO); with many cores
+# set ASYNC_ENVS=true.
+ASYNC_ENVS="${ASYNC_ENVS:-false}"
 EVAL_SEED="${EVAL_SEED:-1000}"                 # one seed for every variant: paired episodes and noise
 NUM_CANDIDATES="${NUM_CANDIDATES:-8}"
 CRITICS="${CRITICS:-segment binary}"            # reward schemes whose critics stages 3-4 train and calibrate
