@@ -45,8 +45,9 @@ def compare_runs(variants: dict[str, Path], pairs: list[tuple[str, str]]) -> dic
     if unknown:
         raise ValueError(f"--pair names {sorted(unknown)} are not among the variants {sorted(variants)}")
     loaded = {name: _load(Path(folder)) for name, folder in variants.items()}
-    commands = {name: (Path(folder) / COMMAND_FILE).read_text().strip() for name, folder in variants.items()
-                if (Path(folder) / COMMAND_FILE).is_file()}
+    here = f"{Path.cwd()}/"  # commands are quoted with paths relative to the working directory
+    commands = {name: (Path(folder) / COMMAND_FILE).read_text().strip().replace(here, "")
+                for name, folder in variants.items() if (Path(folder) / COMMAND_FILE).is_file()}
     result: dict = {"variants": {}, "pairs": [],
                     "provenance": {"collected_on": describe_machine(), "commands": commands}}
     for name, (records, jiti) in loaded.items():

@@ -61,11 +61,11 @@ def test_compare_cli_table_and_json(tmp_path):
                      [{"interventions": 10, "decisions": 10}] * 10)
     jiti = write_run(tmp_path / "jiti", records("T-0", [True] * 8 + [False, True]),
                      [{"interventions": 3, "decisions": 10, "decision_ms": [4.0, 6.0, float("nan")]}] * 10)
-    (jiti / "command.txt").write_text("lerobot-eval --policy.path=ckpt --env.type=libero_elegant\n")
+    (jiti / "command.txt").write_text(f"lerobot-eval --policy.path={tmp_path}/ckpt --env.type=libero_elegant\n")
     output = tmp_path / "compare.json"
     result = subprocess.run([REPORT, "compare", f"--variant=base={base}", f"--variant=full={full}",
                              f"--variant=jiti={jiti}", "--pair=jiti:base", "--pair=jiti:full", f"--output={output}"],
-                            capture_output=True, text=True, timeout=120)
+                            capture_output=True, text=True, timeout=120, cwd=tmp_path)
     assert result.returncode == 0, result.stderr
     report = json.loads(output.read_text())
     assert report["variants"]["jiti"]["overall"]["esr"] == 90.0
