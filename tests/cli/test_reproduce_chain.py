@@ -1,0 +1,47 @@
+"""examples/reproduce/: the seven stage scripts rerun end to end at smoke size (the stage README's smoke
+pass, one evaluation episode per variant): collection, base training, critic training, calibration, paired evaluation of all nine variants,
+results.json and the shipped checkpoint, every stage through the project's and LeRobot's own CLIs."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+STAGES = sorted((REPO / "examples" / "reproduce").glob("0*.sh"))
+VARIANTS = {"base", "random", "full", "jiti", "jiti_binary", "jiti_median", "jiti_worst", "base_unseen", "jiti_unseen"}
+SMOKE = {"SEEN_TASKS": "T-0", "UNSEEN_TASKS": "G-bbq_sauce", "EPISODES_PER_TASK": "2", "BASE_STEPS": "20",
+         "CRITIC_STEPS": "20", "CALIBRATION_EPISODES": "1", "EVAL_EPISODES": "1", "EVAL_BATCH": "1",
+         "EVAL_TASK_IDS": "[0]"}
+
+
+@pytest.mark.slow
+def test_the_stage_scripts_rerun_end_to_end(tmp_path):
+    work = tmp_path / "work"
+    env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}", WORK=str(work),
+               RESULTS=str(work / "results.json"), SHIP_TO=str(tmp_path / "shipped"), **SMOKE)
+    assert [stage.name[:2] for stage in STAGES] == ["01", "02", "03", "04", "05", "06", "07"]
+    for stage in STAGES:
+        result = subprocess.run(["bash", str(stage)], capture_output=True, text=True, env=env, timeout=900)
+        assert result.returncode == 0, f"{stage.name} failed:\n{result.stderr[-4000:]}"
+
+    results = json.loads((work / "results.json").read_text())
+    assert set(results["variants"]) == VARIANTS
+    assert all(v["overall"]["episodes"] == 1 for v in results["variants"].values())  # 1 task x 1 episode each
+    assert results["variants"]["base"]["overall"]["interventions_per_episode"] == 0
+    assert results["variants"]["full"]["overall"]["interventions_per_episode"] == results["variants"]["full"][
+        "overall"]["decisions_per_episode"]  # Full-Guidance intervenes at every decision
+    assert {(p["first"], p["second"]) for p in results["pairs"]} == {
+        ("jiti", "base"), ("jiti", "full"), ("jiti", "jiti_binary"), ("jiti", "random"), ("jiti_unseen", "base_unseen")}
+    assert all(p["esr"]["pairs"] == 1 for p in results["pairs"])
+    commands = results["provenance"]["commands"]
+    assert set(commands) == VARIANTS and all(c.startswith("lerobot-eval ") for c in commands.values())
+    assert "--policy.mode=full" in commands["full"] and "libero_elegant_unseen" in commands["jiti_unseen"]
+    shipped = json.loads((tmp_path / "shipped" / "config.json").read_text())
+    assert shipped["type"] == "jiti" and shipped["mode"] == "jiti" and shipped["threshold"] > 0
+    assert not list((tmp_path / "shipped").rglob("train_config.json"))
