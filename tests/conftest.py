@@ -10,6 +10,26 @@ import pytest
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("TOKENIZERS_PARALLELISM", "false")
 
+REPRODUCE_MARKER = "reproduce"
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line(
+        "markers", f"{REPRODUCE_MARKER}: reruns examples/reproduce/ end to end at smoke size (8 min); left out of the "
+        "default run, which it would take past CI's 30 minutes; run it with `-m reproduce`"
+    )
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Deselect the reproduction-chain test unless a `-m` expression chooses the tests."""
+    if config.getoption("markexpr"):
+        return
+    kept = [item for item in items if REPRODUCE_MARKER not in item.keywords]
+    deselected = [item for item in items if REPRODUCE_MARKER in item.keywords]
+    if deselected:
+        config.hook.pytest_deselected(items=deselected)
+        items[:] = kept
+
 
 @pytest.fixture(scope="session")
 def tiny_smolvla(tmp_path_factory) -> Path:

@@ -21,6 +21,7 @@ SMOKE = {"SEEN_TASKS": "T-0", "UNSEEN_TASKS": "G-bbq_sauce", "EPISODES_PER_TASK"
 
 
 @pytest.mark.slow
+@pytest.mark.reproduce
 def test_the_stage_scripts_rerun_end_to_end(tmp_path):
     work = tmp_path / "work"
     env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}", WORK=str(work),
