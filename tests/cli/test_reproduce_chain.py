@@ -1,5 +1,5 @@
 """examples/reproduce/: the seven stage scripts rerun end to end at smoke size (the stage README's smoke
-pass, one evaluation episode per variant): collection, base training, critic training, calibration, paired evaluation of all nine variants,
+pass, one evaluation episode per variant): collection, base training, critic training, calibration, paired evaluation of all ten variants,
 results.json and the shipped checkpoint, every stage through the project's and LeRobot's own CLIs."""
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 STAGES = sorted((REPO / "examples" / "reproduce").glob("0*.sh"))
-VARIANTS = {"base", "random", "full", "jiti", "jiti_binary", "jiti_median", "jiti_worst", "base_unseen", "jiti_unseen"}
+VARIANTS = {"base", "random", "full", "jiti", "jiti_binary", "jiti_n16", "jiti_median", "jiti_worst", "base_unseen", "jiti_unseen"}
 SMOKE = {"SEEN_TASKS": "T-0", "UNSEEN_TASKS": "G-bbq_sauce", "EPISODES_PER_TASK": "2", "BASE_STEPS": "20",
          "CRITIC_STEPS": "20", "CALIBRATION_EPISODES": "1", "EVAL_EPISODES": "1", "EVAL_BATCH": "1",
          "EVAL_TASK_IDS": "[0]"}
@@ -38,10 +38,12 @@ def test_the_stage_scripts_rerun_end_to_end(tmp_path):
     assert results["variants"]["full"]["overall"]["interventions_per_episode"] == results["variants"]["full"][
         "overall"]["decisions_per_episode"]  # Full-Guidance intervenes at every decision
     assert {(p["first"], p["second"]) for p in results["pairs"]} == {
-        ("jiti", "base"), ("jiti", "full"), ("jiti", "jiti_binary"), ("jiti", "random"), ("jiti_unseen", "base_unseen")}
+        ("jiti", "base"), ("jiti", "full"), ("jiti", "jiti_binary"), ("jiti", "random"), ("jiti_n16", "jiti"),
+        ("jiti", "jiti_median"), ("jiti", "jiti_worst"), ("jiti_unseen", "base_unseen")}
     assert all(p["esr"]["pairs"] == 1 for p in results["pairs"])
     commands = results["provenance"]["commands"]
     assert set(commands) == VARIANTS and all(c.startswith("lerobot-eval ") for c in commands.values())
+    assert "--policy.num_candidates=16" in commands["jiti_n16"]
     assert "--policy.mode=full" in commands["full"] and "libero_elegant_unseen" in commands["jiti_unseen"]
     shipped = json.loads((tmp_path / "shipped" / "config.json").read_text())
     assert shipped["type"] == "jiti" and shipped["mode"] == "jiti" and shipped["threshold"] > 0
