@@ -43,7 +43,10 @@ def _git_commit(folder: Path) -> str | None:
 
 
 def describe_machine(device: str = "cpu") -> dict:
-    """Processor, core count, OS, Python and the versions of torch / lerobot / this plugin (and its commit)."""
+    """Processor, core count, OS, Python and the versions of torch / lerobot / the simulator / this plugin.
+
+    The simulator's versions are part of it because another mujoco changes the same seeded episodes.
+    """
     return {
         "machine": machine_label(device),
         "cpu_cores": os.cpu_count(),
@@ -51,6 +54,8 @@ def describe_machine(device: str = "cpu") -> dict:
         "python": platform.python_version(),
         "torch": _version("torch"),
         "lerobot": _version("lerobot"),
+        "mujoco": _version("mujoco"),
+        "hf_libero": _version("hf-libero"),
         "lerobot_policy_jiti": _version("lerobot_policy_jiti"),
         "git_commit": _git_commit(Path(__file__).resolve().parent),
     }

@@ -106,6 +106,7 @@ def to_markdown(result: dict) -> str:
     machine = result.get("provenance", {}).get("collected_on")
     if machine:
         lines += ["", f"Collected on {machine['machine']} ({machine['cpu_cores']} cores), torch {machine['torch']}, "
-                  f"lerobot {machine['lerobot']}, lerobot_policy_jiti {machine['lerobot_policy_jiti']} "
+                  f"lerobot {machine['lerobot']}, mujoco {machine['mujoco']} (hf-libero {machine['hf_libero']}), "
+                  f"lerobot_policy_jiti {machine['lerobot_policy_jiti']} "
                   f"(commit {machine['git_commit']})."]
     return "\n".join(lines) + "\n"

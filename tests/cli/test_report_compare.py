@@ -79,6 +79,7 @@ def test_compare_cli_table_and_json(tmp_path):
     provenance = report["provenance"]
     assert provenance["commands"] == {"jiti": "lerobot-eval --policy.path=ckpt --env.type=libero_elegant"}
     assert provenance["collected_on"]["cpu_cores"] >= 1 and provenance["collected_on"]["torch"]
+    assert provenance["collected_on"]["mujoco"] and f"mujoco {provenance['collected_on']['mujoco']}" in result.stdout
     assert f"Collected on {provenance['collected_on']['machine']}" in result.stdout
     assert "| jiti vs base | 10 | 8 / 1 |" in result.stdout
     assert "| T-0 | 100 / 20 (n=10) | 100 / 70 (n=10) | 100 / 90 (n=10) |" in result.stdout and output.with_suffix(".md").read_text() == result.stdout
