@@ -27,6 +27,7 @@ from tqdm import tqdm
 
 from lerobot_jiti.atomic import atomic_write_text
 from lerobot_jiti.data import segments as seg
+from lerobot_jiti.envs.libero_elegant.setup import LiberoSetupError
 
 logger = logging.getLogger(__name__)
 
@@ -230,7 +231,7 @@ def main(argv: list[str] | None = None) -> None:
     try:
         root = collect(args.output_root, args.repo_id, [t for t in args.tasks.split(",") if t],
                        args.episodes_per_task, args.seed, args.cameras, args.image_size)
-    except ValueError as err:
+    except (ValueError, LiberoSetupError) as err:  # bad task names; LIBERO not installed or misconfigured
         parser.error(str(err))
     from lerobot_jiti.data.stats import dataset_table
 

@@ -116,6 +116,19 @@ def test_annotate_refuses_to_write_into_the_source(tmp_path):
     assert result.returncode == 2 and "never edited" in result.stderr
 
 
+def test_collect_refuses_a_stale_libero_config(tmp_path, monkeypatch):
+    """A user's LIBERO config left pointing into a deleted venv: a clear error and no dataset, not a traceback."""
+    (tmp_path / "libero").mkdir()
+    (tmp_path / "libero" / "config.yaml").write_text("benchmark_root: /gone/libero\nbddl_files: /gone/bddl\n"
+                                                     "init_states: /gone/init_files\n")
+    monkeypatch.setenv("LIBERO_CONFIG_PATH", str(tmp_path / "libero"))
+    result = run([str(BIN / "lerobot-jiti-collect"), f"--output-root={tmp_path / 'ds'}", "--tasks=T-0",
+                  "--episodes-per-task=1"], check=False)
+    assert result.returncode == 2, result.stderr[-800:]
+    assert "init_states: /gone/init_files" in result.stderr and "Delete that file" in result.stderr
+    assert "Traceback" not in result.stderr and not (tmp_path / "ds").exists()
+
+
 def test_collect_is_seeded_resumable_and_styles_match_verdicts(tmp_path):
     root = tmp_path / "ds"
 
