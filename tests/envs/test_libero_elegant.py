@@ -189,16 +189,22 @@ def test_config_written_without_prompting_and_user_config_respected(tmp_path, mo
     assert (own / "config.yaml").read_text() == user_config
 
 
-def test_stale_config_rewritten_when_ours_refused_when_the_users(tmp_path):
-    """A config pointing into a deleted venv: ours is rewritten, a user's is refused and left as it was."""
+def test_config_of_another_install_rewritten_when_ours_refused_when_the_users(tmp_path):
+    """A config naming another (deleted or other) venv: ours is rewritten, a user's stale one refused and kept."""
     from lerobot_jiti.envs.libero_elegant import setup
 
     ours = tmp_path / "ours" / "config.yaml"
     setup.write_default_config(ours)
     fresh = ours.read_text()
-    ours.write_text(fresh.replace(str(setup._package_dir("libero")), "/gone/venv/libero"))
     setup.ensure_config(ours)
     assert ours.read_text() == fresh
+    other_venv = tmp_path / "other_venv"  # still exists, but is not the LIBERO this process imports
+    for folder in ("libero", "libero/bddl_files", "libero/init_files"):
+        (other_venv / folder).mkdir(parents=True)
+    for elsewhere in ("/gone/venv/libero", str(other_venv)):
+        ours.write_text(fresh.replace(str(setup._package_dir("libero")), elsewhere))
+        setup.ensure_config(ours)
+        assert ours.read_text() == fresh, elsewhere
     theirs = tmp_path / "theirs" / "config.yaml"
     theirs.parent.mkdir()
     stale = fresh.removeprefix(setup.WRITTEN_BY_MARKER).replace(str(setup._package_dir("libero")), "/gone/venv/libero")
