@@ -194,9 +194,10 @@ def test_config_of_another_install_rewritten_when_ours_refused_when_the_users(tm
     from lerobot_jiti.envs.libero_elegant import setup
 
     ours = tmp_path / "ours" / "config.yaml"
-    setup.write_default_config(ours)
+    setup.ensure_config(ours)  # missing: written
     fresh = ours.read_text()
-    setup.ensure_config(ours)
+    assert fresh == setup.default_config_text() and fresh.startswith(setup.WRITTEN_BY_MARKER)
+    setup.ensure_config(ours)  # current: kept
     assert ours.read_text() == fresh
     other_venv = tmp_path / "other_venv"  # still exists, but is not the LIBERO this process imports
     for folder in ("libero", "libero/bddl_files", "libero/init_files"):

@@ -76,11 +76,6 @@ def default_config_text() -> str:
     return WRITTEN_BY_MARKER + yaml.safe_dump(config)
 
 
-def write_default_config(config_file: Path) -> None:
-    """Write `default_config_text()` without prompting; atomic, so concurrent workers never read half a file."""
-    atomic_write_text(config_file, default_config_text())
-
-
 def _missing_folders(text: str) -> list[str]:
     """`"key: path"` for every REQUIRED_FOLDERS entry of a config that is absent or not an existing folder."""
     try:
@@ -99,14 +94,15 @@ def ensure_config(config_file: Path) -> None:
     A config we wrote for another venv is rewritten even when that venv still exists: the tasks then come
     from the LIBERO this process imports, not from whichever venv wrote the file first.
     """
+    ours = default_config_text()
     if not config_file.is_file():
-        write_default_config(config_file)
+        atomic_write_text(config_file, ours)  # atomic: concurrent workers never read half a file
         return
     text = config_file.read_text()
     if text.startswith(WRITTEN_BY_MARKER):
-        if text != default_config_text():
+        if text != ours:
             logger.info("LIBERO config %s named another LIBERO install; rewriting it for this one", config_file)
-            write_default_config(config_file)
+            atomic_write_text(config_file, ours)
         return
     missing = _missing_folders(text)
     if missing:
