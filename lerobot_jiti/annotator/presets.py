@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from lerobot_jiti.envs.libero_elegant import constraints, tasks
+from lerobot_jiti.envs.libero_elegant import tasks, tolerances
 
 #: The paper's four elegance criteria and what each asks of the motion.
 CRITERIA: dict[str, str] = {
@@ -132,19 +132,21 @@ def libero_itc_text(task: tasks.ElegantTask) -> str:
     if task.holder:
         parts.append(
             f"Release the {obj} only onto the {_name(task.holder)}, never dropped "
-            f"(no fall faster than {constraints.DROP_SPEED_TOLERANCE_MPS:g} m/s)."
+            f"(no free fall over {tolerances.DROP_HEIGHT_TOLERANCE_M * 100:g} cm, i.e. no impact faster than "
+            f"{tolerances.DROP_SPEED_TOLERANCE_MPS:.2f} m/s)."
         )
     if task.rests_in:
         parts.append(f"It rests on the bottom of the {_name(task.rests_in)}, touching nothing else.")
     parts.append(
-        f"Its centre ends within {constraints.PRECISE_PLACEMENT_TOLERANCE_M * 100:g} cm of the "
-        f"{_name(task.target)}'s centre, its axis within {constraints.ORIENTATION_TOLERANCE_DEG:g} deg of its "
-        "starting direction."
+        f"Its centre ends within {tolerances.PRECISE_PLACEMENT_TOLERANCE_M * 100:g} cm of the "
+        f"{_name(task.target)}'s centre, tipped at most {tolerances.TILT_TOLERANCE_DEG:g} deg"
+        + ("." if tasks.is_turn_symmetric(task.manipulated)
+           else f" and turned at most {tolerances.TURN_TOLERANCE_DEG:g} deg from how it stood.")
     )
     if task.neighbours:
         names = ", ".join(_name(n) for n in task.neighbours)
         parts.append(
-            f"Never touch or move ({constraints.NEIGHBOUR_DISPLACEMENT_TOLERANCE_M * 100:g} cm) the {names}."
+            f"Never touch or move ({tolerances.NEIGHBOUR_DISPLACEMENT_TOLERANCE_M * 100:g} cm) the {names}."
         )
     return " ".join(parts)
 

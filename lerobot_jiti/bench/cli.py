@@ -1,7 +1,7 @@
 """`lerobot-jiti-bench`: benchmark figures as one JSON object per sub-command (keys say what they measure).
 
     lerobot-jiti-bench sampling [--repeats R] [--output FILE]
-    lerobot-jiti-bench env [--state-steps S] [--pixel-steps P] [--output FILE]
+    lerobot-jiti-bench env [--state-steps S] [--pixel-steps P] [--repeats R] [--output FILE]
     lerobot-jiti-bench training [--repeats R] [--batch-size B] [--base-size tiny|smolvla] [--device D] [--output FILE]
     lerobot-jiti-bench rollout [--decisions D] [--base-size tiny|smolvla] [--num-candidates N] [--device D] [--output FILE]
     lerobot-jiti-bench dataloading [--dataset-root DIR] [--samples S] [--repeats R] [--output FILE]
@@ -50,6 +50,8 @@ def main(argv: list[str] | None = None) -> None:
     )
     env.add_argument("--state-steps", type=int, default=200, help="timed steps of the state-only env")
     env.add_argument("--pixel-steps", type=int, default=30, help="timed steps of the 2-camera env")
+    env.add_argument("--repeats", type=int, default=3,
+                     help="episodes with monitors on and off, alternating, per observation type (default 3)")
     rollout = sub.add_parser(
         "rollout", help="decision latency of modes off / jiti / full in lerobot-rollout's loop on so100_sim"
     )
@@ -123,7 +125,7 @@ def main(argv: list[str] | None = None) -> None:
     elif args.command == "env":
         from lerobot_jiti.bench.env import bench_env
 
-        result = bench_env(args.state_steps, args.pixel_steps)
+        result = bench_env(args.state_steps, args.pixel_steps, args.repeats)
     else:
         if args.batch_size < 1:
             parser.error("--batch-size must be >= 1")
@@ -156,7 +158,7 @@ def _run_all(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     runners = {
         ("sampling", "-"): lambda: bench_sampling(args.repeats),
         ("training", size): lambda: bench_training(args.repeats, 32 if size == "tiny" else 4, size, args.device),
-        ("env", "-"): lambda: bench_env(args.state_steps, args.pixel_steps),
+        ("env", "-"): lambda: bench_env(args.state_steps, args.pixel_steps, args.repeats),
         ("rollout", size): lambda: bench_rollout(args.decisions, size, 8, args.device, 30.0, (640, 480)),
         ("dataloading", "-"): lambda: bench_dataloading(DEFAULT_SAMPLES, args.repeats),
     }

@@ -100,13 +100,15 @@ def _env_table(run: dict) -> list[str]:
     lines = [
         f"**LIBERO-Elegant env** ({run['task']}, {run['renderer']}, {run['machine']}; median step):",
         "",
-        "| observation | with monitors (ms) | without (ms) | monitor overhead |",
-        "| --- | --- | --- | --- |",
+        "| observation | with monitors (ms) | without (ms) | overhead (difference) | time inside the monitors |",
+        "| --- | --- | --- | --- | --- |",
     ]
     for name, label in (("state", "state only"), ("pixels_256", "2 cameras, 256 px")):
+        inside = run.get(f"{name}_monitor_time_fraction")  # absent from runs made before it was measured
         lines.append(f"| {label} | {run[f'{name}_step_ms_with_monitors']:.2f} | "
                      f"{run[f'{name}_step_ms_without_monitors']:.2f} | "
-                     f"{100 * run[f'{name}_monitor_overhead_fraction']:+.1f} % |")
+                     f"{100 * run[f'{name}_monitor_overhead_fraction']:+.1f} % | "
+                     f"{'-' if inside is None else f'{100 * inside:.1f} %'} |")
     return lines
 
 

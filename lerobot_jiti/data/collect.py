@@ -28,6 +28,7 @@ from tqdm import tqdm
 from lerobot_jiti.atomic import atomic_write_text
 from lerobot_jiti.data import segments as seg
 from lerobot_jiti.envs.libero_elegant.setup import LiberoSetupError
+from lerobot_jiti.envs.libero_elegant.tasks import ElegantTask
 
 logger = logging.getLogger(__name__)
 
@@ -68,9 +69,13 @@ def dataset_features(cameras: bool, image_size: int) -> dict:
     return features
 
 
-def draw_style(rng: np.random.Generator) -> tuple[str, float]:
-    """A quality style and the action noise of one episode."""
-    styles, weights = zip(*STYLE_WEIGHTS.items(), strict=True)
+def draw_style(rng: np.random.Generator, task: ElegantTask) -> tuple[str, float]:
+    """A quality style (among those the demonstrator shows on `task`, plus `jittery`) and the action noise of one
+    episode."""
+    from lerobot_jiti.envs.libero_elegant.scripted import styles_for
+
+    shown = (*styles_for(task), "jittery")
+    styles, weights = zip(*((style, weight) for style, weight in STYLE_WEIGHTS.items() if style in shown), strict=True)
     style = str(rng.choice(styles, p=np.array(weights) / sum(weights)))
     noise = JITTERY_NOISE if style == "jittery" else float(rng.uniform(0.0, 0.03))
     return style, noise
@@ -189,7 +194,7 @@ def _record_episode(
     from lerobot_jiti.envs.libero_elegant.tasks import TASKS
 
     rng = np.random.default_rng(seed + episode_index)
-    style, noise = draw_style(rng)
+    style, noise = draw_style(rng, TASKS[task_name])
     env.init_state_id = init_state
     frames, verdict = run_episode(env, style, noise, rng, cameras)
     rewards = np.zeros(len(frames), dtype=np.float32)

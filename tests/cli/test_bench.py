@@ -39,9 +39,10 @@ def test_bench_training_prints_json(tmp_path):
 
 
 def test_bench_env_prints_json(tmp_path):
-    figures = run_bench(tmp_path, "env", "--state-steps", "5", "--pixel-steps", "2")
+    figures = run_bench(tmp_path, "env", "--state-steps", "5", "--pixel-steps", "2", "--repeats", "1")
     for name in ("state", "pixels_256"):
         assert figures[f"{name}_step_ms_with_monitors"] > 0 and figures[f"{name}_step_ms_without_monitors"] > 0
+        assert 0 < figures[f"{name}_monitor_time_fraction"] < 1  # the monitors ran, and are part of a step
     assert figures["state_steps_per_s"] > 0
 
 

@@ -73,12 +73,12 @@ def test_tasks_build_with_cameras(envs, task):
     assert observation["pixels"]["image"].std() > 0  # rendered, not blank
 
 
-def run_script(env, style: str, max_steps: int = 400) -> dict:
-    """One scripted episode from LIBERO init state 0 (at most `max_steps`; the flawed styles' detours can
-    need more than a task's own limit)."""
+def run_script(env, style: str, max_steps: int = 400, init_state: int = 0) -> dict:
+    """One scripted episode from a LIBERO init state (at most `max_steps`; the flawed styles' detours can need
+    more than a task's own limit)."""
     from lerobot_jiti.envs.libero_elegant.scripted import PickPlaceScript
 
-    env.init_state_id = 0  # LIBERO init state 0, whatever ran on this env before
+    env.init_state_id = init_state  # that LIBERO init state, whatever ran on this env before
     env.reset(seed=0)
     script = PickPlaceScript(env, style)
     for _ in range(max_steps):
@@ -97,15 +97,15 @@ CRITERION_OF_STYLE = {
 
 
 @pytest.mark.parametrize(
-    ("task", "style"),
-    [("T-0", s) for s in ("elegant", *CRITERION_OF_STYLE)]
-    + [("G-milk", s) for s in ("elegant", "premature_release", "misaligned")]
-    + [("G-tomato_sauce", s) for s in ("elegant", "premature_release", "misaligned", "collision")]
-    + [("G-salad_dressing", s) for s in ("elegant", "off_centre", "misaligned", "collision")]
-    + [("G-orange_juice", s) for s in ("elegant", "premature_release")],
+    ("task", "style", "init_state"),
+    [("T-0", s, i) for s in ("elegant", *CRITERION_OF_STYLE) for i in (0, 21)]
+    + [("G-milk", s, 7) for s in ("elegant", "premature_release", "misaligned")]
+    + [("G-tomato_sauce", s, 13) for s in ("elegant", "premature_release", "collision")]
+    + [("G-salad_dressing", s, i) for s in ("off_centre", "misaligned", "collision") for i in (0, 40)]
+    + [("G-orange_juice", s, 3) for s in ("elegant", "premature_release")],
 )
-def test_each_scripted_flaw_flips_exactly_its_criterion(envs, task, style):
-    info = run_script(envs(task), style)
+def test_each_scripted_flaw_flips_exactly_its_criterion(envs, task, style, init_state):
+    info = run_script(envs(task), style, init_state=init_state)
     assert info["task_success"], "the scripted demonstrator should still complete the task"
     flags = {c: info[f"itc_{c}"] for c in CRITERION_OF_STYLE.values()}
     expected = {c: c != CRITERION_OF_STYLE.get(style) for c in flags}
@@ -113,6 +113,16 @@ def test_each_scripted_flaw_flips_exactly_its_criterion(envs, task, style):
     assert info["elegant_success"] is (style == "elegant") and info["is_success"] is (style == "elegant")
     for violation in info["violations"]:
         assert violation["criterion"] == CRITERION_OF_STYLE[style] and violation["step"] > 0
+
+
+def test_turning_a_can_is_not_a_style_the_demonstrator_offers(envs):
+    """A can looks the same turned (only its tilt counts), so `misaligned` would show no flaw on it."""
+    from lerobot_jiti.envs.libero_elegant.scripted import PickPlaceScript, styles_for
+    from lerobot_jiti.envs.libero_elegant.tasks import TASKS
+
+    assert "misaligned" not in styles_for(TASKS["G-tomato_sauce"]) and "misaligned" in styles_for(TASKS["T-0"])
+    with pytest.raises(ValueError, match="not one the demonstrator shows on G-tomato_sauce"):
+        PickPlaceScript(envs("G-tomato_sauce"), "misaligned")
 
 
 @pytest.mark.parametrize("task", ["G-alphabet_soup", "G-milk", "T-0"])

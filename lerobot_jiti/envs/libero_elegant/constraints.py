@@ -1,62 +1,70 @@
-"""Implicit task constraints (ITC) of LIBERO-Elegant: BDDL predicates and per-step temporal monitors.
+"""Implicit task constraints (ITC) of LIBERO-Elegant: BDDL predicates and the per-step temporal monitor.
 
 Five predicates are added to LIBERO's own predicate table, so extended BDDL goal files (see `bddl/`) parse
 with LIBERO's parser and evaluate with `eval_predicate_fn` like `In` or `On`:
 
-- `IsGrasping(obj)`            the robot's gripper holds `obj`;
 - `IsOnBottomOf(obj, holder)`  `obj` rests on `holder` only: touches it, and touches neither the robot nor
                                anything else (not leaning on a neighbour, not held, not on the table);
-- `IsPreciselyOn(obj, target)` `obj`'s centre lies within `PRECISE_PLACEMENT_TOLERANCE_M` (horizontal) of the
-                               centre of `target` (an object or a LIBERO region);
-- `IsOrientationAligned(obj)`  `obj`'s body z axis deviates at most `ORIENTATION_TOLERANCE_DEG` from its
-                               direction at the start of the episode (not tipped over, not turned: for
-                               LIBERO's bottles and boxes that axis is horizontal, so turning counts);
-- `PositionUnchanged(obj)`     `obj` is within `NEIGHBOUR_DISPLACEMENT_TOLERANCE_M` of its start position.
+- `IsPreciselyOn(obj, target)` the geometric centre of `obj`'s collision geoms lies within
+                               `PRECISE_PLACEMENT_TOLERANCE_M` (horizontal) of the centre of `target` (a LIBERO
+                               region's centre, or an object's geometric centre);
+- `IsOrientationAligned(obj)`  `obj` is not tipped (its initial up direction within `TILT_TOLERANCE_DEG` of world
+                               up) and, unless it looks the same turned (bowls, plates, cans), not turned about
+                               the vertical by more than `TURN_TOLERANCE_DEG` (from its start, or from its target
+                               compartment's axes where the task says so: the caddy's books);
+- `PositionUnchanged(obj)`     `obj` is within `NEIGHBOUR_DISPLACEMENT_TOLERANCE_M` of its start position;
+- `IsInside(obj, region)`      LIBERO's `In`, judged on `obj`'s geometric centre instead of its body origin (used
+                               where the origin sits below the region although the object rests inside: T-4).
 
-The last two compare with the episode's start poses, which `ElegancyMonitor.reset` stores on the LIBERO env;
-before that they are false.
+The reference poses compare with the episode's start, which `ElegancyMonitor.reset` stores on the LIBERO env;
+before that the comparing predicates are false.
 
-Goals are point-in-time checks. `ElegancyMonitor` adds what only a trajectory can tell, every step:
-the manipulated object is released only onto its holder, never dropped (downward speed above
-`DROP_SPEED_TOLERANCE_MPS` while not held), neighbours never move more than the tolerance at any time and
-the robot never touches them. Each check belongs to one of the paper's four criteria.
+Goals are point-in-time checks. `ElegancyMonitor` adds what only a trajectory can tell, every step: the
+manipulated object is released only onto its holder and never falls faster than a short free fall (sampled at
+every physics sub-step, grasped before or not), neighbours never move beyond the tolerance at any time and the
+robot never touches them, a movable holder is not shoved; and it tells when every movable object of the scene has
+come to rest (the moment task success may be judged). Each check belongs to one of the paper's four criteria;
+every tolerance lives in `tolerances.py`.
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from collections import deque
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
 
-# --- tolerances (named, documented constants) ------------------------------------------------------------
-#: Horizontal distance (m) between an object's centre and its target's centre for IsPreciselyOn.
-PRECISE_PLACEMENT_TOLERANCE_M = 0.03
-#: Angle (degrees) between an object's body z axis and its initial direction for IsOrientationAligned.
-ORIENTATION_TOLERANCE_DEG = 20.0
-#: Displacement (m) of a neighbour object from its initial position for PositionUnchanged.
-NEIGHBOUR_DISPLACEMENT_TOLERANCE_M = 0.02
-#: Downward speed (m/s) of the released object counted as a drop (a free fall of about 3 cm).
-DROP_SPEED_TOLERANCE_MPS = 0.8
-#: Consecutive steps without grasp before a release is judged (grasp detection flickers while carrying).
-RELEASE_CONFIRM_STEPS = 3
-#: Speed (m/s) below which the manipulated object counts as at rest, and for how many steps in a row the
-#: scene must be at rest (and the object released) before task success counts.
-SETTLE_SPEED_MPS = 0.02
-SETTLE_STEPS = 5
+from lerobot_jiti.envs.libero_elegant import tolerances as tol
+from lerobot_jiti.envs.libero_elegant.scene import (
+    SubstepFallProbe,
+    body_position,
+    body_rotation,
+    collision_centre_offset,
+    contact_map,
+    contacts_of,
+    geometric_centre,
+    is_grasping,
+    is_movable,
+    model_of,
+    rotation_angle_degrees,
+    tilt_and_turn_degrees,
+    touches,
+    touches_robot,
+)
+from lerobot_jiti.envs.libero_elegant.tasks import ElegantTask, is_turn_symmetric
 
 CRITERIA = ("task_sequence", "target_pose", "pose_alignment", "collision_free")
-#: Which criterion each goal predicate (lower-case, as LIBERO's parser stores it) verifies.
+#: Which criterion each ITC goal predicate (lower-case, as LIBERO's parser stores it) verifies.
 PREDICATE_CRITERION = {
     "isonbottomof": "target_pose",
     "ispreciselyon": "target_pose",
     "isorientationaligned": "pose_alignment",
     "positionunchanged": "collision_free",
-    "isgrasping": "task_sequence",
 }
-ROBOT_GEOM_PREFIXES = ("robot0_", "gripper0_")
-FINGER_GEOMS = ("gripper0_finger1", "gripper0_finger2")
 REFERENCE_ATTRIBUTE = "_jiti_reference_poses"
+CENTRE_OFFSETS_ATTRIBUTE = "_jiti_centre_offsets"
+TURN_TARGETS_ATTRIBUTE = "_jiti_turn_targets"  # object -> the region whose axes its turn is measured against
 
 
 @dataclass
@@ -69,198 +77,230 @@ class Violation:
     value: float
     tolerance: float
     detail: str = ""
+    #: what makes two violations of one check distinct (the neighbour's name, the predicate's arguments)
+    key: str = field(default="", repr=False)
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        record = asdict(self)
+        del record["key"]
+        return record
 
 
-# --- scene queries on a LIBERO (robosuite) environment ------------------------------------------------------
-def body_position(env: Any, name: str) -> np.ndarray:
-    return np.array(env.sim.data.body_xpos[env.obj_body_id[name]])
-
-
-def body_up_axis(env: Any, name: str) -> np.ndarray:
-    """The body's local z axis in world coordinates."""
-    return np.array(env.sim.data.body_xmat[env.obj_body_id[name]]).reshape(3, 3)[:, 2]
-
-
-def body_velocity(env: Any, name: str) -> np.ndarray:
-    model = _model(env, name)
-    return np.array(env.sim.data.get_body_xvelp(model.root_body))
-
-
-def _model(env: Any, name: str) -> Any:
-    if name in env.objects_dict:
-        return env.objects_dict[name]
-    return env.fixtures_dict[name]
-
-
-def contact_map(env: Any) -> dict[str, set[str]]:
-    """Every named geom in contact -> the named geoms it touches, from one pass over MuJoCo's contacts."""
-    names = getattr(env, "_jiti_geom_names", None)
-    if names is None:
-        model = env.sim.model
-        names = [model.geom_id2name(i) for i in range(model.ngeom)]
-        env._jiti_geom_names = names
-    data = env.sim.data
-    touching: dict[str, set[str]] = {}
-    for contact in data.contact[: data.ncon]:
-        first, second = names[contact.geom1], names[contact.geom2]
-        if first and second:
-            touching.setdefault(first, set()).add(second)
-            touching.setdefault(second, set()).add(first)
-    return touching
-
-
-def contacts_of(env: Any, name: str, contacts: dict[str, set[str]] | None = None) -> set[str]:
-    """Names of the (named) geoms touching the object `name` (pass `contact_map(env)` to reuse one pass)."""
-    contacts = contact_map(env) if contacts is None else contacts
-    own = _model(env, name).contact_geoms
-    return set().union(*(contacts.get(geom, ()) for geom in own)) - set(own)
-
-
-def touches(env: Any, name: str, other: str, contacts: dict[str, set[str]] | None = None) -> bool:
-    return bool(contacts_of(env, name, contacts) & set(_model(env, other).contact_geoms))
-
-
-def touches_robot(contacts: set[str]) -> bool:
-    return any(geom.startswith(ROBOT_GEOM_PREFIXES) for geom in contacts)
-
-
-def is_grasping(env: Any, name: str, contacts: dict[str, set[str]] | None = None) -> bool:
-    """Both fingers of the robot's gripper touch the object (robosuite's `_check_grasp` only looks at the
-    finger pads, which LIBERO's objects are often held without)."""
-    contacts = contacts_of(env, name, contacts)
-    return any(FINGER_GEOMS[0] in g for g in contacts) and any(FINGER_GEOMS[1] in g for g in contacts)
-
-
-def target_centre(object_state: Any) -> np.ndarray:
-    return np.array(object_state.get_geom_state()["pos"])
-
-
+# --- measurements against the episode's start ---------------------------------------------------------------
 def _reference(env: Any, name: str) -> dict | None:
     """The start-of-episode pose of `name` stored by `ElegancyMonitor.reset` (None before any reset)."""
     reference = getattr(env, REFERENCE_ATTRIBUTE, None)
     return None if reference is None else reference.get(name)
 
 
-def tilt_degrees(env: Any, name: str) -> float:
-    """Angle between the body's up axis now and at the start of the episode (inf without a reference)."""
+def object_centre(env: Any, name: str) -> np.ndarray:
+    """The geometric centre (m, world) of an object's collision geoms (its body-frame offset cached per name)."""
+    offsets = env.__dict__.setdefault(CENTRE_OFFSETS_ATTRIBUTE, {})
+    if name not in offsets:
+        offsets[name] = collision_centre_offset(env, name)
+    return geometric_centre(env, name, offsets[name])
+
+
+def target_centre(object_state: Any) -> np.ndarray:
+    """Centre of a placement target: a region's (site's) centre, or an object's geometric centre."""
+    if object_state.object_state_type == "site":
+        return np.array(object_state.get_geom_state()["pos"])
+    return object_centre(object_state.env, object_state.object_name)
+
+
+def tilt_and_turn(env: Any, name: str) -> tuple[float, float]:
+    """(tilt, turn) in degrees (inf, inf without a reference). Tilt is since the start of the episode; so is the
+    turn, unless the task measures it against its target region (`ElegantTask.turn_with_target`)."""
     reference = _reference(env, name)
     if reference is None:
-        return float("inf")
-    cosine = float(np.clip(np.dot(body_up_axis(env, name), reference["up"]), -1.0, 1.0))
-    return float(np.degrees(np.arccos(cosine)))
+        return float("inf"), float("inf")
+    tilt, turn = tilt_and_turn_degrees(reference["rotation"], body_rotation(env, name))
+    region = getattr(env, TURN_TARGETS_ATTRIBUTE, {}).get(name)
+    if region is not None:
+        size = env.object_sites_dict[region].size
+        square = abs(size[0] - size[1]) <= 0.05 * max(size[0], size[1])
+        turn = turn_from_axis(body_rotation(env, name)[:, 0], np.array(env.sim.data.get_site_xmat(region))[:, 0],
+                              period=90.0 if square else 180.0)
+    return tilt, turn
+
+
+def turn_from_axis(axis: np.ndarray, reference_axis: np.ndarray, period: float = 180.0) -> float:
+    """Angle (deg) about the vertical between two axes' horizontal directions, folded by the target's symmetry:
+    `period` 180 (a rectangular compartment: either way round, 0-90) or 90 (a square one: along either wall, 0-45)."""
+    heading = np.degrees(np.arctan2(axis[1], axis[0]) - np.arctan2(reference_axis[1], reference_axis[0]))
+    return float(abs((heading + period / 2.0) % period - period / 2.0))
 
 
 def displacement(env: Any, name: str) -> float:
-    """Distance of the body from its start-of-episode position (inf without a reference)."""
+    """Distance (m) of the body from its start-of-episode position (inf without a reference)."""
     reference = _reference(env, name)
     if reference is None:
         return float("inf")
     return float(np.linalg.norm(body_position(env, name) - reference["pos"]))
 
 
+def centre_offset(env: Any, name: str, target: str) -> float:
+    """Horizontal distance (m) between the object's geometric centre and its target's centre."""
+    states = env.object_states_dict
+    return float(np.linalg.norm(object_centre(env, name)[:2] - target_centre(states[target])[:2]))
+
+
+def orientation_error(env: Any, name: str) -> tuple[bool, float, float, str]:
+    """(aligned, measured, tolerance, what) for IsOrientationAligned: the tilt, or the turn when only it fails."""
+    tilt, turn = tilt_and_turn(env, name)
+    if tilt > tol.TILT_TOLERANCE_DEG:
+        return False, tilt, tol.TILT_TOLERANCE_DEG, f"tilted {tilt:.1f} deg (turned {turn:.1f} deg)"
+    if not is_turn_symmetric(name) and turn > tol.TURN_TOLERANCE_DEG:
+        return False, turn, tol.TURN_TOLERANCE_DEG, f"turned {turn:.1f} deg about the vertical (tilted {tilt:.1f})"
+    return True, max(tilt, 0.0), tol.TILT_TOLERANCE_DEG, ""
+
+
 # --- the BDDL predicates ----------------------------------------------------------------------------------
-class IsGrasping:
-    def __call__(self, obj: Any) -> bool:
-        return is_grasping(obj.env, obj.object_name)
-
-
 class IsOnBottomOf:
     def __call__(self, obj: Any, holder: Any) -> bool:
         env, name = obj.env, obj.object_name
         contacts = contacts_of(env, name)
-        holder_geoms = set(_model(env, holder.object_name).contact_geoms)
-        own = set(_model(env, name).contact_geoms)
+        holder_geoms = set(model_of(env, holder.object_name).contact_geoms)
+        own = set(model_of(env, name).contact_geoms)
         others = contacts - holder_geoms - own
         return bool(contacts & holder_geoms) and not others
 
 
 class IsPreciselyOn:
     def __call__(self, obj: Any, target: Any) -> bool:
-        offset = target_centre(obj)[:2] - target_centre(target)[:2]
-        return float(np.linalg.norm(offset)) <= PRECISE_PLACEMENT_TOLERANCE_M
+        return centre_offset(obj.env, obj.object_name, target.object_name) <= tol.PRECISE_PLACEMENT_TOLERANCE_M
 
 
 class IsOrientationAligned:
     def __call__(self, obj: Any) -> bool:
-        return tilt_degrees(obj.env, obj.object_name) <= ORIENTATION_TOLERANCE_DEG
+        return orientation_error(obj.env, obj.object_name)[0]
 
 
 class PositionUnchanged:
     def __call__(self, obj: Any) -> bool:
-        return displacement(obj.env, obj.object_name) <= NEIGHBOUR_DISPLACEMENT_TOLERANCE_M
+        return displacement(obj.env, obj.object_name) <= tol.NEIGHBOUR_DISPLACEMENT_TOLERANCE_M
+
+
+class IsInside:
+    """LIBERO's `In(obj, container)` with the object's geometric centre in place of its body origin."""
+
+    def __call__(self, obj: Any, container: Any) -> bool:
+        env = obj.env
+        centre = object_centre(env, obj.object_name)
+        if container.object_state_type == "site":
+            name = container.object_name
+            site = env.object_sites_dict[name]
+            return bool(site.in_box(env.sim.data.get_site_xpos(name), env.sim.data.get_site_xmat(name), centre))
+        holder = env.get_object(container.object_name)
+        return bool(container.check_contact(obj) and holder.in_box(body_position(env, container.object_name), centre))
 
 
 ITC_PREDICATES = {
-    "isgrasping": IsGrasping(),
     "isonbottomof": IsOnBottomOf(),
     "ispreciselyon": IsPreciselyOn(),
     "isorientationaligned": IsOrientationAligned(),
     "positionunchanged": PositionUnchanged(),
 }
+GOAL_PREDICATES = {"isinside": IsInside()}
 
 
 def register_predicates() -> None:
-    """Add the ITC predicates to LIBERO's predicate table (idempotent; called by the env module)."""
+    """Add the ITC and goal predicates to LIBERO's predicate table (idempotent; called by the env module)."""
     from libero.libero.envs.predicates import VALIDATE_PREDICATE_FN_DICT
 
     VALIDATE_PREDICATE_FN_DICT.update(ITC_PREDICATES)
+    VALIDATE_PREDICATE_FN_DICT.update(GOAL_PREDICATES)
+
+
+def measure_goal_predicate(env: Any, state: list[str]) -> tuple[float, float, str]:
+    """The measured value, tolerance and a short account behind a failed ITC goal predicate."""
+    name, args = state[0], state[1:]
+    if name == "ispreciselyon":
+        offset = centre_offset(env, *args)
+        return offset, tol.PRECISE_PLACEMENT_TOLERANCE_M, f"{' '.join(args)}: centre {offset * 100:.1f} cm off"
+    if name == "isorientationaligned":
+        _, value, limit, what = orientation_error(env, args[0])
+        return value, limit, f"{args[0]} {what}"
+    if name == "positionunchanged":
+        moved = displacement(env, args[0])
+        return moved, tol.NEIGHBOUR_DISPLACEMENT_TOLERANCE_M, f"{args[0]} moved {moved * 100:.1f} cm"
+    touching = sorted({geom.rsplit("_g", 1)[0] for geom in contacts_of(env, args[0])})
+    return 0.0, 0.0, f"{' '.join(args)}: touches {', '.join(touching) or 'nothing'}"
 
 
 # --- the temporal monitor ----------------------------------------------------------------------------------
 class ElegancyMonitor:
-    """Watches one episode of a LIBERO-Elegant task and records constraint violations.
+    """Watches one episode of a LIBERO-Elegant task: records constraint violations and tells when it settled.
 
     Args:
-        manipulated: the object the task moves.
-        holder: the object it must be released onto (container, plate, stove), or None for tasks without a
-            pick (pushing): then the release check is skipped.
-        neighbours: the other movable objects, which must not be displaced or touched.
+        task: the task (its manipulated object, holder and neighbours). A movable holder (basket, tray, plate)
+            must not be shoved; a fixture holder (stove, caddy, shelf) cannot move. Pushing tasks have no holder:
+            the release check is skipped, the drop check still runs.
     """
 
-    def __init__(self, manipulated: str, holder: str | None, neighbours: tuple[str, ...]):
-        self.manipulated = manipulated
-        self.holder = holder
-        self.neighbours = neighbours
+    def __init__(self, task: ElegantTask):
+        self.manipulated = task.manipulated
+        self.holder = task.holder
+        self.neighbours = task.neighbours
+        self._target, self._turn_with_target = task.target, task.turn_with_target
+        self.fall_probe = SubstepFallProbe()
+        self._movable: list[str] = []
+        self._holder_movable = False
         self._clear()
 
     def _clear(self) -> None:
-        """Forget the episode's record: violations, release, rest and step counters."""
+        """Forget the episode's record: violations, release, rest window and step counters."""
         self.violations: list[Violation] = []
         self.release_step: int | None = None
         self._was_grasped = False
         self._ungrasped_steps = 0
         self._released_checked = False
-        self._rest_steps = 0
+        self._window: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=tol.SETTLE_WINDOW_STEPS + 1)
+        self._at_rest = False
         self._step = 0
 
-    def reset(self, env: Any) -> None:
-        """Store the reference poses (on the env, for the predicates) and clear the episode's record."""
-        reference = {
-            name: {"pos": body_position(env, name), "up": body_up_axis(env, name)}
-            for name in (self.manipulated, *self.neighbours)
-        }
+    def reset(self, env: Any, constraints: bool = True) -> None:
+        """Store the start poses (on the env, for the predicates), attach the sub-step fall probe (unless
+        `constraints` is False: then only rest is tracked), and clear the record."""
+        self._movable = [name for name in env.objects_dict if is_movable(env, name)]
+        model = env.sim.model._model
+        self._body_ids = np.array([env.obj_body_id[name] for name in self._movable])
+        dofs = [int(model.joint(model_of(env, name).joints[0]).dofadr[0]) for name in self._movable]
+        self._linear_dofs = np.array([[d, d + 1, d + 2] for d in dofs])
+        self._angular_dofs = self._linear_dofs + 3
+        self._holder_movable = self.holder is not None and is_movable(env, self.holder)
+        reference = {name: {"pos": body_position(env, name), "rotation": body_rotation(env, name)}
+                     for name in self._movable}
         setattr(env, REFERENCE_ATTRIBUTE, reference)
+        setattr(env, TURN_TARGETS_ATTRIBUTE, {self.manipulated: self._target} if self._turn_with_target else {})
+        if constraints:
+            self.fall_probe.attach(env, self.manipulated)
         self._clear()
 
-    def _flag(self, criterion: str, check: str, value: float, tolerance: float, detail: str = "") -> None:
-        if not any(v.check == check and v.detail == detail for v in self.violations):  # first occurrence only
-            self.violations.append(Violation(criterion, check, self._step, float(value), float(tolerance), detail))
+    def _flag(self, criterion: str, check: str, value: float, tolerance: float, detail: str = "",
+              key: str | None = None) -> None:
+        """Record a violation at the first step its (check, key) occurs (key defaults to the detail); later
+        occurrences only raise its value to the worst seen (a fall keeps accelerating after it passed the limit)."""
+        key = detail if key is None else key
+        for violation in self.violations:
+            if violation.check == check and violation.key == key:
+                if value > violation.value:
+                    violation.value, violation.detail = float(value), detail
+                return
+        self.violations.append(Violation(criterion, check, self._step, float(value), float(tolerance), detail, key))
 
     def update(self, env: Any, constraints: bool = True) -> None:
         """Track grasp and rest after one environment step, and check the temporal constraints.
 
-        With `constraints=False` only what task success needs (released, at rest) is tracked.
+        With `constraints=False` only what task success needs (released, scene at rest) is tracked.
         """
         self._step += 1
         everything = contact_map(env)
         contacts = contacts_of(env, self.manipulated, everything)
+        on_robot = touches_robot(contacts)
         grasped = is_grasping(env, self.manipulated, everything)
-        velocity = body_velocity(env, self.manipulated)
-        at_rest = not grasped and not touches_robot(contacts) and np.linalg.norm(velocity) < SETTLE_SPEED_MPS
-        self._rest_steps = self._rest_steps + 1 if at_rest else 0
+        fastest_fall = self.fall_probe.take()
+        self._track_rest(env, held=on_robot or grasped)
         if not constraints:
             return
         if grasped:
@@ -269,49 +309,71 @@ class ElegancyMonitor:
             self._ungrasped_steps += 1
             if self._ungrasped_steps == 1:
                 self.release_step = self._step  # the key moment of a pick-and-place (last release wins)
-            if self._ungrasped_steps == RELEASE_CONFIRM_STEPS and not self._released_checked:
+            if self._ungrasped_steps == tol.RELEASE_CONFIRM_STEPS and not self._released_checked:
                 self._released_checked = True
                 if self.holder is not None and not touches(env, self.manipulated, self.holder, everything):
                     height = float(body_position(env, self.manipulated)[2] - body_position(env, self.holder)[2])
                     self._flag("task_sequence", "premature_release", height, 0.0, "released away from the holder")
-            if not touches_robot(contacts) and -velocity[2] > DROP_SPEED_TOLERANCE_MPS:
-                self._flag("task_sequence", "drop", -velocity[2], DROP_SPEED_TOLERANCE_MPS)
+        if not on_robot and fastest_fall > tol.DROP_SPEED_TOLERANCE_MPS:
+            height_cm = fastest_fall**2 / (2.0 * tol.GRAVITY_MPS2) * 100.0
+            self._flag("task_sequence", "drop", fastest_fall, tol.DROP_SPEED_TOLERANCE_MPS,
+                       f"hit at {fastest_fall:.2f} m/s (a {height_cm:.1f} cm free fall)", key="")
         for name in self.neighbours:
             moved = displacement(env, name)
-            if moved > NEIGHBOUR_DISPLACEMENT_TOLERANCE_M:
-                self._flag("collision_free", "neighbour_displaced", moved, NEIGHBOUR_DISPLACEMENT_TOLERANCE_M, name)
+            if moved > tol.NEIGHBOUR_DISPLACEMENT_TOLERANCE_M:
+                self._flag("collision_free", "neighbour_displaced", moved, tol.NEIGHBOUR_DISPLACEMENT_TOLERANCE_M, name)
             if touches_robot(contacts_of(env, name, everything)):
                 self._flag("collision_free", "robot_contact", 1.0, 0.0, name)
+        if self._holder_movable:
+            moved = displacement(env, self.holder)
+            if moved > tol.HOLDER_DISPLACEMENT_TOLERANCE_M:
+                self._flag("collision_free", "holder_displaced", moved, tol.HOLDER_DISPLACEMENT_TOLERANCE_M, self.holder)
+
+    def _track_rest(self, env: Any, held: bool) -> None:
+        """At rest: the manipulated object is free of the robot, and over the last `SETTLE_WINDOW_STEPS` every
+        movable object moved and turned less than the settle drifts, and moves slower than the settle speeds now."""
+        data = env.sim.data._data
+        poses = (data.xpos[self._body_ids].copy(), data.xquat[self._body_ids].copy())
+        self._window.append(poses)
+        if held or len(self._window) < self._window.maxlen:
+            self._at_rest = False
+            return
+        oldest_pos, oldest_quat = self._window[0]
+        drift = np.linalg.norm(poses[0] - oldest_pos, axis=1).max()
+        rotation = rotation_angle_degrees(poses[1], oldest_quat).max()
+        speed = np.linalg.norm(data.qvel[self._linear_dofs], axis=1).max()
+        spin = np.degrees(np.linalg.norm(data.qvel[self._angular_dofs], axis=1).max())
+        self._at_rest = bool(drift <= tol.SETTLE_DRIFT_M and rotation <= tol.SETTLE_ROTATION_DEG
+                             and speed < tol.SETTLE_SPEED_MPS and spin < tol.SETTLE_ANGULAR_SPEED_DPS)
+
+    @property
+    def holder_is_watched(self) -> bool:
+        """Whether the holder is checked for displacement (a movable one, after `reset`)."""
+        return self._holder_movable
 
     @property
     def settled(self) -> bool:
-        """The manipulated object is released and at rest for `SETTLE_STEPS` steps."""
-        return self._rest_steps >= SETTLE_STEPS
+        """The manipulated object is free of the robot and every movable object has been still for the window."""
+        return self._at_rest
 
-    def check_goal_constraints(self, env: Any, goal_states: list[list[str]]) -> None:
-        """Evaluate the extended goal's ITC predicates now (at success) and record the ones that fail."""
+    def goal_failures(self, env: Any, goal_states: list[list[str]]) -> list[Violation]:
+        """The extended goal's ITC predicates that fail now, with their measurements (not recorded)."""
+        failures = []
         for state in goal_states:
             name = state[0]
-            if name not in PREDICATE_CRITERION or name == "isgrasping":
-                continue
-            if not env._eval_predicate(state):
-                value, tolerance = _measure(env, state)
-                self._flag(PREDICATE_CRITERION[name], name, value, tolerance, " ".join(state[1:]))
+            if name in PREDICATE_CRITERION and not env._eval_predicate(state):
+                value, tolerance, detail = measure_goal_predicate(env, state)
+                failures.append(Violation(PREDICATE_CRITERION[name], name, self._step, value, tolerance, detail,
+                                          " ".join(state[1:])))
+        return failures
+
+    def record(self, failures: list[Violation]) -> None:
+        """Record the goal predicates that failed when the episode was judged."""
+        for violation in failures:
+            self._flag(violation.criterion, violation.check, violation.value, violation.tolerance, violation.detail,
+                       violation.key)
 
     def criteria(self) -> dict[str, bool]:
         """True for every criterion without a violation so far."""
         violated = {v.criterion for v in self.violations}
         return {criterion: criterion not in violated for criterion in CRITERIA}
-
-
-def _measure(env: Any, state: list[str]) -> tuple[float, float]:
-    """The measured value and tolerance behind a failed goal predicate (for the violation details)."""
-    name, args = state[0], state[1:]
-    if name == "ispreciselyon":
-        obj, target = (env.object_states_dict[a] for a in args)
-        return float(np.linalg.norm(target_centre(obj)[:2] - target_centre(target)[:2])), PRECISE_PLACEMENT_TOLERANCE_M
-    if name == "isorientationaligned":
-        return tilt_degrees(env, args[0]), ORIENTATION_TOLERANCE_DEG
-    if name == "positionunchanged":
-        return displacement(env, args[0]), NEIGHBOUR_DISPLACEMENT_TOLERANCE_M
-    return 0.0, 0.0

@@ -1,9 +1,11 @@
 """The LIBERO-Elegant gym environment: LeRobot's LiberoEnv on an extended BDDL, with ITC monitors.
 
 Success semantics (the fix for LIBERO's mid-air success): the task's own LIBERO goal counts only once the
-manipulated object is released and the scene has settled (`constraints.SETTLE_STEPS` at rest). Elegant success
-= task success AND no constraint violated over the whole trajectory (temporal monitors) AND the extended
-goal's ITC predicates hold at that moment. The episode terminates at task success; `info` then carries
+manipulated object is free of the robot and the whole scene has settled (every movable object still over
+`tolerances.SETTLE_WINDOW_STEPS`), and then only if the goal, the settled scene and the elegance verdict stay
+unchanged for `tolerances.HOLD_STEPS` more steps. Elegant success = task success AND no constraint violated over
+the whole trajectory (temporal monitors) AND the extended goal's ITC predicates hold at the end of that hold.
+The episode terminates at task success; `info` then carries
 
     is_success        elegant success (or task success with success_metric="task"): lerobot-eval's pc_success
     task_success      LIBERO's goal, released and settled
@@ -39,22 +41,25 @@ from lerobot_jiti.envs.libero_elegant.constraints import (  # noqa: E402
     CRITERIA,
     PREDICATE_CRITERION,
     ElegancyMonitor,
-    body_position,
+    Violation,
     register_predicates,
 )
+from lerobot_jiti.envs.libero_elegant.scene import body_position  # noqa: E402
 from lerobot_jiti.envs.libero_elegant.tasks import (  # noqa: E402
     ENV_STATE_DIM,
     HAND_TO_OBJECT_SLICE,
     MAX_NEIGHBOURS,
     OBJECT_TO_TARGET_SLICE,
     STATE_DIM,
-    TASKS,
     ElegantTask,
+    get_task,
 )
+from lerobot_jiti.envs.libero_elegant.tolerances import HOLD_STEPS  # noqa: E402
 
 register_predicates()
 
 EPISODES_FILE = "libero_elegant_episodes.jsonl"
+ACTION_DIM = 7  # OSC delta pose: dx, dy, dz, droll, dpitch, dyaw, gripper (-1 open, +1 close)
 SCHEMATIC_SIZE, SCHEMATIC_HALF_EXTENT_M = 128, 0.6  # top-down view of the state-only type: pixels, metres
 
 
@@ -62,7 +67,7 @@ class LiberoElegantEnv(LiberoEnv):
     """One LIBERO-Elegant task; see the module docstring.
 
     Args:
-        task_name: a key of `tasks.TASKS` ("T-0", ..., "G-milk", ...).
+        task_name: a key of `tasks.TASKS` ("T-0", ..., "G-milk", ...); other names are refused with the list.
         obs_type: "pixels_agent_pos" or "state".
         success_metric: what `info["is_success"]` reports: "elegant" or "task".
         constraint_monitors: run the ITC monitors (False only to measure their overhead; then elegant
@@ -87,7 +92,7 @@ class LiberoElegantEnv(LiberoEnv):
         register_predicates()
         if success_metric not in SUCCESS_METRICS:
             raise ValueError(f"success_metric must be one of {SUCCESS_METRICS}, got {success_metric!r}")
-        task: ElegantTask = TASKS[task_name]
+        task: ElegantTask = get_task(task_name)
         suite = benchmark.get_benchmark_dict()[task.suite]()
         state_only = obs_type == "state"
         super().__init__(
@@ -103,10 +108,12 @@ class LiberoElegantEnv(LiberoEnv):
         self._task_bddl_file = str(task.bddl_file)
         self.success_metric = success_metric
         self.constraint_monitors = constraint_monitors
-        self.monitor = ElegancyMonitor(task.manipulated, task.holder, task.neighbours)
+        self.monitor = ElegancyMonitor(task)
         self._goal_states: list[list[str]] = []
         self._itc_states: list[list[str]] = []
         self._judged = False
+        self._hold: tuple[int, list[Violation]] | None = None  # (steps held, the verdict held) once settled
+        self._closed = False
         self._steps = 0
         self._episode_init_state = self.init_state_id
         self.stats_dir = stats_dir
@@ -189,35 +196,84 @@ class LiberoElegantEnv(LiberoEnv):
 
     # --- episode ---------------------------------------------------------------------------------------
     def reset(self, seed=None, **kwargs):
+        self._refuse_if_closed("reset")
         self._episode_init_state = self.init_state_id
         observation, info = super().reset(seed=seed, **kwargs)
-        self.monitor.reset(self._env.env)
+        self.monitor.reset(self._env.env, constraints=self.constraint_monitors)
         self._judged = False
+        self._hold = None
         self._steps = 0
         return observation, self._info(task_success=False, elegant=False)
 
+    def close(self) -> None:
+        """Free the simulation; the env cannot be stepped or reset afterwards (create a new one)."""
+        super().close()
+        self._closed = True
+
+    def _refuse_if_closed(self, call: str) -> None:
+        if self._closed:
+            raise RuntimeError(
+                f"{call}() on a closed LiberoElegantEnv ({self.elegant_task.name}): close() freed its simulation; "
+                "create a new env instead"
+            )
+
+    def _checked_action(self, action: Any) -> np.ndarray:
+        """The action as a float array, refused (with what to send instead) unless it is 7 finite numbers."""
+        try:
+            array = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError):
+            array = None
+        if array is None or array.shape != (ACTION_DIM,):
+            shape = f"a {type(action).__name__}" if array is None else f"shape {array.shape}"
+            raise ValueError(
+                f"LIBERO-Elegant takes one action of shape ({ACTION_DIM},) per step (dx, dy, dz, droll, dpitch, dyaw, "
+                f"gripper), got {shape}; a vectorized env takes (n_envs, {ACTION_DIM})"
+            )
+        bad = np.flatnonzero(~np.isfinite(array))
+        if bad.size:
+            raise ValueError(
+                f"action has non-finite entries at indices {bad.tolist()} ({array.tolist()}); MuJoCo would silently "
+                "zero the control. Check the policy's output (NaN in its weights or normalization statistics?)"
+            )
+        return array
+
     def step(self, action: np.ndarray):
+        self._refuse_if_closed("step")
+        action = self._checked_action(action)
         self._ensure_env()
-        action = np.asarray(action)
-        if action.ndim != 1:
-            raise ValueError(f"expected a 1-D action of shape (7,), got shape {action.shape}")
         raw_obs, reward, goal_met, _ = self._env.step(action)  # LIBERO's "done" is its goal check
         inner = self._env.env
         self.monitor.update(inner, constraints=self.constraint_monitors)
-        task_success = bool(goal_met and self.monitor.settled)
-        elegant = False
-        if task_success and not self._judged:
-            self._judged = True
-            if self.constraint_monitors:
-                self.monitor.check_goal_constraints(inner, self._itc_states)
-        if task_success:
-            elegant = all(self.monitor.criteria().values())
+        task_success = self._judge(inner, bool(goal_met and self.monitor.settled))
+        elegant = task_success and all(self.monitor.criteria().values())
         info = self._info(task_success, elegant)
         self._steps += 1
         truncated = not task_success and self._steps >= self._max_episode_steps
         if task_success or truncated:
             self._write_episode(info)
         return self._format_raw_obs(raw_obs), float(reward), task_success, truncated, info
+
+    def _judge(self, inner: Any, goal_met_and_settled: bool) -> bool:
+        """Task success: the goal met in a settled scene, with the same ITC verdict, for `HOLD_STEPS` steps.
+
+        The verdict of the hold's last step is recorded (once) as the episode's goal violations.
+        """
+        if self._judged:
+            return True
+        if not goal_met_and_settled:
+            self._hold = None
+            return False
+        failures = self.monitor.goal_failures(inner, self._itc_states) if self.constraint_monitors else []
+        verdict = [(v.check, v.key) for v in failures]
+        if self._hold is None or [(v.check, v.key) for v in self._hold[1]] != verdict:
+            self._hold = (0, failures)  # (re)start the hold: the verdict changed, or the scene just settled
+        held, _ = self._hold
+        self._hold = (held + 1, failures)
+        if held + 1 < HOLD_STEPS:
+            return False
+        self._judged = True
+        self.monitor.record(failures)
+        return True
 
     def _write_episode(self, info: dict) -> None:
         if self.stats_dir is None:

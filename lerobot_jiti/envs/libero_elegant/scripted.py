@@ -8,7 +8,9 @@ Styles deliberately break one implicit constraint each, so the monitors can be c
     elegant            every constraint kept
     premature_release  opens high above the holder: the object drops (task sequence)
     off_centre         places it `OFF_CENTRE_M` from the target centre, still inside (target pose)
-    misaligned         turns the wrist while carrying: the object lands rotated (pose alignment)
+    misaligned         turns the wrist while carrying: the object lands turned about the vertical (pose alignment);
+                       not for objects that look the same turned (cans: a turned can is aligned, and tipping one
+                       with the wrist makes it slip out of the fingers, a drop instead)
     collision          carries it low, through a neighbour (collision-free)
 """
 
@@ -19,7 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from lerobot_jiti.envs.libero_elegant.constraints import (
+from lerobot_jiti.envs.libero_elegant.constraints import object_centre, target_centre
+from lerobot_jiti.envs.libero_elegant.scene import (
     body_position,
     contact_map,
     contacts_of,
@@ -27,13 +30,21 @@ from lerobot_jiti.envs.libero_elegant.constraints import (
     touches,
     touches_robot,
 )
+from lerobot_jiti.envs.libero_elegant.tasks import ElegantTask, is_turn_symmetric
 
 STYLES = ("elegant", "premature_release", "off_centre", "misaligned", "collision")
-OFF_CENTRE_M = 0.05
+OFF_CENTRE_M = 0.045
 CARRY_HEIGHT_M = 0.35
 MISALIGN_YAW_RATE, MISALIGN_STEPS = 0.8, 30  # wrist rotation action and duration of the misaligned style
 GRASP_HEIGHT_M = 0.03  # hand height above the object's centre when closing
 GAIN = 12.0  # action units per metre of position error (1 unit ~ 1 cm per step at full scale)
+
+
+def styles_for(task: ElegantTask) -> tuple[str, ...]:
+    """The styles the demonstrator can show on `task` (each one breaks its constraint there)."""
+    if is_turn_symmetric(task.manipulated):
+        return tuple(style for style in STYLES if style != "misaligned")
+    return STYLES
 
 
 @dataclass
@@ -53,8 +64,10 @@ class PickPlaceScript:
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
 
     def __post_init__(self) -> None:
-        if self.style not in STYLES:
-            raise ValueError(f"style must be one of {STYLES}, got {self.style!r}")
+        valid = styles_for(self.env.elegant_task)
+        if self.style not in valid:
+            raise ValueError(f"style {self.style!r} is not one the demonstrator shows on {self.env.elegant_task.name}; "
+                             f"valid: {', '.join(valid)}")
         self.phase = "above"
         self.counter = 0
         self._heights: list[float] = []
@@ -77,15 +90,17 @@ class PickPlaceScript:
         return np.clip(action, -1.0, 1.0), float(np.linalg.norm(error))
 
     def _placement_point(self) -> np.ndarray:
-        """Where to put the object: the target's centre (fixed once carrying starts)."""
+        """Where the hand goes so that the object's geometric centre lands on the target's centre (plus the
+        off-centre style's offset). Fixed once carrying starts, from how the object hangs in the hand then."""
         if self._point is not None:
             return self._point
         task = self.env.elegant_task
-        centre = np.array(self._sim.object_states_dict[task.target].get_geom_state()["pos"])
+        centre = target_centre(self._sim.object_states_dict[task.target])
         if self.style == "off_centre":
             centre = centre + np.array([OFF_CENTRE_M, 0.0, 0.0])
-        self._point = centre
-        return centre
+        hand_to_object = object_centre(self._sim, task.manipulated) - self._eef()
+        self._point = centre - np.array([hand_to_object[0], hand_to_object[1], 0.0])
+        return self._point
 
     def act(self) -> np.ndarray:
         task = self.env.elegant_task

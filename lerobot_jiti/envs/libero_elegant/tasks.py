@@ -24,6 +24,14 @@ POSES_DIM = 7 + 3 + 7 * MAX_NEIGHBOURS  # the absolute part: object pose, target
 HAND_TO_OBJECT_SLICE = slice(POSES_DIM, POSES_DIM + 3)
 OBJECT_TO_TARGET_SLICE = slice(HAND_TO_OBJECT_SLICE.stop, HAND_TO_OBJECT_SLICE.stop + 3)
 ENV_STATE_DIM = OBJECT_TO_TARGET_SLICE.stop
+#: Object kinds that look the same turned about their up axis (bowls, plates, cans): IsOrientationAligned checks
+#: only their tilt, not their turn.
+TURN_SYMMETRIC_OBJECTS = ("akita_black_bowl", "plate", "alphabet_soup", "tomato_sauce")
+
+
+def is_turn_symmetric(object_name: str) -> bool:
+    """Whether a LIBERO object instance (`plate_1`) is of a kind in `TURN_SYMMETRIC_OBJECTS`."""
+    return object_name.rsplit("_", 1)[0] in TURN_SYMMETRIC_OBJECTS
 
 
 @dataclass(frozen=True)
@@ -36,11 +44,21 @@ class ElegantTask:
         index: the task's index in that suite.
         instruction: the task's language instruction (LIBERO's, verbatim).
         manipulated: the object the task moves.
-        holder: what the object must be released onto (None for pushing tasks).
+        holder: what the object must be released onto (None for pushing tasks). A movable holder (basket, tray,
+            plate) must not be shoved (`holder_displaced`) but may be touched while placing; a fixture holder
+            (stove, caddy, shelf) cannot move.
         target: the object or region it must end precisely on (IsPreciselyOn).
         rests_in: container whose bottom the object must rest on (IsOnBottomOf), if any.
         neighbours: movable objects that must stay where they are (PositionUnchanged, no robot contact).
         max_steps: episode length (LeRobot's per-suite limits).
+        turn_with_target: measure the object's turn against its target region's axes (its body x axis along the
+            region's x axis, either way round; along either wall of a square region) instead of against its own
+            start: the books of T-4 / T-5 start turned 90-135 deg from the caddy's compartments and must be turned
+            to fit them.
+        inside_by_centre: judge LIBERO's `In` goal on the object's geometric centre (`IsInside`) instead of its
+            body origin. Needed for T-4: an upright book resting on the floor of the caddy's back compartment has
+            its origin (at the book's bottom edge) 3.5 mm below that region's lower bound, so LIBERO's own `In`
+            can never hold there.
     """
 
     name: str
@@ -53,6 +71,8 @@ class ElegantTask:
     rests_in: str | None
     neighbours: tuple[str, ...]
     max_steps: int
+    turn_with_target: bool = False
+    inside_by_centre: bool = False
 
     @property
     def bddl_file(self) -> Path:
@@ -92,10 +112,10 @@ TASKS: dict[str, ElegantTask] = {
                     "chefmate_8_frypan_1", "flat_stove_1", "flat_stove_1_cook_region", None, ("moka_pot_1",), 400),
         ElegantTask("T-4", "libero_10", 5, "pick up the book and place it in the back compartment of the caddy",
                     "black_book_1", "desk_caddy_1", "desk_caddy_1_back_contain_region", "desk_caddy_1",
-                    ("white_yellow_mug_1",), 520),
+                    ("white_yellow_mug_1",), 520, turn_with_target=True, inside_by_centre=True),
         ElegantTask("T-5", "libero_90", 75, "pick up the book and place it in the right compartment of the caddy",
                     "black_book_1", "desk_caddy_1", "desk_caddy_1_right_contain_region", "desk_caddy_1",
-                    ("white_yellow_mug_1",), 400),
+                    ("white_yellow_mug_1",), 400, turn_with_target=True),
         ElegantTask("T-6", "libero_goal", 5, "push the plate to the front of the stove", "plate_1", None,
                     "main_table_stove_front_region", None,
                     ("akita_black_bowl_1", "cream_cheese_1", "wine_bottle_1"), 300),
@@ -125,6 +145,13 @@ SUITES: dict[str, tuple[str, ...]] = {
     "libero_elegant_seen": ("G-milk", "T-0", "G-alphabet_soup"),
     "libero_elegant_unseen": ("G-salad_dressing", "G-bbq_sauce", "G-tomato_sauce", "G-orange_juice"),
 }
+
+
+def get_task(name: str) -> ElegantTask:
+    """The task called `name`, refusing unknown names with the valid ones."""
+    if name not in TASKS:
+        raise ValueError(f"unknown LIBERO-Elegant task {name!r}; valid tasks: {', '.join(TASKS)}")
+    return TASKS[name]
 
 
 def suite_tasks(suite: str, task_ids: list[int] | None) -> list[tuple[int, ElegantTask]]:
@@ -163,7 +190,13 @@ def _closing_paren(text: str, opening: int) -> int:
 
 
 def extended_bddl(original: str, task: ElegantTask) -> str:
-    """The original BDDL text with the task's ITC predicates appended inside its (:goal (And ...))."""
+    """The original BDDL text with the task's ITC predicates appended inside its (:goal (And ...)) (and, for
+    `inside_by_centre` tasks, the object's `In` goal judged by `IsInside`)."""
+    if task.inside_by_centre:
+        goal_in = f"(In {task.manipulated} "
+        if original.count(goal_in) != 1:
+            raise ValueError(f"{task.name}: expected one {goal_in}...) goal in the original BDDL")
+        original = original.replace(goal_in, f"(IsInside {task.manipulated} ")
     match = re.search(r"\(:goal\s*\(And", original)
     if match is None:
         raise ValueError(f"{task.name}: no (:goal (And ...)) in the original BDDL")
