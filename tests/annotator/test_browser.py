@@ -159,19 +159,24 @@ def test_libero_screenshots(annotator, page, tmp_path, artifacts, tab):
     """What a user sees on real LIBERO-Elegant renders: the monitor's segments, the ITC text, the curves."""
     server = annotator(["--dataset.repo_id=local/libero_elegant_sample", f"--dataset.root={LIBERO_VIDEO_SAMPLE}",
                         f"--segments={tmp_path / 'segments.json'}"])
-    page.goto(server.url + f"#episode=2&frame=237&tab={tab}")
+    monitor_segments = json.loads((LIBERO_VIDEO_SAMPLE / "meta" / "elegance_segments.json").read_text())["segments"]
+    elegant = [s for s in monitor_segments if s["label"] == "elegant"]
+    episode, start, end = elegant[-1]["episode"], elegant[-1]["start"], elegant[-1]["end"]
+    frame = (start + end) // 2
+    page.goto(server.url + f"#episode={episode}&frame={frame}&tab={tab}")
     if tab == "dataset":
         page.wait_for_selector("#summary-table tr.episode-row >> nth=2")
         assert "3 / 3 episodes labelled" in page.inner_text("#summary-totals")
-        assert "1 with an elegant segment" in page.inner_text("#summary-totals")
+        assert f"{len(elegant)} with an elegant segment" in page.inner_text("#summary-totals")
     else:
-        page.wait_for_selector("body[data-episode='2'][data-frame='237'][data-ready='1']")
+        page.wait_for_selector(f"body[data-episode='{episode}'][data-frame='{frame}'][data-ready='1']")
         assert page.inner_text("#task-title") == "T-0: pick up the ketchup and place it in the basket"
         itc = page.inner_text("#task-itc")
         assert "within 3 cm" in itc and "bbq sauce" in itc
-        page.wait_for_selector("#segments li[data-start='225'][data-end='250'][data-label='elegant']", state="attached")
+        page.wait_for_selector(f"#segments li[data-start='{start}'][data-end='{end}'][data-label='elegant']",
+                               state="attached")
         readout = page.inner_text("#curves-readout")
-        assert readout.startswith("frame 237: reward 1") and "dataset column: reward 1" in readout
+        assert readout.startswith(f"frame {frame}: reward 1") and "dataset column: reward 1" in readout
         if tab == "rewards":
             assert "frames differing from the dataset's next.reward" in page.inner_text("#episode-stats")
     page.wait_for_timeout(300)  # let the canvases settle before the picture
