@@ -50,8 +50,6 @@ def main(argv: list[str] | None = None) -> None:
     )
     env.add_argument("--state-steps", type=int, default=200, help="timed steps of the state-only env")
     env.add_argument("--pixel-steps", type=int, default=30, help="timed steps of the 2-camera env")
-    env.add_argument("--repeats", type=int, default=3,
-                     help="episodes with monitors on and off, alternating, per observation type (default 3)")
     rollout = sub.add_parser(
         "rollout", help="decision latency of modes off / jiti / full in lerobot-rollout's loop on so100_sim"
     )
