@@ -55,7 +55,8 @@ def test_presets_match_instructions_and_describe_the_constraints():
     libero = {t.instruction: t for t in presets.LIBERO_ELEGANT.tasks}
     assert set(libero) == {task.instruction for task in tasks.TASKS.values()}
     t0 = libero[tasks.TASKS["T-0"].instruction].itc
-    assert "within 3 cm" in t0 and "20 deg" in t0 and "bottom of the basket" in t0 and "0.8 m/s" in t0
+    assert "within 3 cm" in t0 and "20 deg" in t0 and "bottom of the basket" in t0 and "free fall over 3 cm" in t0
+    assert "turned at most 30 deg" in t0 and "turned" not in libero[tasks.TASKS["T-2"].instruction].itc  # a bowl
     push = libero[tasks.TASKS["T-6"].instruction].itc  # pushing: nothing is released, nothing rests in anything
     assert "Release" not in push and "bottom" not in push and "bowl" in push
 

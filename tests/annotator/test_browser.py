@@ -166,7 +166,8 @@ def test_libero_screenshots(annotator, page, tmp_path, artifacts, tab):
     page.goto(server.url + f"#episode={episode}&frame={frame}&tab={tab}")
     if tab == "dataset":
         page.wait_for_selector("#summary-table tr.episode-row >> nth=2")
-        assert "3 / 3 episodes labelled" in page.inner_text("#summary-totals")
+        labelled = len({s["episode"] for s in monitor_segments})
+        assert f"{labelled} / 3 episodes labelled" in page.inner_text("#summary-totals")
         assert f"{len(elegant)} with an elegant segment" in page.inner_text("#summary-totals")
     else:
         page.wait_for_selector(f"body[data-episode='{episode}'][data-frame='{frame}'][data-ready='1']")

@@ -38,11 +38,6 @@ def body_rotation(env: Any, name: str) -> np.ndarray:
     return np.array(env.sim.data.body_xmat[env.obj_body_id[name]]).reshape(3, 3)
 
 
-def body_velocity(env: Any, name: str) -> np.ndarray:
-    """Linear velocity (m/s, world frame) of the object's root body."""
-    return np.array(env.sim.data.get_body_xvelp(model_of(env, name).root_body))
-
-
 # --- geometric centre --------------------------------------------------------------------------------------
 def collision_centre_offset(env: Any, name: str) -> np.ndarray:
     """Centre of the bounding box of the object's collision geoms, in its body frame (m).
