@@ -11,6 +11,9 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("TOKENIZERS_PARALLELISM", "false")
 
 REPRODUCE_MARKER = "reproduce"
+LONG_MARKER = "long"
+#: markers whose tests the default run (`python -m pytest tests`) leaves out; a `-m` expression chooses them
+DESELECTED_BY_DEFAULT = (REPRODUCE_MARKER, LONG_MARKER)
 
 
 def pytest_configure(config: pytest.Config) -> None:
@@ -18,14 +21,19 @@ def pytest_configure(config: pytest.Config) -> None:
         "markers", f"{REPRODUCE_MARKER}: reruns examples/reproduce/ end to end at smoke size (8 min); left out of the "
         "default run, which it would take past CI's 30 minutes; run it with `-m reproduce`"
     )
+    config.addinivalue_line(
+        "markers", f"{LONG_MARKER}: more cases of a simulation check the default run already covers on both sides "
+        "(other init states, drop heights); left out of the default run, `.ci/run` runs them after it when time "
+        "allows; run them with `-m long`"
+    )
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Deselect the reproduction-chain test unless a `-m` expression chooses the tests."""
+    """Deselect the reproduction-chain and long tests unless a `-m` expression chooses the tests."""
     if config.getoption("markexpr"):
         return
-    kept = [item for item in items if REPRODUCE_MARKER not in item.keywords]
-    deselected = [item for item in items if REPRODUCE_MARKER in item.keywords]
+    kept = [item for item in items if not any(marker in item.keywords for marker in DESELECTED_BY_DEFAULT)]
+    deselected = [item for item in items if item not in kept]
     if deselected:
         config.hook.pytest_deselected(items=deselected)
         items[:] = kept

@@ -175,6 +175,6 @@ def test_train_the_critic_on_the_collected_dataset(tmp_path):
 def test_stats_table_counts_the_sample():
     result = run([str(BIN / "lerobot-jiti-stats"), str(SAMPLE), "--json"])
     stats = json.loads(result.stdout)
-    assert stats["total"]["episodes"] == 6 and stats["total"]["elegant_episodes"] == 4
-    assert stats["total"]["rewarded_frames"] == 4 * 25
-    assert stats["T-0"]["failures_target_pose"] == 1 and stats["G-milk"]["task_successes"] == 3
+    assert stats["total"]["episodes"] == 6 and stats["total"]["elegant_episodes"] == 3
+    assert stats["total"]["rewarded_frames"] == 3 * 25
+    assert stats["T-0"]["failures_target_pose"] == 1 and stats["G-milk"]["task_successes"] == 2

@@ -53,11 +53,15 @@ PLACEMENTS = {  # task -> (object, target, lift of the first placement above the
 }
 
 
+LONG = pytest.mark.long
+
+
 @pytest.mark.parametrize(
     ("task", "height"),
-    [("T-0", h) for h in (0.0, 0.015, 0.02, 0.04, 0.06, 0.08, 0.12)]
-    + [("T-5", h) for h in (0.015, 0.045, 0.08)]
-    + [("T-6", h) for h in (0.015, 0.05, 0.08)],
+    [("T-0", h) for h in (0.015, 0.04, 0.08)] + [("T-5", h) for h in (0.015, 0.045)]
+    + [("T-6", h) for h in (0.015, 0.05)]
+    + [pytest.param(task, h, marks=LONG) for task, h in
+       (("T-0", 0.0), ("T-0", 0.02), ("T-0", 0.06), ("T-0", 0.12), ("T-5", 0.08), ("T-6", 0.08))],
 )
 def test_drop_flagged_from_a_free_fall_over_3_cm_and_its_height_measured(scene, task, height):
     """Released `height` above where it rests (never grasped): <= 2 cm is a placement, >= 4 cm a drop, and the
