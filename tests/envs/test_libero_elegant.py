@@ -103,8 +103,8 @@ CRITERION_OF_STYLE = {
     + [("G-tomato_sauce", s, 13) for s in ("elegant", "premature_release")]
     + [("G-salad_dressing", s, 0) for s in ("off_centre", "misaligned", "collision")]
     + [("G-orange_juice", s, 3) for s in ("elegant", "premature_release")]
-    + [pytest.param("T-0", s, 21, marks=pytest.mark.long) for s in ("elegant", *CRITERION_OF_STYLE)]
-    + [pytest.param("G-salad_dressing", s, 40, marks=pytest.mark.long) for s in ("off_centre", "misaligned", "collision")],
+    + [pytest.param("T-0", s, 21, marks=(pytest.mark.long, pytest.mark.slow)) for s in ("elegant", *CRITERION_OF_STYLE)]
+    + [pytest.param("G-salad_dressing", s, 40, marks=(pytest.mark.long, pytest.mark.slow)) for s in ("off_centre", "misaligned", "collision")],
 )
 def test_each_scripted_flaw_flips_exactly_its_criterion(envs, task, style, init_state):
     info = run_script(envs(task), style, init_state=init_state)

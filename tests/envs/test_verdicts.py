@@ -53,7 +53,7 @@ PLACEMENTS = {  # task -> (object, target, lift of the first placement above the
 }
 
 
-LONG = pytest.mark.long
+LONG = (pytest.mark.long, pytest.mark.slow)  # left out of the default run; `-m "not slow"` too
 
 
 @pytest.mark.parametrize(
