@@ -22,9 +22,9 @@ def pytest_configure(config: pytest.Config) -> None:
         "default run, which it would take past CI's 30 minutes; run it with `-m reproduce`"
     )
     config.addinivalue_line(
-        "markers", f"{LONG_MARKER}: more cases of a simulation check the default run already covers on both sides "
-        "(other init states, drop heights); left out of the default run, `.ci/run` runs them after it when time "
-        "allows; run them with `-m long`"
+        "markers", f"{LONG_MARKER}: more cases of a check the default run already covers (other init states, drop "
+        "heights, the other tasks' camera builds, `bench all`); left out of the default run, `.ci/run` runs them "
+        "after it when time allows; run them with `-m long`"
     )
 
 

@@ -76,6 +76,8 @@ def test_bench_dataloading_times_both_readers_on_a_dataset(tmp_path):
     assert bad.returncode == 2 and "is not a LeRobot dataset" in bad.stderr
 
 
+@pytest.mark.long  # every benchmark once (2.5 min on a slow 2-core machine); each one alone is tested above
+@pytest.mark.slow
 def test_bench_all_collects_every_benchmark_into_json_and_markdown(tmp_path):
     """`all` measures sampling / training / env and reuses the shipped rollout runs instead of re-measuring."""
     repo = Path(__file__).resolve().parents[2]

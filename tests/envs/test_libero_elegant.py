@@ -63,7 +63,9 @@ def test_state_observation_carries_the_hand_to_object_and_object_to_target_offse
     assert np.linalg.norm(state[HAND_TO_OBJECT_SLICE]) > 0.05  # the hand starts away from the object
 
 
-@pytest.mark.parametrize("task", [f"T-{i}" for i in range(8)])
+@pytest.mark.parametrize(
+    "task", ["T-0"] + [pytest.param(f"T-{i}", marks=(pytest.mark.long, pytest.mark.slow)) for i in range(1, 8)]
+)
 def test_tasks_build_with_cameras(envs, task):
     env = envs(task, "pixels_agent_pos")
     observation, _ = env.reset(seed=0)
