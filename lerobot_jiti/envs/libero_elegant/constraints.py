@@ -300,7 +300,7 @@ class ElegancyMonitor:
         on_robot = touches_robot(contacts)
         grasped = is_grasping(env, self.manipulated, everything)
         fastest_fall = self.fall_probe.take()
-        self._track_rest(env, held=on_robot or grasped)
+        self._track_rest(env, held=on_robot)  # a grasp is finger contact, so it is robot contact too
         if not constraints:
             return
         if grasped:
