@@ -44,7 +44,7 @@ class Scene:
         return self.env._env.env
 
     def place(self, name: str, centre: np.ndarray, rotation: np.ndarray | None = None) -> None:
-        """Put the object's geometric centre at `centre` with world orientation `rotation`, at rest."""
+        """Put the object's centre of mass at `centre` with world orientation `rotation`, at rest."""
         inner = self.inner
         model, data = inner.sim.model._model, inner.sim.data._data
         rotation = body_rotation(inner, name) if rotation is None else rotation

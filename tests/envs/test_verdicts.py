@@ -129,9 +129,45 @@ def test_bottle_lying_in_the_basket_fails_pose_alignment_only(scene):
     assert checks(info) == {"isorientationaligned"} and violation(info, "isorientationaligned")["value"] > 80
 
 
-# --- centre: the geometric centre of the collision geoms -------------------------------------------------
+# --- centre: the centre of mass --------------------------------------------------------------------------
+@pytest.mark.parametrize(("pan_axis_on_centre", "precise"), [(True, True), (False, False)])
+def test_frying_pan_is_judged_on_its_centre_of_mass_not_its_bounding_box(scene, pan_axis_on_centre, precise):
+    """The pan's bounding box reaches 26 cm up its handle: its middle is 8 cm from the pan's axis (the body
+    origin), its centre of mass 2.4 cm. A pan centred on the burner is precisely on it; one whose bounding-box
+    middle is on the burner's centre (pan 8 cm off) is not."""
+    from lerobot_jiti.envs.libero_elegant.scene import body_position, collision_points
+
+    s = scene("T-3")
+    pan, target = "chefmate_8_frypan_1", "flat_stove_1_cook_region"
+    com_from_axis = s.centre(pan) - body_position(s.inner, pan)
+    points = collision_points(s.inner, pan)
+    box_middle_from_axis = (points.min(axis=0) + points.max(axis=0)) / 2 - body_position(s.inner, pan)
+    assert 0.015 < np.linalg.norm(com_from_axis[:2]) < 0.03 and np.linalg.norm(box_middle_from_axis[:2]) > 0.07
+    axis = s.target(target) if pan_axis_on_centre else s.target(target) - box_middle_from_axis
+    s.place(pan, axis + com_from_axis + [0, 0, 0.05])
+    assert s.inner._eval_predicate(["ispreciselyon", pan, target]) is precise
+
+
+def test_t6_cream_cheese_stands_in_the_plates_goal_footprint(scene):
+    """Why T-6 does not count the cream cheese as a neighbour: a plate within the precision tolerance of the
+    goal region's centre overlaps the cheese's start place, so the plate must push it."""
+    from lerobot_jiti.envs.libero_elegant.scene import collision_points
+    from lerobot_jiti.envs.libero_elegant.tasks import TASKS
+
+    s = scene("T-6")
+    assert "cream_cheese_1" not in TASKS["T-6"].neighbours
+    plate, cheese = collision_points(s.inner, "plate_1"), collision_points(s.inner, "cream_cheese_1")
+    radius = np.ptp(plate[:, 0]) / 2
+    centre = s.target("main_table_stove_front_region")
+    nearest_plate_centre = centre + [0, -tol.PRECISE_PLACEMENT_TOLERANCE_M, 0]  # closest allowed to the cheese
+    lo, hi = cheese.min(axis=0), cheese.max(axis=0)
+    gap = np.linalg.norm(np.clip(nearest_plate_centre[:2], lo[:2], hi[:2]) - nearest_plate_centre[:2])
+    assert radius - gap > 0.025  # overlap of the plate's rim over the cheese, in metres
+
+
+# --- centre: books (centre of mass = middle of their collision box) ---------------------------------------
 @pytest.mark.parametrize(("offset", "precise"), [(0.02, True), (-0.02, True), (0.035, False), (-0.035, False)])
-def test_book_centre_tolerance_is_symmetric_about_its_geometric_centre(scene, offset, precise):
+def test_book_centre_tolerance_is_symmetric_about_its_centre(scene, offset, precise):
     """The book's body origin is 1.25 cm off its middle along its width: the 3 cm tolerance must be 3 cm both ways."""
     from lerobot_jiti.envs.libero_elegant.constraints import centre_offset
     from lerobot_jiti.envs.libero_elegant.scene import body_rotation
@@ -244,7 +280,7 @@ def aligned_with_compartment(s, degrees: float = 0.0):
                                               ("T-5", "desk_caddy_1_right_contain_region")])
 def test_upright_book_on_the_compartment_floor_is_an_elegant_success(scene, task, region):
     """LIBERO's own `In` fails on the back compartment's floor (the book's origin is 3.5 mm below the region),
-    so T-4's goal judges the book's geometric centre (IsInside); T-5's right compartment works either way."""
+    so T-4's goal judges the book's centre of mass (IsInside); T-5's right compartment works either way."""
     s = scene(task)
     upright = aligned_with_compartment(s, 180.0)  # spine the other way round: still aligned
     s.place("black_book_1", s.resting_centre("black_book_1", s.target(region) + [0, 0, 0.08], upright), upright)

@@ -5,15 +5,15 @@ with LIBERO's parser and evaluate with `eval_predicate_fn` like `In` or `On`:
 
 - `IsOnBottomOf(obj, holder)`  `obj` rests on `holder` only: touches it, and touches neither the robot nor
                                anything else (not leaning on a neighbour, not held, not on the table);
-- `IsPreciselyOn(obj, target)` the geometric centre of `obj`'s collision geoms lies within
-                               `PRECISE_PLACEMENT_TOLERANCE_M` (horizontal) of the centre of `target` (a LIBERO
-                               region's centre, or an object's geometric centre);
+- `IsPreciselyOn(obj, target)` the centre of mass of `obj` lies within `PRECISE_PLACEMENT_TOLERANCE_M`
+                               (horizontal) of the centre of `target` (a LIBERO region's centre, or an object's
+                               centre of mass);
 - `IsOrientationAligned(obj)`  `obj` is not tipped (its initial up direction within `TILT_TOLERANCE_DEG` of world
                                up) and, unless it looks the same turned (bowls, plates, cans), not turned about
                                the vertical by more than `TURN_TOLERANCE_DEG` (from its start, or from its target
                                compartment's axes where the task says so: the caddy's books);
 - `PositionUnchanged(obj)`     `obj` is within `NEIGHBOUR_DISPLACEMENT_TOLERANCE_M` of its start position;
-- `IsInside(obj, region)`      LIBERO's `In`, judged on `obj`'s geometric centre instead of its body origin (used
+- `IsInside(obj, region)`      LIBERO's `In`, judged on `obj`'s centre of mass instead of its body origin (used
                                where the origin sits below the region although the object rests inside: T-4).
 
 The reference poses compare with the episode's start, which `ElegancyMonitor.reset` stores on the LIBERO env;
@@ -40,10 +40,9 @@ from lerobot_jiti.envs.libero_elegant.scene import (
     SubstepFallProbe,
     body_position,
     body_rotation,
-    collision_centre_offset,
+    centre_of_mass,
     contact_map,
     contacts_of,
-    geometric_centre,
     is_grasping,
     is_movable,
     model_of,
@@ -63,7 +62,6 @@ PREDICATE_CRITERION = {
     "positionunchanged": "collision_free",
 }
 REFERENCE_ATTRIBUTE = "_jiti_reference_poses"
-CENTRE_OFFSETS_ATTRIBUTE = "_jiti_centre_offsets"
 TURN_TARGETS_ATTRIBUTE = "_jiti_turn_targets"  # object -> the region whose axes its turn is measured against
 
 
@@ -94,15 +92,12 @@ def _reference(env: Any, name: str) -> dict | None:
 
 
 def object_centre(env: Any, name: str) -> np.ndarray:
-    """The geometric centre (m, world) of an object's collision geoms (its body-frame offset cached per name)."""
-    offsets = env.__dict__.setdefault(CENTRE_OFFSETS_ATTRIBUTE, {})
-    if name not in offsets:
-        offsets[name] = collision_centre_offset(env, name)
-    return geometric_centre(env, name, offsets[name])
+    """The centre (m, world) a placement of `name` is judged on: its centre of mass (see `scene.centre_of_mass`)."""
+    return centre_of_mass(env, name)
 
 
 def target_centre(object_state: Any) -> np.ndarray:
-    """Centre of a placement target: a region's (site's) centre, or an object's geometric centre."""
+    """Centre of a placement target: a region's (site's) centre, or an object's centre of mass."""
     if object_state.object_state_type == "site":
         return np.array(object_state.get_geom_state()["pos"])
     return object_centre(object_state.env, object_state.object_name)
@@ -140,7 +135,7 @@ def displacement(env: Any, name: str) -> float:
 
 
 def centre_offset(env: Any, name: str, target: str) -> float:
-    """Horizontal distance (m) between the object's geometric centre and its target's centre."""
+    """Horizontal distance (m) between the object's centre of mass and its target's centre."""
     states = env.object_states_dict
     return float(np.linalg.norm(object_centre(env, name)[:2] - target_centre(states[target])[:2]))
 
@@ -182,7 +177,7 @@ class PositionUnchanged:
 
 
 class IsInside:
-    """LIBERO's `In(obj, container)` with the object's geometric centre in place of its body origin."""
+    """LIBERO's `In(obj, container)` with the object's centre of mass in place of its body origin."""
 
     def __call__(self, obj: Any, container: Any) -> bool:
         env = obj.env
@@ -254,6 +249,7 @@ class ElegancyMonitor:
         self.release_step: int | None = None
         self._was_grasped = False
         self._ungrasped_steps = 0
+        self._free_steps = 0
         self._released_checked = False
         self._window: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=tol.SETTLE_WINDOW_STEPS + 1)
         self._at_rest = False
@@ -304,12 +300,14 @@ class ElegancyMonitor:
         if not constraints:
             return
         if grasped:
-            self._was_grasped, self._ungrasped_steps, self._released_checked = True, 0, False
+            self._was_grasped, self._ungrasped_steps, self._free_steps, self._released_checked = True, 0, 0, False
         elif self._was_grasped:
             self._ungrasped_steps += 1
             if self._ungrasped_steps == 1:
                 self.release_step = self._step  # the key moment of a pick-and-place (last release wins)
-            if self._ungrasped_steps == tol.RELEASE_CONFIRM_STEPS and not self._released_checked:
+            # free: no robot part touches it any more (an object sliding down an opening finger is not let go yet)
+            self._free_steps = 0 if on_robot else self._free_steps + 1
+            if self._free_steps == tol.RELEASE_CONFIRM_STEPS and not self._released_checked:
                 self._released_checked = True
                 if self.holder is not None and not touches(env, self.manipulated, self.holder, everything):
                     height = float(body_position(env, self.manipulated)[2] - body_position(env, self.holder)[2])

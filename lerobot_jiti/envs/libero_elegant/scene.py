@@ -1,8 +1,8 @@
 """Physical quantities of a LIBERO (robosuite / MuJoCo) scene that the elegance checks measure.
 
-Everything here reads the simulator and nothing decides: poses, the geometric centre of an object's collision
-geoms, the tilt and turn of an object since a reference orientation, contacts, and the fastest downward speed of
-an object over the physics sub-steps of one control step. `constraints.py` compares them with `tolerances.py`.
+Everything here reads the simulator and nothing decides: poses, an object's centre of mass, the tilt and turn
+of an object since a reference orientation, contacts, and the fastest downward speed of an object over the
+physics sub-steps of one control step. `constraints.py` compares them with `tolerances.py`.
 """
 
 from __future__ import annotations
@@ -38,31 +38,29 @@ def body_rotation(env: Any, name: str) -> np.ndarray:
     return np.array(env.sim.data.body_xmat[env.obj_body_id[name]]).reshape(3, 3)
 
 
-# --- geometric centre --------------------------------------------------------------------------------------
-def collision_centre_offset(env: Any, name: str) -> np.ndarray:
-    """Centre of the bounding box of the object's collision geoms, in its body frame (m).
+# --- centre ------------------------------------------------------------------------------------------------
+def centre_of_mass(env: Any, name: str) -> np.ndarray:
+    """World position (m) of the object's centre of mass (MuJoCo's, from its geoms' mass distribution).
 
-    The body origin of LIBERO's meshes is often not their middle (the books': 1.25 cm off sideways and at the
-    bottom), so a placement is judged on this centre. It is constant for a rigid object: computed once from the
-    current pose, each geom's local box (`geom_aabb`) taken to the body frame through its world pose.
+    What a placement is judged on: the body origin of LIBERO's meshes is often not their middle (the books': at
+    their bottom and 1.25 cm off sideways), and the middle of a bounding box is not the middle of an object with
+    a handle (the frying pan's box centre lies 8 cm up its handle, its centre of mass 2.4 cm from the pan's
+    axis). For the boxes, cans and books of these scenes the centre of mass is the bounding-box centre to < 1 mm.
     """
+    return np.array(env.sim.data.subtree_com[env.obj_body_id[name]])
+
+
+def collision_points(env: Any, name: str) -> np.ndarray:
+    """Corners (N, 3), in world coordinates, of the bounding boxes of an object's collision geoms: its extent
+    (top, bottom, footprint) as the scripted demonstrator plans with it."""
     model, data = env.sim.model._model, env.sim.data._data
-    body_pos, body_rot = body_position(env, name), body_rotation(env, name)
-    corners = []
     signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
+    corners = []
     for geom in model_of(env, name).contact_geoms:
         geom_id = model.geom(geom).id
         centre, half = model.geom_aabb[geom_id, :3], model.geom_aabb[geom_id, 3:]
-        local = centre + signs * half  # (8, 3) box corners in the geom frame
-        world = data.geom_xpos[geom_id] + local @ data.geom_xmat[geom_id].reshape(3, 3).T
-        corners.append((world - body_pos) @ body_rot)  # back to the body frame
-    points = np.concatenate(corners)
-    return (points.min(axis=0) + points.max(axis=0)) / 2.0
-
-
-def geometric_centre(env: Any, name: str, offset: np.ndarray) -> np.ndarray:
-    """World position of the object's collision-geom centre, given its body-frame `offset`."""
-    return body_position(env, name) + body_rotation(env, name) @ offset
+        corners.append(data.geom_xpos[geom_id] + (centre + signs * half) @ data.geom_xmat[geom_id].reshape(3, 3).T)
+    return np.concatenate(corners)
 
 
 # --- orientation -------------------------------------------------------------------------------------------

@@ -55,7 +55,7 @@ class ElegantTask:
             region's x axis, either way round; along either wall of a square region) instead of against its own
             start: the books of T-4 / T-5 start turned 90-135 deg from the caddy's compartments and must be turned
             to fit them.
-        inside_by_centre: judge LIBERO's `In` goal on the object's geometric centre (`IsInside`) instead of its
+        inside_by_centre: judge LIBERO's `In` goal on the object's centre of mass (`IsInside`) instead of its
             body origin. Needed for T-4: an upright book resting on the floor of the caddy's back compartment has
             its origin (at the book's bottom edge) 3.5 mm below that region's lower bound, so LIBERO's own `In`
             can never hold there.
@@ -118,7 +118,10 @@ TASKS: dict[str, ElegantTask] = {
                     ("white_yellow_mug_1",), 400, turn_with_target=True),
         ElegantTask("T-6", "libero_goal", 5, "push the plate to the front of the stove", "plate_1", None,
                     "main_table_stove_front_region", None,
-                    ("akita_black_bowl_1", "cream_cheese_1", "wine_bottle_1"), 300),
+                    # (cream_cheese_1 is not a neighbour: it stands in the plate's goal footprint; a plate centred
+                    # within 3 cm of the region's centre overlaps the cheese's start place by 3-5 cm, so the
+                    # plate must push it)
+                    ("akita_black_bowl_1", "wine_bottle_1"), 300),
         ElegantTask("T-7", "libero_90", 86, "pick up the book in the middle and place it on the cabinet shelf",
                     "black_book_1", "wooden_two_layer_shelf_1", "wooden_two_layer_shelf_1_top_region",
                     "wooden_two_layer_shelf_1", ("yellow_book_1", "yellow_book_2"), 400),

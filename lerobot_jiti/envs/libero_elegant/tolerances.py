@@ -25,7 +25,7 @@ DROP_SPEED_TOLERANCE_MPS = math.sqrt(2.0 * GRAVITY_MPS2 * DROP_HEIGHT_TOLERANCE_
 RELEASE_CONFIRM_STEPS = 3
 
 # --- target pose accuracy -------------------------------------------------------------------------------
-#: Horizontal distance (m) between the object's geometric centre and its target's centre (IsPreciselyOn).
+#: Horizontal distance (m) between the object's centre of mass and its target's centre (IsPreciselyOn).
 PRECISE_PLACEMENT_TOLERANCE_M = 0.03
 
 # --- pose alignment -------------------------------------------------------------------------------------
@@ -84,11 +84,11 @@ TOLERANCES: tuple[Tolerance, ...] = (
               "speed while it touches no robot part, sampled every 2 ms physics sub-step, from the first step on "
               "(grasped before or not)"),
     Tolerance("RELEASE_CONFIRM_STEPS", RELEASE_CONFIRM_STEPS, "steps", "task sequence integrity",
-              "premature_release", "after a grasp ends, the object must touch its holder within "
-              f"{RELEASE_CONFIRM_STEPS / 20 * 1000:g} ms (released onto it, not above or beside it)"),
+              "premature_release", "after a grasp ends and no robot part touches the object any more, it must touch its "
+              f"holder within {RELEASE_CONFIRM_STEPS / 20 * 1000:g} ms (released onto it, not above or beside it)"),
     Tolerance("PRECISE_PLACEMENT_TOLERANCE_M", PRECISE_PLACEMENT_TOLERANCE_M, "m", "target pose accuracy",
-              "ispreciselyon", "horizontal distance from the geometric centre of the object's collision geoms to "
-              "the target's centre (a region's centre, or an object's geometric centre)"),
+              "ispreciselyon", "horizontal distance from the object's centre of mass to the target's centre (a "
+              "region's centre, or an object's centre of mass)"),
     Tolerance("TILT_TOLERANCE_DEG", TILT_TOLERANCE_DEG, "deg", "pose alignment", "isorientationaligned (tilt)",
               "angle between world up and the object's initial up direction carried along with it (tipped, "
               "leaning, lying on its side)"),
