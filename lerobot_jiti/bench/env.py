@@ -44,11 +44,11 @@ class _MonitorTimer:
 
 def _episode_step_times(env, steps: int) -> list[float]:
     """Seconds per `env.step` of one scripted elegant episode (at most `steps`)."""
-    from lerobot_jiti.envs.libero_elegant.scripted import PickPlaceScript
+    from lerobot_jiti.envs.libero_elegant.scripted import ScriptedDemonstrator
 
     env.init_state_id = 0
     env.reset(seed=0)
-    script = PickPlaceScript(env, "elegant")
+    script = ScriptedDemonstrator(env, "elegant")
     samples = []
     for _ in range(steps):
         action = script.act()

@@ -1,7 +1,8 @@
 """`lerobot-jiti-collect`: mixed-quality scripted demonstrations on LIBERO-Elegant, annotated automatically.
 
 Per episode a quality style is drawn (half `elegant`, the rest split over the flawed styles of
-`envs/libero_elegant/scripted.py`, plus `jittery`: heavy action noise) and a small action noise; the scripted
+`envs/libero_elegant/scripted.py` the task can show, plus `jittery`: heavy action noise; `--styles` restricts
+the draw) and a small action noise; the scripted
 demonstrator runs in the `libero_elegant` env, whose monitors give the verdict. Output: a LeRobotDataset v3 with
 LeRobot's LIBERO features (8-D `observation.state`, 7-D `action`, task strings, 20 fps; two cameras
 `observation.images.image/image2` with `--cameras`, else the 51-D `observation.environment_state`), and:
@@ -44,9 +45,10 @@ STYLE_WEIGHTS = {
 JITTERY_NOISE = 0.35
 WINDOW_FRAMES = 25
 FPS = 20
-#: tasks the scripted demonstrator handles (pick-and-place into the basket; see the closing notes)
-COLLECTABLE_TASKS = ("T-0", "G-milk", "G-alphabet_soup", "G-salad_dressing", "G-bbq_sauce", "G-tomato_sauce",
-                     "G-orange_juice")
+#: Tasks the scripted demonstrator is verified on (README "The scripted demonstrator, task by task" says why the
+#: others are not yet: T-3's knob, T-4's back wall, T-6's plate turning under the push, T-7's low compartment).
+COLLECTABLE_TASKS = ("T-0", "T-1", "T-2", "T-5", "G-milk", "G-alphabet_soup", "G-salad_dressing", "G-bbq_sauce",
+                     "G-tomato_sauce", "G-orange_juice")
 
 
 def dataset_features(cameras: bool, image_size: int) -> dict:
@@ -69,12 +71,20 @@ def dataset_features(cameras: bool, image_size: int) -> dict:
     return features
 
 
-def draw_style(rng: np.random.Generator, task: ElegantTask) -> tuple[str, float]:
-    """A quality style (among those the demonstrator shows on `task`, plus `jittery`) and the action noise of one
-    episode."""
+def collectable_styles(task: ElegantTask) -> tuple[str, ...]:
+    """The styles `lerobot-jiti-collect` can draw on `task`: the demonstrator's, plus `jittery`."""
     from lerobot_jiti.envs.libero_elegant.scripted import styles_for
 
-    shown = (*styles_for(task), "jittery")
+    return (*styles_for(task), "jittery")
+
+
+def draw_style(rng: np.random.Generator, task: ElegantTask, allowed: tuple[str, ...] | None = None) -> tuple[str, float]:
+    """A quality style (among those collectable on `task`, restricted to `allowed` if given) and the action noise
+    of one episode. The mixed-quality weights of `STYLE_WEIGHTS` are renormalised over what is left."""
+    shown = [style for style in collectable_styles(task) if allowed is None or style in allowed]
+    if not shown:
+        raise ValueError(f"none of the styles {', '.join(allowed or ())} can be shown on {task.name}; "
+                         f"its styles: {', '.join(collectable_styles(task))}")
     styles, weights = zip(*((style, weight) for style, weight in STYLE_WEIGHTS.items() if style in shown), strict=True)
     style = str(rng.choice(styles, p=np.array(weights) / sum(weights)))
     noise = JITTERY_NOISE if style == "jittery" else float(rng.uniform(0.0, 0.03))
@@ -110,10 +120,10 @@ def _frame(observation: dict, action: np.ndarray, cameras: bool) -> dict:
 
 def run_episode(env, style: str, noise: float, rng: np.random.Generator, cameras: bool) -> tuple[list[dict], dict]:
     """Frames and the monitor's verdict of one scripted episode."""
-    from lerobot_jiti.envs.libero_elegant.scripted import PickPlaceScript
+    from lerobot_jiti.envs.libero_elegant.scripted import ScriptedDemonstrator
 
     observation, _ = env.reset()
-    script = PickPlaceScript(env, "elegant" if style == "jittery" else style, noise=noise, rng=rng)
+    script = ScriptedDemonstrator(env, "elegant" if style == "jittery" else style, noise=noise, rng=rng)
     frames, info = [], {}
     while True:
         action = script.act()
@@ -139,8 +149,10 @@ def collect(
     seed: int = 0,
     cameras: bool = False,
     image_size: int = 128,
+    styles: tuple[str, ...] | None = None,
 ) -> Path:
-    """Collect (or continue collecting) the dataset; returns its root."""
+    """Collect (or continue collecting) the dataset; returns its root. `styles` restricts the styles drawn
+    (None: the mixed-quality distribution of `STYLE_WEIGHTS`)."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     from lerobot_jiti.envs.libero_elegant.env import LiberoElegantEnv
@@ -148,6 +160,16 @@ def collect(
     unknown = [t for t in tasks if t not in COLLECTABLE_TASKS]
     if unknown:
         raise ValueError(f"the scripted demonstrator cannot do {unknown}; collectable tasks: {', '.join(COLLECTABLE_TASKS)}")
+    if styles is not None:
+        known = set(STYLE_WEIGHTS)
+        if set(styles) - known:
+            raise ValueError(f"unknown style(s) {sorted(set(styles) - known)}; valid --styles: {', '.join(STYLE_WEIGHTS)}")
+        from lerobot_jiti.envs.libero_elegant.tasks import TASKS
+
+        for name in tasks:
+            if not set(styles) & set(collectable_styles(TASKS[name])):
+                raise ValueError(f"none of --styles {','.join(styles)} can be shown on {name}; its styles: "
+                                 f"{', '.join(collectable_styles(TASKS[name]))}")
     output_root = Path(output_root)
     if (output_root / "meta" / "info.json").is_file():
         dataset = LeRobotDataset.resume(repo_id, root=output_root)
@@ -173,7 +195,8 @@ def collect(
                     task_name, obs_type="pixels_agent_pos" if cameras else "state",
                     observation_height=image_size, observation_width=image_size,
                 )
-            _record_episode(dataset, envs[task_name], task_name, episode_index, k % 50, seed, cameras, records, segments)
+            _record_episode(dataset, envs[task_name], task_name, episode_index, k % 50, seed, cameras, records, segments,
+                            styles)
             atomic_write_text(output_root / EPISODES_FILE, json.dumps(records, indent=2) + "\n")
             seg.dump(segments, output_root / seg.SEGMENTS_FILE)
             progress.update(1)
@@ -188,13 +211,13 @@ def collect(
 
 def _record_episode(
     dataset, env, task_name: str, episode_index: int, init_state: int, seed: int, cameras: bool,
-    records: list[dict], segments: list[seg.Segment],
+    records: list[dict], segments: list[seg.Segment], styles: tuple[str, ...] | None = None,
 ) -> None:
     """Run one seeded episode, add its frames (with rewards) to the dataset and its record/segments."""
     from lerobot_jiti.envs.libero_elegant.tasks import TASKS
 
     rng = np.random.default_rng(seed + episode_index)
-    style, noise = draw_style(rng, TASKS[task_name])
+    style, noise = draw_style(rng, TASKS[task_name], styles)
     env.init_state_id = init_state
     frames, verdict = run_episode(env, style, noise, rng, cameras)
     rewards = np.zeros(len(frames), dtype=np.float32)
@@ -229,13 +252,18 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--cameras", action="store_true", help="record the two cameras (slow on CPU) "
                         "instead of the object poses")
     parser.add_argument("--image-size", type=int, default=128, help="camera image side with --cameras")
+    parser.add_argument("--styles", default=None,
+                        help=f"comma-separated quality styles to draw from, among {', '.join(STYLE_WEIGHTS)} (each "
+                        "task draws those it can show, weights renormalised); default: the mixed-quality "
+                        "distribution (half elegant)")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO)
     if args.episodes_per_task < 1:
         parser.error("--episodes-per-task must be >= 1")
     try:
+        styles = None if args.styles is None else tuple(style for style in args.styles.split(",") if style)
         root = collect(args.output_root, args.repo_id, [t for t in args.tasks.split(",") if t],
-                       args.episodes_per_task, args.seed, args.cameras, args.image_size)
+                       args.episodes_per_task, args.seed, args.cameras, args.image_size, styles)
     except (ValueError, LiberoSetupError) as err:  # bad task names; LIBERO not installed or misconfigured
         parser.error(str(err))
     from lerobot_jiti.data.stats import dataset_table

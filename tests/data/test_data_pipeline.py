@@ -95,7 +95,7 @@ def test_annotate_round_trip_leaves_the_source_untouched(tmp_path):
     ],
 )
 def test_malformed_segments_name_the_entry(tmp_path, entry, message):
-    first = {"episode": 0, "start": 200, "end": 225, "label": "elegant"}
+    first = {"episode": 0, "start": 150, "end": 175, "label": "elegant"}
     path = tmp_path / "bad.json"
     path.write_text(json.dumps({"format": seg.FORMAT, "segments": [first, entry]}))
     result = run([str(BIN / "lerobot-jiti-annotate"), f"--root={SAMPLE}", f"--segments={path}",
@@ -177,4 +177,4 @@ def test_stats_table_counts_the_sample():
     stats = json.loads(result.stdout)
     assert stats["total"]["episodes"] == 6 and stats["total"]["elegant_episodes"] == 3
     assert stats["total"]["rewarded_frames"] == 3 * 25
-    assert stats["T-0"]["failures_target_pose"] == 1 and stats["G-milk"]["task_successes"] == 2
+    assert stats["T-0"]["failures_collision_free"] == 1 and stats["G-milk"]["task_successes"] == 3

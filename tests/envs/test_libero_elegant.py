@@ -78,11 +78,11 @@ def test_tasks_build_with_cameras(envs, task):
 def run_script(env, style: str, max_steps: int = 400, init_state: int = 0) -> dict:
     """One scripted episode from a LIBERO init state (at most `max_steps`; the flawed styles' detours can need
     more than a task's own limit)."""
-    from lerobot_jiti.envs.libero_elegant.scripted import PickPlaceScript
+    from lerobot_jiti.envs.libero_elegant.scripted import ScriptedDemonstrator
 
     env.init_state_id = init_state  # that LIBERO init state, whatever ran on this env before
     env.reset(seed=0)
-    script = PickPlaceScript(env, style)
+    script = ScriptedDemonstrator(env, style)
     for _ in range(max_steps):
         _, _, terminated, _, info = env.step(script.act())
         if terminated:
@@ -100,13 +100,14 @@ CRITERION_OF_STYLE = {
 
 @pytest.mark.parametrize(
     ("task", "style", "init_state"),
-    [("T-0", s, 0) for s in ("elegant", *CRITERION_OF_STYLE)]
-    + [("G-milk", "elegant", 7), ("G-milk", "premature_release", 7), ("G-milk", "misaligned", 0)]
-    + [("G-tomato_sauce", s, 13) for s in ("elegant", "premature_release")]
-    + [("G-salad_dressing", s, 0) for s in ("off_centre", "misaligned", "collision")]
-    + [("G-orange_juice", s, 3) for s in ("elegant", "premature_release")]
-    + [pytest.param("T-0", s, 21, marks=(pytest.mark.long, pytest.mark.slow)) for s in ("elegant", *CRITERION_OF_STYLE)]
-    + [pytest.param("G-salad_dressing", s, 40, marks=(pytest.mark.long, pytest.mark.slow)) for s in ("off_centre", "misaligned", "collision")],
+    [("T-1", s, 0) for s in ("elegant", *CRITERION_OF_STYLE)]
+    + [("T-2", s, 0) for s in ("elegant", "premature_release", "collision")]
+    + [("T-5", s, 0) for s in ("elegant", "misaligned", "collision")]
+    + [("T-0", s, 0) for s in ("elegant", "premature_release", "misaligned", "collision")]
+    + [pytest.param("T-1", s, 5, marks=(pytest.mark.long, pytest.mark.slow)) for s in ("elegant", *CRITERION_OF_STYLE)]
+    + [pytest.param(t, s, 5, marks=(pytest.mark.long, pytest.mark.slow))
+       for t, s in (("T-2", "elegant"), ("T-2", "collision"), ("T-5", "elegant"), ("T-5", "misaligned"),
+                    ("T-0", "elegant"), ("T-0", "collision"))],
 )
 def test_each_scripted_flaw_flips_exactly_its_criterion(envs, task, style, init_state):
     info = run_script(envs(task), style, init_state=init_state)
@@ -121,18 +122,17 @@ def test_each_scripted_flaw_flips_exactly_its_criterion(envs, task, style, init_
 
 def test_turning_a_can_is_not_a_style_the_demonstrator_offers(envs):
     """A can looks the same turned (only its tilt counts), so `misaligned` would show no flaw on it."""
-    from lerobot_jiti.envs.libero_elegant.scripted import PickPlaceScript, styles_for
+    from lerobot_jiti.envs.libero_elegant.scripted import ScriptedDemonstrator, styles_for
     from lerobot_jiti.envs.libero_elegant.tasks import TASKS
 
     assert "misaligned" not in styles_for(TASKS["G-tomato_sauce"]) and "misaligned" in styles_for(TASKS["T-0"])
     with pytest.raises(ValueError, match="not one the demonstrator shows on G-tomato_sauce"):
-        PickPlaceScript(envs("G-tomato_sauce"), "misaligned")
+        ScriptedDemonstrator(envs("G-tomato_sauce"), "misaligned")
 
 
-@pytest.mark.parametrize("task", ["G-alphabet_soup", "G-milk", "T-0"])
+@pytest.mark.parametrize("task", ["T-0", "T-1", "T-2", "T-5"])
 def test_elegant_demonstration_fits_the_tasks_step_limit(envs, task):
-    """The collector stops at the task's limit: an elegant demo that needs more steps never reaches the data
-    (alphabet soup did, until the demonstrator let go when its hand met the basket's rim)."""
+    """The collector stops at the task's limit: an elegant demo that needs more steps never reaches the data."""
     env = envs(task)
     info = run_script(env, "elegant", max_steps=env.elegant_task.max_steps)
     assert info["elegant_success"], info["violations"]
@@ -140,17 +140,17 @@ def test_elegant_demonstration_fits_the_tasks_step_limit(envs, task):
 
 def test_success_waits_for_release_and_settling(envs):
     """LIBERO's In fires while the object is still held above the basket; here success waits."""
-    from lerobot_jiti.envs.libero_elegant.scripted import PickPlaceScript
+    from lerobot_jiti.envs.libero_elegant.scripted import ScriptedDemonstrator
 
     env = envs("T-0")
     env.init_state_id = 0
     env.reset(seed=0)
-    script = PickPlaceScript(env, "elegant")
+    script = ScriptedDemonstrator(env, "elegant")
     libero_success_while_held = False
     for _ in range(400):
         _, _, terminated, _, info = env.step(script.act())
         inner = env._env.env
-        if script.phase in ("lower", "open") and inner._check_success() and not info["task_success"]:
+        if script.phase in ("PickAndPlace.lower", "PickAndPlace.open") and inner._check_success() and not info["task_success"]:
             libero_success_while_held = True
         if terminated:
             break
@@ -162,7 +162,7 @@ def test_task_metric_reports_plain_success(envs):
 
     env = LiberoElegantEnv("T-0", obs_type="state", success_metric="task")
     try:
-        info = run_script(env, "off_centre")
+        info = run_script(env, "collision")
         assert info["is_success"] and info["task_success"] and not info["elegant_success"]
     finally:
         env.close()

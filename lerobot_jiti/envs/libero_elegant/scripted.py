@@ -1,17 +1,24 @@
-"""A scripted pick-and-place demonstrator for LIBERO-Elegant, with one quality style per episode.
+"""The scripted demonstrator of LIBERO-Elegant: OSC way-points from the simulator's poses, for every task.
 
-OSC delta-pose control from the simulator's object poses (a proportional controller through way-points):
-above the object, descend, close, lift, carry over the target, lower onto the holder, open, retreat.
-Styles deliberately break one implicit constraint each, so the monitors can be checked against ground truth
-(and, later, mixed-quality datasets collected):
+A task's goal decides its skills: a `Turnon` goal first turns the appliance's knob (`TurnKnob`); a task with a
+holder is a pick-and-place (`PickAndPlace`); one without is a push (`Push`). What differs between objects is
+where they are taken, read from their geometry: across the narrow side of a box or book (top grasp), by the
+rim (a bowl wider than the open hand), by the handle (the frying pan). Heights come from the scene (the tables
+stand at 0.44-0.90 m), the placement from the object's centre of mass as it hangs in the hand, and the object's
+heading is steered while carrying (kept from its start, or turned to fit the caddy's compartments).
+
+Each quality style breaks one implicit constraint, so the monitors can be checked against ground truth and
+mixed-quality datasets collected:
 
     elegant            every constraint kept
     premature_release  opens high above the holder: the object drops (task sequence)
-    off_centre         places it `OFF_CENTRE_M` from the target centre, still inside (target pose)
-    misaligned         turns the wrist while carrying: the object lands turned about the vertical (pose alignment);
-                       not for objects that look the same turned (cans: a turned can is aligned, and tipping one
-                       with the wrist makes it slip out of the fingers, a drop instead)
-    collision          carries it low, through a neighbour (collision-free)
+    off_centre         places / pushes it `OFF_CENTRE_M` from the target's centre, still on it (target pose)
+    misaligned         sets it down turned `MISALIGN_TURN_DEG` about the vertical (pose alignment)
+    collision          carries it down beside a neighbour and low through it, or (pushing) sweeps the hand
+                       through one first
+                       (collision-free)
+
+`styles_for` says which styles a task can show (with the physical reason where one is left out).
 """
 
 from __future__ import annotations
@@ -21,39 +28,503 @@ from typing import Any
 
 import numpy as np
 
-from lerobot_jiti.envs.libero_elegant.constraints import object_centre, target_centre
+from lerobot_jiti.envs.libero_elegant.constraints import displacement, object_centre, target_centre
 from lerobot_jiti.envs.libero_elegant.scene import (
     body_position,
+    body_rotation,
+    collision_points,
     contact_map,
     contacts_of,
     is_grasping,
+    model_of,
     touches,
     touches_robot,
 )
 from lerobot_jiti.envs.libero_elegant.tasks import ElegantTask, is_turn_symmetric
 
 STYLES = ("elegant", "premature_release", "off_centre", "misaligned", "collision")
-OFF_CENTRE_M = 0.045
-CARRY_HEIGHT_M = 0.35
-MISALIGN_YAW_RATE, MISALIGN_STEPS = 0.8, 30  # wrist rotation action and duration of the misaligned style
-GRASP_HEIGHT_M = 0.03  # hand height above the object's centre when closing
-GAIN = 12.0  # action units per metre of position error (1 unit ~ 1 cm per step at full scale)
+#: Styles a task cannot show while still completing it, and why (checked by `styles_for`).
+UNSHOWABLE_STYLES: dict[str, dict[str, str]] = {
+    "T-0": {"off_centre": "set 4.5 cm off the basket's centre the 14.6 cm tall ketchup lands on the basket's sloped "
+                          "side and tips (5 of 6 init states; along the other axis the hand shoves the basket)"},
+    "T-2": {"off_centre": "LIBERO's own On(bowl, plate) allows only 3 cm, the precision tolerance itself"},
+    "T-4": {"off_centre": "the 5.6 x 12.4 cm back compartment holds the 10 cm wide book within 1.2 cm of its centre",
+            "misaligned": "a book turned 30 deg or more does not enter the 5.6 cm wide back compartment"},
+    "T-5": {"off_centre": "the 12.4 cm square compartment holds the 10 cm wide book within 1.2 cm of its centre "
+                          "across its width, and along its thickness the finger outside it meets the wall"},
+    "T-6": {"premature_release": "pushing: nothing is grasped or released",
+            "misaligned": "the plate looks the same turned (only its tilt counts) and a push does not tip it"},
+}
+OFF_CENTRE_M = 0.045  # placement offset of the off_centre style (tolerance 3 cm)
+PUSH_OFF_CENTRE_M = 0.035  # over-push of the off_centre style (T-6's region allows 4 cm along each axis)
+PUSH_CLEARANCE_M = 0.025  # a pushed object passes neighbours this far apart (edge to edge)
+PUSH_CONTACT_BEHIND_M = 0.03  # the fingertips press this far behind the pushed object's centre
+HAND_HALF_LENGTH_M = 0.10  # half the hand's length along its finger line (it sweeps this wide across a push)
+PUSH_STEP_M = 0.02  # the push aims the hand this far ahead of where it is (~0.6 cm per step)
+PUSH_HEIGHT_M = 0.013  # hand height above the pushed object's bottom: fingertips pressing lightly on its floor
+MISALIGN_TURN_DEG = 50.0  # the misaligned style's turn (tolerance 30 deg; a square compartment folds it to 40)
+SWEEP_DISPLACEMENT_M = 0.04  # collision style: the sweep stops once the neighbour is shoved this far (tolerance 2 cm)
+DETOUR_DEPTH_M = 0.02  # collision style: the carried object's bottom passes this far below the neighbour's top
+CLEARANCE_M = 0.06  # carried object's lowest point above the highest thing of the scene it passes
+RELEASE_HEIGHT_M = 0.10  # premature_release: the object's bottom this far above where it would rest
+GRASP_DEPTH_M = 0.028  # top grasp: the grip point this far below the object's top (or 1 cm above its bottom);
+                       # the palm sits ~3 cm above the grip point and must not land on the object
+#: Objects held by their top edge (grip point `EDGE_GRASP_DEPTH_M` below the top): a book set into a caddy
+#: compartment ends below the compartment's walls, and fingers gripping deeper meet the walls' tops while the
+#: book is still 5-6 cm above the floor.
+EDGE_GRASPED_KINDS = ("black_book",)
+EDGE_GRASP_DEPTH_M = 0.02
+GAIN = 12.0  # translation action per metre of error (1 unit ~ 1 cm per step at full scale)
+YAW_GAIN = 10.0  # yaw action per radian of error (1 unit turns the hand ~3.5 deg per step)
+HEADING_DEAD_BAND_RAD = np.radians(3.0)  # a carried object's heading is left alone within this of its goal
+KNOB_ON_RAD = 1.0  # TurnKnob pushes until the knob is this far on (LIBERO's Turnon: >= 0.5 rad)
+RIM_GRASPED_KINDS = ("akita_black_bowl",)  # hollow objects wider than the open hand: taken by the rim
+HANDLE_GRASPED_KINDS = ("chefmate_8_frypan",)  # taken by the handle
 
 
 def styles_for(task: ElegantTask) -> tuple[str, ...]:
-    """The styles the demonstrator can show on `task` (each one breaks its constraint there)."""
+    """The styles the demonstrator can show on `task` (each breaks its constraint there, the task still done)."""
+    excluded = set(UNSHOWABLE_STYLES.get(task.name, {}))
     if is_turn_symmetric(task.manipulated):
-        return tuple(style for style in STYLES if style != "misaligned")
-    return STYLES
+        excluded.add("misaligned")  # a turned can or bowl is aligned; tipping one slips it out of the fingers
+    return tuple(style for style in STYLES if style not in excluded)
+
+
+def _kind(name: str) -> str:
+    return name.rsplit("_", 1)[0]
+
+
+def _heading(vector: np.ndarray) -> float:
+    """Angle (rad) of a vector's horizontal part about the vertical."""
+    return float(np.arctan2(vector[1], vector[0]))
+
+
+def _wrap(angle: float, period: float = 2 * np.pi) -> float:
+    """`angle` folded into [-period / 2, period / 2)."""
+    return float((angle + period / 2) % period - period / 2)
+
+
+class Hand:
+    """The robot's end effector: where it is, where its fingers close, and the action that moves it."""
+
+    def __init__(self, env: Any, noise: float, rng: np.random.Generator):
+        self.env, self.noise, self.rng = env, noise, rng
+
+    @property
+    def sim(self) -> Any:
+        return self.env._env.env
+
+    def position(self) -> np.ndarray:
+        return np.array(self.sim.robots[0].controller.ee_pos)
+
+    def closing_yaw(self) -> float:
+        """Heading (rad) of the line between the two fingers (the direction they close along)."""
+        data = self.sim.sim.data
+        return _heading(data.get_geom_xpos("gripper0_finger2_collision") - data.get_geom_xpos("gripper0_finger1_collision"))
+
+    def action(self, target: np.ndarray, gripper: float, yaw_error: float = 0.0, speed: float = 1.0) -> np.ndarray:
+        """The OSC action toward `target` (m, world), turning the hand to cancel `yaw_error` (rad)."""
+        action = np.zeros(7)
+        action[:3] = np.clip(GAIN * (target - self.position()), -speed, speed) + self.rng.normal(0.0, self.noise, 3)
+        action[5] = np.clip(-YAW_GAIN * yaw_error, -1.0, 1.0)
+        action[6] = gripper
+        return np.clip(action, -1.0, 1.0)
+
+    def distance(self, target: np.ndarray) -> float:
+        return float(np.linalg.norm(target - self.position()))
 
 
 @dataclass
-class PickPlaceScript:
-    """Produces one action per step for a pick-and-place task of the libero_elegant env.
+class GraspPose:
+    """Where the hand closes on an object: the point (world) and the heading the fingers close along (None:
+    any, the object is round)."""
+
+    point: np.ndarray
+    closing_yaw: float | None
+
+
+def grasp_pose(sim: Any, name: str) -> GraspPose:
+    """How to take `name`, from its collision geometry: by the rim, by the handle, or from the top across its
+    narrow horizontal side (a book by its top edge)."""
+    points = collision_points(sim, name)
+    centre = object_centre(sim, name)
+    top, bottom = points[:, 2].max(), points[:, 2].min()
+    kind = _kind(name)
+    if kind in RIM_GRASPED_KINDS:  # the rim nearest the robot (its base is at -x), fingers across the wall
+        radius = (points[:, 0].max() - points[:, 0].min()) / 2.0
+        toward_robot = np.array([-1.0, 0.0, 0.0])
+        point = centre + toward_robot * (radius - 0.01)
+        return GraspPose(np.array([point[0], point[1], top - 0.015]), _heading(toward_robot))
+    if kind in HANDLE_GRASPED_KINDS:  # the collision geom farthest from the centre is the handle's end
+        model, data = sim.sim.model._model, sim.sim.data._data
+        geoms = [model.geom(g).id for g in model_of(sim, name).contact_geoms]
+        handle = max(geoms, key=lambda g: np.linalg.norm(data.geom_xpos[g][:2] - centre[:2]))
+        along = data.geom_xpos[handle][:2] - centre[:2]
+        return GraspPose(np.array(data.geom_xpos[handle]), _heading(np.array([-along[1], along[0]])))
+    rotation = body_rotation(sim, name)
+    local = (points - body_position(sim, name)) @ rotation
+    size = local.max(axis=0) - local.min(axis=0)
+    horizontal = np.argsort(-np.linalg.norm(rotation[:2, :], axis=0))[:2]  # the two body axes lying flattest
+    narrow, wide = sorted(horizontal, key=lambda axis: size[axis])
+    depth = EDGE_GRASP_DEPTH_M if kind in EDGE_GRASPED_KINDS else GRASP_DEPTH_M
+    point = np.array([centre[0], centre[1], max(top - depth, bottom + 0.01)])
+    if size[narrow] > 0.8 * size[wide]:  # round (cans): any heading
+        return GraspPose(point, None)
+    return GraspPose(point, _heading(rotation[:, narrow]))
+
+
+class Skill:
+    """One stage of a demonstration: `act()` gives the next action until `done`."""
+
+    done = False
+
+    def act(self) -> np.ndarray:
+        raise NotImplementedError
+
+
+class PickAndPlace(Skill):
+    """Take the manipulated object, carry it over the target at a safe height (steering its heading), lower it
+    until it rests on the holder, open, rise."""
+
+    def __init__(self, hand: Hand, task: ElegantTask, style: str):
+        self.hand, self.task, self.style = hand, task, style
+        self.phase, self.counter = "above", 0
+        sim = hand.sim
+        self.grasp = grasp_pose(sim, task.manipulated)
+        self._start_heading = self._object_heading()
+        self._carry_z = 0.0
+        self._hang = 0.0  # height of the hand above the held object's lowest point
+        self._beside: np.ndarray | None = None  # collision style: where the sweep through the neighbour starts
+        self._approach_z: float | None = None
+        self._heights: list[float] = []
+        self._point: np.ndarray | None = None
+
+    # --- what the object should become ----------------------------------------------------------------
+    def _object_heading(self) -> float:
+        return _heading(body_rotation(self.hand.sim, self.task.manipulated)[:, self._heading_axis()])
+
+    def _heading_axis(self) -> int:
+        """The body axis whose horizontal direction is the object's heading (its flattest one at the start)."""
+        if not hasattr(self, "_axis"):
+            rotation = body_rotation(self.hand.sim, self.task.manipulated)
+            self._axis = 0 if self.task.turn_with_target else int(np.argmax(np.linalg.norm(rotation[:2, :], axis=0)))
+        return self._axis
+
+    def _heading_error(self) -> float:
+        """Radians the object's heading is off where it should be set down (0 for turn-symmetric objects)."""
+        if is_turn_symmetric(self.task.manipulated):
+            return 0.0
+        offset = np.radians(MISALIGN_TURN_DEG) if self.style == "misaligned" else 0.0
+        heading = self._object_heading()
+        if self.task.turn_with_target:  # along the compartment's walls, whichever way round is nearest
+            sim = self.hand.sim
+            size = sim.object_sites_dict[self.task.target].size
+            period = np.pi / 2 if abs(size[0] - size[1]) <= 0.05 * max(size[0], size[1]) else np.pi
+            region = _heading(np.array(sim.sim.data.get_site_xmat(self.task.target))[:, 0])
+            error = _wrap(heading - region - offset, period)
+        else:
+            error = _wrap(heading - self._start_heading - offset)
+        return 0.0 if abs(error) < HEADING_DEAD_BAND_RAD else error
+
+    def _placement_point(self) -> np.ndarray:
+        """Where the hand goes so that the object's centre of mass lands on the target's centre (plus the
+        off-centre style's offset), from how the object hangs in the hand now."""
+        sim = self.hand.sim
+        centre = target_centre(sim.object_states_dict[self.task.target])
+        if self.style == "off_centre":
+            centre = centre + np.array([OFF_CENTRE_M, 0.0, 0.0])
+        hanging = object_centre(sim, self.task.manipulated) - self.hand.position()
+        return centre - np.array([hanging[0], hanging[1], 0.0])
+
+    def _scene_top(self) -> float:
+        """Highest point of the holder, the target object and the neighbours (what the carry passes over)."""
+        sim = self.hand.sim
+        names = [self.task.holder, *self.task.neighbours]
+        if self.task.target in sim.objects_dict or self.task.target in sim.fixtures_dict:
+            names.append(self.task.target)
+        return max(collision_points(sim, name)[:, 2].max() for name in names if name is not None)
+
+    # --- the way-points ---------------------------------------------------------------------------------
+    def act(self) -> np.ndarray:
+        hand, task, sim = self.hand, self.task, self.hand.sim
+        grasp = self.grasp
+        yaw_error = 0.0 if grasp.closing_yaw is None else _wrap(hand.closing_yaw() - grasp.closing_yaw, np.pi)
+        self.counter += 1
+        if self.phase == "above":  # level at the hand's height, then straight down (clear of tall neighbours)
+            if self._approach_z is None:
+                self._approach_z = max(hand.position()[2], grasp.point[2] + 0.10)
+            above = np.array([grasp.point[0], grasp.point[1], self._approach_z])
+            action = hand.action(above, -1.0, yaw_error)
+            if (hand.distance(above) < 0.01 and abs(yaw_error) < 0.05) or self.counter > 100:
+                self._next("descend")
+        elif self.phase == "descend":
+            action = hand.action(grasp.point, -1.0, yaw_error, speed=0.5)
+            if hand.distance(grasp.point) < 0.006 or self.counter > 60:
+                self._next("close")
+        elif self.phase == "close":
+            action = hand.action(hand.position(), 1.0)
+            if self.counter >= 15:
+                self._hang = hand.position()[2] - collision_points(sim, task.manipulated)[:, 2].min()
+                self._carry_z = self._scene_top() + self._hang + CLEARANCE_M
+                self._next("lift")
+        elif self.phase == "lift":
+            lift = hand.position().copy()
+            lift[2] = self._carry_z
+            action = hand.action(lift, 1.0)
+            if hand.distance(lift) < 0.02 or self.counter > 60:
+                self._next("detour" if self.style == "collision" else "carry")
+        elif self.phase in ("detour", "sweep"):  # down beside the first neighbour, then low through it
+            neighbour = task.neighbours[0]
+            points = collision_points(sim, neighbour)
+            held = collision_points(sim, task.manipulated)
+            hanging = object_centre(sim, task.manipulated) - hand.position()
+            centre = object_centre(sim, neighbour)
+            if self._beside is None:  # on our side of it, clear of it by a centimetre
+                away = (object_centre(sim, task.manipulated) - centre)[:2]
+                reach = (np.ptp(points[:, 0]) + np.ptp(held[:, 0])) / 2 + 0.01
+                self._beside = centre[:2] + away / max(np.linalg.norm(away), 1e-9) * reach
+            spot = self._beside if self.phase == "detour" else centre[:2]
+            bottom = max(points[:, 2].max() - DETOUR_DEPTH_M, points[:, 2].min() + 0.005)
+            through = np.array([spot[0] - hanging[0], spot[1] - hanging[1], bottom + self._hang])
+            action = hand.action(through, 1.0, speed=1.0 if self.phase == "detour" else 0.3)
+            if self.phase == "detour" and (hand.distance(through) < 0.02 or self.counter > 80):
+                self._next("sweep")
+            elif self.phase == "sweep" and (displacement(sim, neighbour) > SWEEP_DISPLACEMENT_M or self.counter > 40):
+                self._next("carry")
+        elif self.phase == "carry":
+            point = self._placement_point()
+            goal = np.array([point[0], point[1], self._carry_z])
+            heading_error = self._heading_error()
+            action = hand.action(goal, 1.0, heading_error)
+            if (hand.distance(goal) < 0.01 and abs(heading_error) < 0.05) or self.counter > 150:
+                self._point = self._placement_point()
+                self._next("release_high" if self.style == "premature_release" else "lower")
+        elif self.phase == "release_high":  # down to RELEASE_HEIGHT_M above the resting height, then open
+            rest_z = self._resting_hand_height()
+            goal = np.array([self._point[0], self._point[1], max(rest_z + RELEASE_HEIGHT_M, hand.position()[2] - 0.3)])
+            action = hand.action(goal, 1.0, self._heading_error())
+            if hand.distance(goal) < 0.01 or self.counter > 60:
+                self._next("open")
+        elif self.phase == "lower":  # slowly down until the object rests on the holder (the hand stalls)
+            point = self._point
+            contacts = contact_map(sim)  # one pass over MuJoCo's contacts for the checks below
+            # keep steering the heading until the object touches the holder (a book must stay square to the
+            # compartment on the way in), then stop: turning the hand against the holder wedges the object
+            landed = touches(sim, task.manipulated, task.holder, contacts)
+            heading_error = 0.0 if landed else self._heading_error()
+            action = hand.action(np.array([point[0], point[1], point[2] - 0.15]), 1.0, heading_error, speed=0.3)
+            self._heights.append(hand.position()[2])
+            stalled = len(self._heights) > 6 and self._heights[-7] - self._heights[-1] < 0.002
+            # Resting: the object sits on the holder, or the hand itself is stopped by the holder (a short
+            # object such as the alphabet soup can hangs below a hand that meets the basket's rim first).
+            on_holder = landed or touches_robot(contacts_of(sim, task.holder, contacts))
+            if (on_holder and stalled) or self.counter > 150:
+                self._next("open")
+        elif self.phase == "open":
+            action = hand.action(hand.position(), -1.0)
+            free = not touches_robot(contacts_of(sim, task.manipulated))
+            if self.counter >= 12 and (free or (self.counter >= 30 and not is_grasping(sim, task.manipulated))):
+                self._next("retreat")
+        else:  # retreat: straight up, then done
+            up = hand.position().copy()
+            up[2] = self._carry_z
+            action = hand.action(up, -1.0)
+            if hand.distance(up) < 0.02 or self.counter > 40:
+                self.done = True
+        return action
+
+    def _resting_hand_height(self) -> float:
+        """Hand height at which the carried object's bottom would touch the target's centre height."""
+        sim = self.hand.sim
+        hang = self.hand.position()[2] - collision_points(sim, self.task.manipulated)[:, 2].min()
+        target = target_centre(sim.object_states_dict[self.task.target])
+        floor = collision_points(sim, self.task.holder)[:, 2].min() if self.task.holder else target[2]
+        return max(floor, target[2] - 0.06) + hang
+
+    def _next(self, phase: str) -> None:
+        self.phase, self.counter = phase, 0
+
+
+class TurnKnob(Skill):
+    """Turn an appliance on by pushing its knob's lever round its axis with the closed hand, then rise."""
+
+    def __init__(self, hand: Hand, appliance: str):
+        self.hand, self.appliance = hand, appliance
+        sim = hand.sim
+        model = sim.sim.model._model
+        self.joint = next(j for j in model_of(sim, appliance).joints if model.joint(j).type[0] == 3)  # the hinge
+        self._joint_id = model.joint(self.joint).id
+        body = model.jnt_bodyid[self._joint_id]
+        self._lever = [g for g in range(model.ngeom) if model.geom_bodyid[g] == body and model.geom_contype[g]]
+        self.phase, self.counter = "above", 0
+        self._top = 0.0
+
+    def _angle(self) -> float:
+        sim = self.hand.sim
+        return float(sim.sim.data._data.qpos[sim.sim.model._model.jnt_qposadr[self._joint_id]])
+
+    def _tip_and_tangent(self) -> tuple[np.ndarray, np.ndarray]:
+        """The lever's outermost point and the direction it moves as the knob turns on (positive angle)."""
+        data = self.hand.sim.sim.data._data
+        anchor, axis = data.xanchor[self._joint_id], data.xaxis[self._joint_id]
+        tip = max((data.geom_xpos[g] for g in self._lever), key=lambda p: np.linalg.norm((p - anchor)[:2]))
+        tangent = np.cross(axis, tip - anchor)
+        tangent[2] = 0.0
+        return np.array(tip), tangent / np.linalg.norm(tangent)
+
+    def act(self) -> np.ndarray:
+        hand = self.hand
+        tip, tangent = self._tip_and_tangent()
+        behind = tip - tangent * 0.035
+        self.counter += 1
+        if self.phase == "above":
+            self._top = max(self._top, tip[2] + 0.10)
+            goal = np.array([behind[0], behind[1], self._top])
+            action = hand.action(goal, 1.0)
+            if hand.distance(goal) < 0.01 or self.counter > 100:
+                self.phase, self.counter = "descend", 0
+        elif self.phase == "descend":
+            action = hand.action(behind, 1.0, speed=0.5)
+            if hand.distance(behind) < 0.008 or self.counter > 60:
+                self.phase, self.counter = "push", 0
+        elif self.phase == "push":  # keep pressing on the lever's side as it swings round
+            action = hand.action(tip + tangent * 0.01, 1.0, speed=0.4)
+            if self._angle() >= KNOB_ON_RAD or self.counter > 80:
+                self.phase, self.counter = "retreat", 0
+        else:
+            goal = hand.position().copy()
+            goal[2] = self._top
+            action = hand.action(goal, 1.0)
+            if hand.distance(goal) < 0.02 or self.counter > 40:
+                self.done = True
+        return action
+
+
+class Push(Skill):
+    """Push the manipulated object along the table onto its target region with the closed hand, then rise.
+
+    The fingertips press lightly on the object's floor just ahead of its centre and drag it by friction (T-6's
+    plate: the cabinet stands 2.7 cm behind it, no room for a hand behind it, and fingertips against its low
+    sloped rim ride over it). The hand's finger line (its long side, 20 cm) points along the push, so the hand
+    stays inside the object's swept path; the path bends round any neighbour the straight line would brush.
+    """
+
+    def __init__(self, hand: Hand, task: ElegantTask, style: str):
+        self.hand, self.task = hand, task
+        sim = hand.sim
+        points = collision_points(sim, task.manipulated)
+        self.radius = float(max(np.ptp(points[:, 0]), np.ptp(points[:, 1])) / 2.0)
+        self.push_z = points[:, 2].min() + PUSH_HEIGHT_M
+        self.top = points[:, 2].max() + 0.10
+        start = object_centre(sim, task.manipulated)
+        goal = target_centre(sim.object_states_dict[task.target])
+        if style == "off_centre":  # over-push: past the centre along the push
+            direction = (goal - start)[:2] / np.linalg.norm((goal - start)[:2])
+            goal = goal + np.append(direction * PUSH_OFF_CENTRE_M, 0.0)
+        self.path = [*self._detours(start, goal), goal]
+        self.phase, self.counter = "above", 0
+
+    def _detours(self, start: np.ndarray, goal: np.ndarray) -> list[np.ndarray]:
+        """Via points that keep the pushed object `PUSH_CLEARANCE_M` clear of each neighbour on its way."""
+        sim, vias = self.hand.sim, []
+        line = (goal - start)[:2]
+        for name in self.task.neighbours:
+            points = collision_points(sim, name)
+            centre = object_centre(sim, name)
+            swept = max(self.radius, HAND_HALF_LENGTH_M)  # the hand lies across the push
+            reach = swept + max(np.ptp(points[:, 0]), np.ptp(points[:, 1])) / 2.0 + PUSH_CLEARANCE_M
+            along = float(np.clip(np.dot(centre[:2] - start[:2], line) / np.dot(line, line), 0.0, 1.0))
+            closest = start[:2] + along * line
+            away = closest - centre[:2]
+            if 0.0 < along < 1.0 and np.linalg.norm(away) < reach:
+                via = centre[:2] + away / np.linalg.norm(away) * reach
+                vias.append(np.array([via[0], via[1], start[2]]))
+        return vias
+
+    def _direction(self) -> tuple[np.ndarray, float]:
+        """Unit push direction (horizontal, 3-D) from the object's centre to the next way-point, and the distance
+        left to it."""
+        offset = (self.path[0] - object_centre(self.hand.sim, self.task.manipulated))[:2]
+        distance = float(np.linalg.norm(offset))
+        return np.append(offset / max(distance, 1e-9), 0.0), distance
+
+    def act(self) -> np.ndarray:
+        hand = self.hand
+        centre = object_centre(hand.sim, self.task.manipulated)
+        direction, remaining = self._direction()
+        inside = centre - direction * PUSH_CONTACT_BEHIND_M
+        inside[2] = self.push_z
+        yaw_error = _wrap(hand.closing_yaw() - _heading(direction) - np.pi / 2, np.pi)
+        self.counter += 1
+        if self.phase == "above":
+            goal = inside + np.array([0, 0, self.top - self.push_z])
+            action = hand.action(goal, 1.0, yaw_error)
+            if (hand.distance(goal) < 0.01 and abs(yaw_error) < 0.05) or self.counter > 100:
+                self.phase, self.counter = "descend", 0
+        elif self.phase == "descend":
+            action = hand.action(inside, 1.0, yaw_error, speed=0.5)
+            if hand.distance(inside) < 0.008 or self.counter > 60:
+                self.phase, self.counter = "push", 0
+        elif self.phase == "push":  # advance along the push, steering back onto the line through the centre
+            position = hand.position()
+            across = (inside - position) - np.dot(inside - position, direction) * direction
+            final = len(self.path) == 1
+            step = min(PUSH_STEP_M, remaining) if final else PUSH_STEP_M
+            action = hand.action(position + direction * step + across, 1.0, yaw_error)
+            if remaining < (0.006 if final else 0.02):
+                if final:
+                    self.phase, self.counter = "retreat", 0
+                else:
+                    self.path.pop(0)
+            elif self.counter > 250:
+                self.phase, self.counter = "retreat", 0
+        else:  # straight up out of the plate
+            goal = hand.position().copy()
+            goal[2] = self.top
+            action = hand.action(goal, 1.0, speed=0.5)
+            if hand.distance(goal) < 0.02 or self.counter > 40:
+                self.done = True
+        return action
+
+
+class TouchNeighbour(Skill):
+    """The collision style of a push: sweep the closed hand down into the first neighbour, then rise."""
+
+    def __init__(self, hand: Hand, task: ElegantTask):
+        self.hand, self.neighbour = hand, task.neighbours[0]
+        self.phase, self.counter = "above", 0
+
+    def act(self) -> np.ndarray:
+        hand, sim = self.hand, self.hand.sim
+        points = collision_points(sim, self.neighbour)
+        top = points[:, 2].max()
+        centre = object_centre(sim, self.neighbour)
+        self.counter += 1
+        if self.phase == "above":
+            goal = np.array([centre[0], centre[1], top + 0.08])
+            action = hand.action(goal, 1.0)
+            if hand.distance(goal) < 0.01 or self.counter > 100:
+                self.phase, self.counter = "down", 0
+        elif self.phase == "down":
+            goal = np.array([centre[0], centre[1], top - 0.01])
+            action = hand.action(goal, 1.0, speed=0.3)
+            if touches_robot(contacts_of(sim, self.neighbour)) or self.counter > 40:
+                self.phase, self.counter = "up", 0
+        else:
+            goal = np.array([centre[0], centre[1], top + 0.08])
+            action = hand.action(goal, 1.0)
+            if hand.distance(goal) < 0.01 or self.counter > 40:
+                self.done = True
+        return action
+
+
+@dataclass
+class ScriptedDemonstrator:
+    """Produces one action per step for any LIBERO-Elegant task, in one quality style.
 
     Args:
-        env: the `LiberoElegantEnv` (its `elegant_task` names the object, holder and target).
-        style: one of `STYLES`.
+        env: the `LiberoElegantEnv`, reset (its `elegant_task` and goal decide the skills).
+        style: one of `styles_for(env.elegant_task)`.
         noise: standard deviation of Gaussian noise added to the translation actions.
         rng: random generator for the noise.
     """
@@ -64,102 +535,38 @@ class PickPlaceScript:
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
 
     def __post_init__(self) -> None:
-        valid = styles_for(self.env.elegant_task)
+        task = self.env.elegant_task
+        valid = styles_for(task)
         if self.style not in valid:
-            raise ValueError(f"style {self.style!r} is not one the demonstrator shows on {self.env.elegant_task.name}; "
-                             f"valid: {', '.join(valid)}")
-        self.phase = "above"
-        self.counter = 0
-        self._heights: list[float] = []
-        self._point: np.ndarray | None = None
+            reason = UNSHOWABLE_STYLES.get(task.name, {}).get(self.style, "")
+            raise ValueError(f"style {self.style!r} is not one the demonstrator shows on {task.name}"
+                             f"{f' ({reason})' if reason else ''}; valid: {', '.join(valid)}")
+        self.hand = Hand(self.env, self.noise, self.rng)
+        self.skills = self._plan(task)
+
+    def _plan(self, task: ElegantTask) -> list[Skill]:
+        """The skills the task's goal asks for, in order."""
+        self.env._ensure_env()
+        skills: list[Skill] = [TurnKnob(self.hand, state[1]) for state in self.env._goal_states
+                               if state[0].lower() == "turnon"]
+        if task.holder is None:
+            if self.style == "collision":
+                skills.append(TouchNeighbour(self.hand, task))
+            skills.append(Push(self.hand, task, self.style))
+        else:
+            skills.append(PickAndPlace(self.hand, task, self.style))
+        return skills
 
     @property
-    def _sim(self) -> Any:
-        return self.env._env.env
-
-    def _eef(self) -> np.ndarray:
-        return np.array(self._sim.robots[0].controller.ee_pos)
-
-    def _move(self, target: np.ndarray, gripper: float, rotation: np.ndarray | None = None) -> tuple[np.ndarray, float]:
-        error = target - self._eef()
-        action = np.zeros(7)
-        action[:3] = np.clip(GAIN * error, -1.0, 1.0) + self.rng.normal(0.0, self.noise, 3)
-        if rotation is not None:
-            action[3:6] = rotation
-        action[6] = gripper
-        return np.clip(action, -1.0, 1.0), float(np.linalg.norm(error))
-
-    def _placement_point(self) -> np.ndarray:
-        """Where the hand goes so that the object's geometric centre lands on the target's centre (plus the
-        off-centre style's offset). Fixed once carrying starts, from how the object hangs in the hand then."""
-        if self._point is not None:
-            return self._point
-        task = self.env.elegant_task
-        centre = target_centre(self._sim.object_states_dict[task.target])
-        if self.style == "off_centre":
-            centre = centre + np.array([OFF_CENTRE_M, 0.0, 0.0])
-        hand_to_object = object_centre(self._sim, task.manipulated) - self._eef()
-        self._point = centre - np.array([hand_to_object[0], hand_to_object[1], 0.0])
-        return self._point
+    def phase(self) -> str:
+        """Name of the current stage (skill and phase), for logs and tests."""
+        for skill in self.skills:
+            if not skill.done:
+                return f"{type(skill).__name__}.{getattr(skill, 'phase', '')}"
+        return "done"
 
     def act(self) -> np.ndarray:
-        task = self.env.elegant_task
-        sim = self._sim
-        obj = body_position(sim, task.manipulated)
-        self.counter += 1
-        if self.phase == "above":
-            action, err = self._move(obj + np.array([0, 0, 0.12]), -1.0)
-            if err < 0.01 or self.counter > 80:
-                self.phase, self.counter = "descend", 0
-        elif self.phase == "descend":
-            action, err = self._move(obj + np.array([0, 0, GRASP_HEIGHT_M]), -1.0)
-            if err < 0.006 or self.counter > 60:
-                self.phase, self.counter = "close", 0
-        elif self.phase == "close":
-            action, _ = self._move(self._eef(), 1.0)
-            if self.counter >= 15:
-                self.phase, self.counter = "lift", 0
-        elif self.phase == "lift":
-            lift = self._eef().copy()
-            lift[2] = CARRY_HEIGHT_M
-            action, err = self._move(lift, 1.0)
-            if err < 0.02 or self.counter > 60:
-                self.phase, self.counter = ("detour" if self.style == "collision" else "carry"), 0
-        elif self.phase == "detour":  # low pass through the first neighbour
-            neighbour = body_position(sim, task.neighbours[0])
-            action, err = self._move(neighbour + np.array([0, 0, 0.04]), 1.0)
-            if err < 0.02 or self.counter > 80:
-                self.phase, self.counter = "carry", 0
-        elif self.phase == "carry":
-            point = self._placement_point()
-            goal = np.array([point[0], point[1], CARRY_HEIGHT_M])
-            twisting = self.style == "misaligned" and self.counter <= MISALIGN_STEPS
-            rotation = np.array([0.0, 0.0, MISALIGN_YAW_RATE]) if twisting else None
-            action, err = self._move(goal, 1.0, rotation)
-            if (err < 0.01 and (rotation is None)) or self.counter > 120:
-                self.phase, self.counter = ("open" if self.style == "premature_release" else "lower"), 0
-        elif self.phase == "lower":  # slowly down until the object rests on the holder (the hand stalls)
-            point = self._placement_point()
-            action, _ = self._move(np.array([point[0], point[1], point[2] - 0.10]), 1.0)
-            action[:3] = np.clip(action[:3], -0.3, 0.3)
-            self._heights.append(self._eef()[2])
-            stalled = len(self._heights) > 6 and self._heights[-7] - self._heights[-1] < 0.002
-            # Resting: the object sits on the holder, or the hand itself is stopped by the holder (a short
-            # object such as the alphabet soup can hangs below a hand that meets the basket's rim first).
-            contacts = contact_map(sim)  # one pass over MuJoCo's contacts for both checks
-            on_holder = task.holder is not None and (
-                touches(sim, task.manipulated, task.holder, contacts)
-                or touches_robot(contacts_of(sim, task.holder, contacts))
-            )
-            resting = on_holder and stalled
-            if resting or self.counter > 150:
-                self.phase, self.counter = "open", 0
-        elif self.phase == "open":
-            action, _ = self._move(self._eef(), -1.0)
-            if self.counter >= 12 and not is_grasping(sim, task.manipulated):
-                self.phase, self.counter = "retreat", 0
-        else:  # retreat
-            up = self._eef().copy()
-            up[2] = CARRY_HEIGHT_M
-            action, _ = self._move(up, -1.0)
-        return action
+        for skill in self.skills:
+            if not skill.done:
+                return skill.act()
+        return self.hand.action(self.hand.position(), -1.0 if self.env.elegant_task.holder else 1.0)
