@@ -90,6 +90,11 @@ def styles_for(task: ElegantTask) -> tuple[str, ...]:
     return tuple(style for style in STYLES if style not in excluded)
 
 
+def _footprint_radius(points: np.ndarray) -> float:
+    """Half the larger horizontal extent of an object's collision points (N, 3)."""
+    return float(max(np.ptp(points[:, 0]), np.ptp(points[:, 1])) / 2.0)
+
+
 def _kind(name: str) -> str:
     return name.rsplit("_", 1)[0]
 
@@ -177,9 +182,13 @@ class Skill:
     """One stage of a demonstration: `act()` gives the next action until `done`."""
 
     done = False
+    phase, counter = "above", 0
 
     def act(self) -> np.ndarray:
         raise NotImplementedError
+
+    def _next(self, phase: str) -> None:
+        self.phase, self.counter = phase, 0
 
 
 class PickAndPlace(Skill):
@@ -188,9 +197,11 @@ class PickAndPlace(Skill):
 
     def __init__(self, hand: Hand, task: ElegantTask, style: str):
         self.hand, self.task, self.style = hand, task, style
-        self.phase, self.counter = "above", 0
         sim = hand.sim
         self.grasp = grasp_pose(sim, task.manipulated)
+        # the body axis whose horizontal direction is the object's heading (its flattest one at the start)
+        rotation = body_rotation(sim, task.manipulated)
+        self._heading_axis = 0 if task.turn_with_target else int(np.argmax(np.linalg.norm(rotation[:2, :], axis=0)))
         self._start_heading = self._object_heading()
         self._carry_z = 0.0
         self._hang = 0.0  # height of the hand above the held object's lowest point
@@ -201,14 +212,7 @@ class PickAndPlace(Skill):
 
     # --- what the object should become ----------------------------------------------------------------
     def _object_heading(self) -> float:
-        return _heading(body_rotation(self.hand.sim, self.task.manipulated)[:, self._heading_axis()])
-
-    def _heading_axis(self) -> int:
-        """The body axis whose horizontal direction is the object's heading (its flattest one at the start)."""
-        if not hasattr(self, "_axis"):
-            rotation = body_rotation(self.hand.sim, self.task.manipulated)
-            self._axis = 0 if self.task.turn_with_target else int(np.argmax(np.linalg.norm(rotation[:2, :], axis=0)))
-        return self._axis
+        return _heading(body_rotation(self.hand.sim, self.task.manipulated)[:, self._heading_axis])
 
     def _heading_error(self) -> float:
         """Radians the object's heading is off where it should be set down (0 for turn-symmetric objects)."""
@@ -341,10 +345,6 @@ class PickAndPlace(Skill):
         floor = collision_points(sim, self.task.holder)[:, 2].min() if self.task.holder else target[2]
         return max(floor, target[2] - 0.06) + hang
 
-    def _next(self, phase: str) -> None:
-        self.phase, self.counter = phase, 0
-
-
 class TurnKnob(Skill):
     """Turn an appliance on by pushing its knob's lever round its axis with the closed hand, then rise."""
 
@@ -356,7 +356,6 @@ class TurnKnob(Skill):
         self._joint_id = model.joint(self.joint).id
         body = model.jnt_bodyid[self._joint_id]
         self._lever = [g for g in range(model.ngeom) if model.geom_bodyid[g] == body and model.geom_contype[g]]
-        self.phase, self.counter = "above", 0
         self._top = 0.0
 
     def _angle(self) -> float:
@@ -382,15 +381,15 @@ class TurnKnob(Skill):
             goal = np.array([behind[0], behind[1], self._top])
             action = hand.action(goal, 1.0)
             if hand.distance(goal) < 0.01 or self.counter > 100:
-                self.phase, self.counter = "descend", 0
+                self._next("descend")
         elif self.phase == "descend":
             action = hand.action(behind, 1.0, speed=0.5)
             if hand.distance(behind) < 0.008 or self.counter > 60:
-                self.phase, self.counter = "push", 0
+                self._next("push")
         elif self.phase == "push":  # keep pressing on the lever's side as it swings round
             action = hand.action(tip + tangent * 0.01, 1.0, speed=0.4)
             if self._angle() >= KNOB_ON_RAD or self.counter > 80:
-                self.phase, self.counter = "retreat", 0
+                self._next("retreat")
         else:
             goal = hand.position().copy()
             goal[2] = self._top
@@ -413,7 +412,7 @@ class Push(Skill):
         self.hand, self.task = hand, task
         sim = hand.sim
         points = collision_points(sim, task.manipulated)
-        self.radius = float(max(np.ptp(points[:, 0]), np.ptp(points[:, 1])) / 2.0)
+        self.radius = _footprint_radius(points)
         self.push_z = points[:, 2].min() + PUSH_HEIGHT_M
         self.top = points[:, 2].max() + 0.10
         start = object_centre(sim, task.manipulated)
@@ -422,7 +421,6 @@ class Push(Skill):
             direction = (goal - start)[:2] / np.linalg.norm((goal - start)[:2])
             goal = goal + np.append(direction * PUSH_OFF_CENTRE_M, 0.0)
         self.path = [*self._detours(start, goal), goal]
-        self.phase, self.counter = "above", 0
 
     def _detours(self, start: np.ndarray, goal: np.ndarray) -> list[np.ndarray]:
         """Via points that keep the pushed object `PUSH_CLEARANCE_M` clear of each neighbour on its way."""
@@ -432,7 +430,7 @@ class Push(Skill):
             points = collision_points(sim, name)
             centre = object_centre(sim, name)
             swept = max(self.radius, HAND_HALF_LENGTH_M)  # the hand lies across the push
-            reach = swept + max(np.ptp(points[:, 0]), np.ptp(points[:, 1])) / 2.0 + PUSH_CLEARANCE_M
+            reach = swept + _footprint_radius(points) + PUSH_CLEARANCE_M
             along = float(np.clip(np.dot(centre[:2] - start[:2], line) / np.dot(line, line), 0.0, 1.0))
             closest = start[:2] + along * line
             away = closest - centre[:2]
@@ -460,11 +458,11 @@ class Push(Skill):
             goal = inside + np.array([0, 0, self.top - self.push_z])
             action = hand.action(goal, 1.0, yaw_error)
             if (hand.distance(goal) < 0.01 and abs(yaw_error) < 0.05) or self.counter > 100:
-                self.phase, self.counter = "descend", 0
+                self._next("descend")
         elif self.phase == "descend":
             action = hand.action(inside, 1.0, yaw_error, speed=0.5)
             if hand.distance(inside) < 0.008 or self.counter > 60:
-                self.phase, self.counter = "push", 0
+                self._next("push")
         elif self.phase == "push":  # advance along the push, steering back onto the line through the centre
             position = hand.position()
             across = (inside - position) - np.dot(inside - position, direction) * direction
@@ -473,11 +471,11 @@ class Push(Skill):
             action = hand.action(position + direction * step + across, 1.0, yaw_error)
             if remaining < (0.006 if final else 0.02):
                 if final:
-                    self.phase, self.counter = "retreat", 0
+                    self._next("retreat")
                 else:
                     self.path.pop(0)
             elif self.counter > 250:
-                self.phase, self.counter = "retreat", 0
+                self._next("retreat")
         else:  # straight up out of the plate
             goal = hand.position().copy()
             goal[2] = self.top
@@ -492,7 +490,6 @@ class TouchNeighbour(Skill):
 
     def __init__(self, hand: Hand, task: ElegantTask):
         self.hand, self.neighbour = hand, task.neighbours[0]
-        self.phase, self.counter = "above", 0
 
     def act(self) -> np.ndarray:
         hand, sim = self.hand, self.hand.sim
@@ -504,12 +501,12 @@ class TouchNeighbour(Skill):
             goal = np.array([centre[0], centre[1], top + 0.08])
             action = hand.action(goal, 1.0)
             if hand.distance(goal) < 0.01 or self.counter > 100:
-                self.phase, self.counter = "down", 0
+                self._next("down")
         elif self.phase == "down":
             goal = np.array([centre[0], centre[1], top - 0.01])
             action = hand.action(goal, 1.0, speed=0.3)
             if touches_robot(contacts_of(sim, self.neighbour)) or self.counter > 40:
-                self.phase, self.counter = "up", 0
+                self._next("up")
         else:
             goal = np.array([centre[0], centre[1], top + 0.08])
             action = hand.action(goal, 1.0)
