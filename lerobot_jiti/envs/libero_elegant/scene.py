@@ -50,17 +50,18 @@ def centre_of_mass(env: Any, name: str) -> np.ndarray:
     return np.array(env.sim.data.subtree_com[env.obj_body_id[name]])
 
 
+def geom_corners(model: Any, data: Any, geom: int) -> np.ndarray:
+    """World corners (8, 3) of the bounding box of one geom (MuJoCo model / data, geom id)."""
+    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
+    centre, half = model.geom_aabb[geom, :3], model.geom_aabb[geom, 3:]
+    return data.geom_xpos[geom] + (centre + signs * half) @ data.geom_xmat[geom].reshape(3, 3).T
+
+
 def collision_points(env: Any, name: str) -> np.ndarray:
     """Corners (N, 3), in world coordinates, of the bounding boxes of an object's collision geoms: its extent
     (top, bottom, footprint) as the scripted demonstrator plans with it."""
     model, data = env.sim.model._model, env.sim.data._data
-    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
-    corners = []
-    for geom in model_of(env, name).contact_geoms:
-        geom_id = model.geom(geom).id
-        centre, half = model.geom_aabb[geom_id, :3], model.geom_aabb[geom_id, 3:]
-        corners.append(data.geom_xpos[geom_id] + (centre + signs * half) @ data.geom_xmat[geom_id].reshape(3, 3).T)
-    return np.concatenate(corners)
+    return np.concatenate([geom_corners(model, data, model.geom(geom).id) for geom in model_of(env, name).contact_geoms])
 
 
 # --- orientation -------------------------------------------------------------------------------------------

@@ -35,6 +35,7 @@ from lerobot_jiti.envs.libero_elegant.scene import (
     collision_points,
     contact_map,
     contacts_of,
+    geom_corners,
     is_grasping,
     model_of,
     touches,
@@ -59,7 +60,6 @@ OFF_CENTRE_M = 0.045  # placement offset of the off_centre style (tolerance 3 cm
 PUSH_OFF_CENTRE_M = 0.035  # over-push of the off_centre style (T-6's region allows 4 cm along each axis)
 PUSH_CLEARANCE_M = 0.025  # a pushed object passes neighbours this far apart (edge to edge)
 PUSH_CONTACT_BEHIND_M = 0.03  # the fingertips press this far behind the pushed object's centre
-HAND_HALF_LENGTH_M = 0.10  # half the hand's length along its finger line (it sweeps this wide across a push)
 PUSH_STEP_M = 0.02  # the push aims the hand this far ahead of where it is (~0.6 cm per step)
 PUSH_HEIGHT_M = 0.013  # hand height above the pushed object's bottom: fingertips pressing lightly on its floor
 MISALIGN_TURN_DEG = 50.0  # the misaligned style's turn (tolerance 30 deg; a square compartment folds it to 40)
@@ -77,9 +77,14 @@ EDGE_GRASP_DEPTH_M = 0.02
 GAIN = 12.0  # translation action per metre of error (1 unit ~ 1 cm per step at full scale)
 YAW_GAIN = 10.0  # yaw action per radian of error (1 unit turns the hand ~3.5 deg per step)
 HEADING_DEAD_BAND_RAD = np.radians(3.0)  # a carried object's heading is left alone within this of its goal
-KNOB_ON_RAD = 1.0  # TurnKnob pushes until the knob is this far on (LIBERO's Turnon: >= 0.5 rad)
+KNOB_ON_RAD = 0.8  # TurnKnob twists until the knob is this far on (LIBERO's Turnon: >= 0.5 rad)
 RIM_GRASPED_KINDS = ("akita_black_bowl",)  # hollow objects wider than the open hand: taken by the rim
 HANDLE_GRASPED_KINDS = ("chefmate_8_frypan",)  # taken by the handle
+HANDLE_END_MARGIN_M = 0.015  # a handle is gripped at least this far from either of its ends
+HANDLE_CLEARANCE_M = 0.02  # the palm gripping a handle keeps this far from the neighbours (else: by the rim)
+#: The palm (robosuite's Panda hand collision box) relative to the grip point: it reaches this far either way
+#: along the fingers' closing line and across it, and its bottom is this far above the grip point.
+PALM_HALF_LENGTH_M, PALM_HALF_WIDTH_M, PALM_BOTTOM_ABOVE_GRIP_M = 0.105, 0.035, 0.024
 
 
 def styles_for(task: ElegantTask) -> tuple[str, ...]:
@@ -148,24 +153,72 @@ class GraspPose:
     closing_yaw: float | None
 
 
-def grasp_pose(sim: Any, name: str) -> GraspPose:
-    """How to take `name`, from its collision geometry: by the rim, by the handle, or from the top across its
-    narrow horizontal side (a book by its top edge)."""
+def _palm_clearance(sim: Any, point: np.ndarray, closing: np.ndarray, neighbours: tuple[str, ...]) -> float:
+    """Horizontal distance (m) between the palm, with the grip point at `point` and the fingers closing along
+    the unit vector `closing` (2-D), and the nearest neighbour geom reaching above the palm's bottom (0: they
+    overlap)."""
+    model, data = sim.sim.model._model, sim.sim.data._data
+    across = np.array([-closing[1], closing[0]])
+    u, v = np.meshgrid(np.linspace(-PALM_HALF_LENGTH_M, PALM_HALF_LENGTH_M, 21),
+                       np.linspace(-PALM_HALF_WIDTH_M, PALM_HALF_WIDTH_M, 7))
+    palm = point[:2] + u.reshape(-1, 1) * closing + v.reshape(-1, 1) * across  # (147, 2)
+    clearance = np.inf
+    for name in neighbours:
+        for geom in model_of(sim, name).contact_geoms:
+            corners = geom_corners(model, data, model.geom(geom).id)
+            if corners[:, 2].max() < point[2] + PALM_BOTTOM_ABOVE_GRIP_M:
+                continue
+            low, high = corners[:, :2].min(axis=0), corners[:, :2].max(axis=0)
+            gap = np.linalg.norm(np.maximum(np.maximum(low - palm, palm - high), 0.0), axis=1)
+            clearance = min(clearance, float(gap.min()))
+    return clearance
+
+
+def _rim_grasp(points: np.ndarray, centre: np.ndarray) -> GraspPose:
+    """Grip the rim nearest the robot (its base is at -x), fingers across the wall, 1.5 cm below the wall's top
+    there (a frying pan's handle rises above its rim)."""
+    radius = (points[:, 0].max() - points[:, 0].min()) / 2.0
+    toward_robot = np.array([-1.0, 0.0, 0.0])
+    point = centre + toward_robot * (radius - 0.01)
+    wall_top = points[points[:, 0] <= points[:, 0].min() + 0.02, 2].max()
+    return GraspPose(np.array([point[0], point[1], wall_top - 0.015]), _heading(toward_robot))
+
+
+def _handle_grasp(sim: Any, name: str, centre: np.ndarray, neighbours: tuple[str, ...]) -> GraspPose | None:
+    """Grip the handle (the collision geom farthest from the object's centre) square across it, where along it
+    the palm stays clear of the neighbours by `HANDLE_CLEARANCE_M` (nearest the handle's middle); None where
+    no such point exists. (The palm is 21 cm long across the fingers: over the frying pan's handle it reaches
+    T-3's moka pot in 3 of 8 init states; gripping the handle turned 30-45 deg lets the pan slip out.)"""
+    model, data = sim.sim.model._model, sim.sim.data._data
+    geoms = [model.geom(g).id for g in model_of(sim, name).contact_geoms]
+    handle = max(geoms, key=lambda g: np.linalg.norm(data.geom_xpos[g][:2] - centre[:2]))
+    along = data.geom_xpos[handle][:2] - centre[:2]
+    along /= np.linalg.norm(along)
+    closing = np.array([-along[1], along[0]])
+    reach = (geom_corners(model, data, handle)[:, :2] - centre[:2]) @ along
+    middle = (reach.min() + reach.max()) / 2.0
+    z = float(data.geom_xpos[handle][2])
+    clear = [point for point in (np.append(centre[:2] + along * r, z) for r in
+                                 np.arange(reach.min() + HANDLE_END_MARGIN_M, reach.max() - HANDLE_END_MARGIN_M, 0.005))
+             if _palm_clearance(sim, point, closing, neighbours) >= HANDLE_CLEARANCE_M]
+    if not clear:
+        return None
+    best = min(clear, key=lambda point: abs(np.dot(point[:2] - centre[:2], along) - middle))
+    return GraspPose(best, _heading(closing))
+
+
+def grasp_pose(sim: Any, name: str, neighbours: tuple[str, ...] = ()) -> GraspPose:
+    """How to take `name`, from its collision geometry: by the rim, by the handle (where along it the palm
+    stays clearest of `neighbours`), or from the top across its narrow horizontal side (a book by its top
+    edge)."""
     points = collision_points(sim, name)
     centre = object_centre(sim, name)
     top, bottom = points[:, 2].max(), points[:, 2].min()
     kind = _kind(name)
-    if kind in RIM_GRASPED_KINDS:  # the rim nearest the robot (its base is at -x), fingers across the wall
-        radius = (points[:, 0].max() - points[:, 0].min()) / 2.0
-        toward_robot = np.array([-1.0, 0.0, 0.0])
-        point = centre + toward_robot * (radius - 0.01)
-        return GraspPose(np.array([point[0], point[1], top - 0.015]), _heading(toward_robot))
-    if kind in HANDLE_GRASPED_KINDS:  # the collision geom farthest from the centre is the handle's end
-        model, data = sim.sim.model._model, sim.sim.data._data
-        geoms = [model.geom(g).id for g in model_of(sim, name).contact_geoms]
-        handle = max(geoms, key=lambda g: np.linalg.norm(data.geom_xpos[g][:2] - centre[:2]))
-        along = data.geom_xpos[handle][:2] - centre[:2]
-        return GraspPose(np.array(data.geom_xpos[handle]), _heading(np.array([-along[1], along[0]])))
+    if kind in HANDLE_GRASPED_KINDS:  # by the handle, or by the rim where the palm over the handle meets a neighbour
+        return _handle_grasp(sim, name, centre, neighbours) or _rim_grasp(points, centre)
+    if kind in RIM_GRASPED_KINDS:
+        return _rim_grasp(points, centre)
     rotation = body_rotation(sim, name)
     local = (points - body_position(sim, name)) @ rotation
     size = local.max(axis=0) - local.min(axis=0)
@@ -198,7 +251,7 @@ class PickAndPlace(Skill):
     def __init__(self, hand: Hand, task: ElegantTask, style: str):
         self.hand, self.task, self.style = hand, task, style
         sim = hand.sim
-        self.grasp = grasp_pose(sim, task.manipulated)
+        self.grasp = grasp_pose(sim, task.manipulated, task.neighbours)
         # the body axis whose horizontal direction is the object's heading (its flattest one at the start)
         rotation = body_rotation(sim, task.manipulated)
         self._heading_axis = 0 if task.turn_with_target else int(np.argmax(np.linalg.norm(rotation[:2, :], axis=0)))
@@ -346,54 +399,69 @@ class PickAndPlace(Skill):
         return max(floor, target[2] - 0.06) + hang
 
 class TurnKnob(Skill):
-    """Turn an appliance on by pushing its knob's lever round its axis with the closed hand, then rise."""
+    """Turn an appliance on by its knob: grip the knob's fin across its narrow side, twist the hand about the
+    knob's axis until the knob is `KNOB_ON_RAD` on, let go, rise.
+
+    (LIBERO's stove knob is a dial lying flat with a 2.5 cm wide, 5 cm tall fin across it; pushing the fin's end
+    sideways with the closed hand jams the fingers on the dial's tick marks, gripping and twisting does not.)
+    """
 
     def __init__(self, hand: Hand, appliance: str):
         self.hand, self.appliance = hand, appliance
         sim = hand.sim
-        model = sim.sim.model._model
-        self.joint = next(j for j in model_of(sim, appliance).joints if model.joint(j).type[0] == 3)  # the hinge
-        self._joint_id = model.joint(self.joint).id
+        model, data = sim.sim.model._model, sim.sim.data._data
+        joint = next(j for j in model_of(sim, appliance).joints if model.joint(j).type[0] == 3)  # the hinge
+        self._joint_id = model.joint(joint).id
         body = model.jnt_bodyid[self._joint_id]
-        self._lever = [g for g in range(model.ngeom) if model.geom_bodyid[g] == body and model.geom_contype[g]]
-        self._top = 0.0
+        geoms = [g for g in range(model.ngeom) if model.geom_bodyid[g] == body and model.geom_contype[g]]
+        points = {g: geom_corners(model, data, g) for g in geoms}
+        dial_top = min(p[:, 2].max() for p in points.values())
+        fin = np.concatenate([p for p in points.values() if p[:, 2].max() > dial_top + 0.01])
+        anchor = np.array(data.xanchor[self._joint_id])
+        rotation = np.array(data.xmat[body]).reshape(3, 3)
+        local = (fin - anchor) @ rotation
+        horizontal = np.argsort(-np.linalg.norm(rotation[:2, :], axis=0))[:2]
+        narrow = min(horizontal, key=lambda axis: np.ptp(local[:, axis]))
+        # the fin's middle across its width, over the knob's axis along its length, 2 cm below its top
+        across = rotation[:, narrow] * (local[:, narrow].max() + local[:, narrow].min()) / 2.0
+        self.grip_point = np.array([anchor[0] + across[0], anchor[1] + across[1], fin[:, 2].max() - 0.02])
+        self.closing_yaw = _heading(rotation[:, narrow])
+        self.top = fin[:, 2].max() + 0.08
 
-    def _angle(self) -> float:
+    def angle(self) -> float:
+        """The knob's angle (rad; positive is on)."""
         sim = self.hand.sim
         return float(sim.sim.data._data.qpos[sim.sim.model._model.jnt_qposadr[self._joint_id]])
 
-    def _tip_and_tangent(self) -> tuple[np.ndarray, np.ndarray]:
-        """The lever's outermost point and the direction it moves as the knob turns on (positive angle)."""
-        data = self.hand.sim.sim.data._data
-        anchor, axis = data.xanchor[self._joint_id], data.xaxis[self._joint_id]
-        tip = max((data.geom_xpos[g] for g in self._lever), key=lambda p: np.linalg.norm((p - anchor)[:2]))
-        tangent = np.cross(axis, tip - anchor)
-        tangent[2] = 0.0
-        return np.array(tip), tangent / np.linalg.norm(tangent)
-
     def act(self) -> np.ndarray:
         hand = self.hand
-        tip, tangent = self._tip_and_tangent()
-        behind = tip - tangent * 0.035
+        yaw_error = _wrap(hand.closing_yaw() - self.closing_yaw, np.pi)
         self.counter += 1
         if self.phase == "above":
-            self._top = max(self._top, tip[2] + 0.10)
-            goal = np.array([behind[0], behind[1], self._top])
-            action = hand.action(goal, 1.0)
-            if hand.distance(goal) < 0.01 or self.counter > 100:
+            goal = np.array([self.grip_point[0], self.grip_point[1], max(self.top, hand.position()[2])])
+            action = hand.action(goal, -1.0, yaw_error)
+            if (hand.distance(goal) < 0.01 and abs(yaw_error) < 0.05) or self.counter > 100:
                 self._next("descend")
         elif self.phase == "descend":
-            action = hand.action(behind, 1.0, speed=0.5)
-            if hand.distance(behind) < 0.008 or self.counter > 60:
-                self._next("push")
-        elif self.phase == "push":  # keep pressing on the lever's side as it swings round
-            action = hand.action(tip + tangent * 0.01, 1.0, speed=0.4)
-            if self._angle() >= KNOB_ON_RAD or self.counter > 80:
+            action = hand.action(self.grip_point, -1.0, yaw_error, speed=0.5)
+            if hand.distance(self.grip_point) < 0.006 or self.counter > 60:
+                self._next("grip")
+        elif self.phase == "grip":
+            action = hand.action(self.grip_point, 1.0)
+            if self.counter >= 10:
+                self._next("twist")
+        elif self.phase == "twist":  # yaw toward the on angle (positive about the knob's upward axis)
+            action = hand.action(self.grip_point, 1.0, yaw_error=self.angle() - KNOB_ON_RAD - 0.2)
+            if self.angle() >= KNOB_ON_RAD or self.counter > 80:
+                self._next("release")
+        elif self.phase == "release":
+            action = hand.action(hand.position(), -1.0)
+            if self.counter >= 10:
                 self._next("retreat")
         else:
             goal = hand.position().copy()
-            goal[2] = self._top
-            action = hand.action(goal, 1.0)
+            goal[2] = self.top
+            action = hand.action(goal, -1.0)
             if hand.distance(goal) < 0.02 or self.counter > 40:
                 self.done = True
         return action
@@ -429,7 +497,7 @@ class Push(Skill):
         for name in self.task.neighbours:
             points = collision_points(sim, name)
             centre = object_centre(sim, name)
-            swept = max(self.radius, HAND_HALF_LENGTH_M)  # the hand lies across the push
+            swept = max(self.radius, PALM_HALF_LENGTH_M)  # the hand lies across the push
             reach = swept + _footprint_radius(points) + PUSH_CLEARANCE_M
             along = float(np.clip(np.dot(centre[:2] - start[:2], line) / np.dot(line, line), 0.0, 1.0))
             closest = start[:2] + along * line
