@@ -33,6 +33,23 @@ def rotated(scene: "Scene", name: str, axis: str, degrees: float) -> np.ndarray:
     return _rotation_about(axis, degrees) @ body_rotation(scene.inner, name)
 
 
+def laid_flat(scene: "Scene", name: str, turn_degrees: float = 0.0) -> np.ndarray:
+    """The object's orientation tipped over onto its broadest face (its thinnest body axis turned to vertical
+    about a horizontal axis), then turned `turn_degrees` about the vertical."""
+    from lerobot_jiti.envs.libero_elegant.constraints import body_axes_by_extent
+
+    rotation = body_rotation(scene.inner, name)
+    thin = rotation[:, body_axes_by_extent(scene.inner, name)[0]]
+    axis = np.cross(thin, [0.0, 0.0, 1.0])
+    angle = np.arcsin(np.clip(np.linalg.norm(axis), -1.0, 1.0))
+    if thin[2] < 0:
+        angle = np.pi - angle
+    axis = axis / np.linalg.norm(axis)
+    skew = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    tip = np.eye(3) + np.sin(angle) * skew + (1 - np.cos(angle)) * skew @ skew
+    return _rotation_about("z", turn_degrees) @ tip @ rotation
+
+
 class Scene:
     """Hand placement of objects in one LIBERO-Elegant env (call after `env.reset()`, which may rebuild the sim)."""
 

@@ -94,13 +94,10 @@ def test_drop_flagged_from_a_free_fall_over_3_cm_and_its_height_measured(scene, 
         ("T-0", "ketchup_1", "y", -12, True),
         ("T-0", "ketchup_1", "z", 45, False),  # turned
         ("T-0", "ketchup_1", "z", -20, True),
-        # the books have a vertical body z axis: turning must register too
-        ("T-7", "black_book_1", "z", 90, False),
-        ("T-7", "black_book_1", "z", -40, False),
-        ("T-7", "black_book_1", "z", 25, True),
-        ("T-7", "black_book_1", "x", 25, False),
-        ("T-7", "black_book_1", "y", -25, False),
-        ("T-7", "black_book_1", "y", 15, True),
+        # the pan has a vertical body z axis: turning must register too
+        ("T-3", "chefmate_8_frypan_1", "x", 25, False),
+        ("T-3", "chefmate_8_frypan_1", "y", -15, True),
+        ("T-3", "chefmate_8_frypan_1", "z", -25, True),
         ("T-3", "chefmate_8_frypan_1", "z", 90, False),  # the pan's handle turned away
         # a bowl looks the same turned: only its tilt counts
         ("T-2", "akita_black_bowl_1", "z", 90, True),
@@ -127,6 +124,62 @@ def test_bottle_lying_in_the_basket_fails_pose_alignment_only(scene):
     info = s.run(60)
     assert info["task_success"] and not info["elegant_success"]
     assert checks(info) == {"isorientationaligned"} and violation(info, "isorientationaligned")["value"] > 80
+
+
+# --- T-7: the book must lie flat on the shelf ------------------------------------------------------------
+def test_t7_book_cannot_stand_in_the_shelfs_top_compartment(scene):
+    """Why T-7's book is judged lying flat: standing it is as tall as the compartment is high, and leaning at the
+    tilt tolerance it is taller still."""
+    from lerobot_jiti.envs.libero_elegant.constraints import body_axes_by_extent
+    from lerobot_jiti.envs.libero_elegant.scene import (
+        body_position,
+        body_rotation,
+        collision_points,
+        geom_corners,
+        model_of,
+    )
+
+    s = scene("T-7")
+    inner = s.inner
+    local = (collision_points(inner, "black_book_1") - body_position(inner, "black_book_1")) @ body_rotation(
+        inner, "black_book_1")
+    thin, _, long = body_axes_by_extent(inner, "black_book_1")
+    height, thickness = np.ptp(local[:, long]), np.ptp(local[:, thin])
+    model, data = inner.sim.model._model, inner.sim.data._data
+    planks = [geom_corners(model, data, model.geom(g).id) for g in model_of(inner, "wooden_two_layer_shelf_1").contact_geoms]
+    planks = [p for p in planks if np.ptp(p[:, 2]) < 0.01]  # the horizontal ones (the walls are 21 cm tall)
+    middle_z = s.target("wooden_two_layer_shelf_1_top_region")[2]
+    floor = max(p[:, 2].max() for p in planks if p[:, 2].max() < middle_z)  # top of the plank under the region
+    ceiling = min(p[:, 2].min() for p in planks if p[:, 2].min() > middle_z)  # underside of the one above it
+    clear_height = ceiling - floor
+    lean = np.radians(tol.TILT_TOLERANCE_DEG)
+    assert height >= clear_height - 0.001
+    assert height * np.cos(lean) + thickness * np.sin(lean) > clear_height
+
+
+@pytest.mark.parametrize(("tip", "turn", "aligned"), [(0, 0, True), (0, 25, True), (0, 40, False), (0, 90, True),
+                                                      (25, 0, False), (15, 0, True), (90, 0, False)])
+def test_t7_book_is_aligned_lying_flat_and_square_to_the_shelf(scene, tip, turn, aligned):
+    """Lying on either broad face, its long side along either of the shelf's walls within the turn tolerance;
+    tipped from flat by more than the tilt tolerance (standing up: 90 deg) it is not aligned."""
+    from lerobot_jiti.envs.libero_elegant.constraints import body_axes_by_extent, tilt_and_turn
+    from lerobot_jiti.testing.scenes import _rotation_about, laid_flat
+
+    s = scene("T-7")
+    book = "black_book_1"
+    flat = laid_flat(s, book)
+    long = flat[:, body_axes_by_extent(s.inner, book)[2]]
+    square = _rotation_about("z", -np.degrees(np.arctan2(long[1], long[0])) + turn) @ flat  # long side along x
+    middle = square[:, body_axes_by_extent(s.inner, book)[1]]  # tip about the book's middle axis (horizontal)
+    skew = np.array([[0, -middle[2], middle[1]], [middle[2], 0, -middle[0]], [-middle[1], middle[0], 0]])
+    angle = np.radians(tip)
+    tipped = (np.eye(3) + np.sin(angle) * skew + (1 - np.cos(angle)) * skew @ skew) @ square
+    s.place(book, s.centre(book) + [0, 0, 0.2], tipped)
+    tilt, measured_turn = tilt_and_turn(s.inner, book)
+    assert tilt == pytest.approx(tip, abs=0.1)
+    if tip == 0:
+        assert measured_turn == pytest.approx(abs((turn + 45) % 90 - 45), abs=0.1)
+    assert s.inner._eval_predicate(["isorientationaligned", book]) is aligned
 
 
 # --- centre: the centre of mass --------------------------------------------------------------------------
@@ -185,10 +238,13 @@ def test_book_centre_tolerance_is_symmetric_about_its_centre(scene, offset, prec
 def test_off_centre_placement_on_the_shelf_judged_after_settling(scene, offset, precise):
     from lerobot_jiti.envs.libero_elegant.constraints import centre_offset
 
+    from lerobot_jiti.testing.scenes import laid_flat
+
     s = scene("T-7")
     target = "wooden_two_layer_shelf_1_top_region"
-    spot = s.target(target) + [offset, 0, 0.08]
-    s.place("black_book_1", s.resting_centre("black_book_1", spot))
+    spot = s.target(target) + [offset, 0, -0.03]
+    flat = laid_flat(s, "black_book_1")
+    s.place("black_book_1", s.resting_centre("black_book_1", spot, flat), flat)
     info = s.run(60)
     assert info["task_success"] and info["elegant_success"] is precise, info["violations"]
     assert checks(info) == (set() if precise else {"ispreciselyon"})

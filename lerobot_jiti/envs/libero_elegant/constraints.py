@@ -11,7 +11,9 @@ with LIBERO's parser and evaluate with `eval_predicate_fn` like `In` or `On`:
 - `IsOrientationAligned(obj)`  `obj` is not tipped (its initial up direction within `TILT_TOLERANCE_DEG` of world
                                up) and, unless it looks the same turned (bowls, plates, cans), not turned about
                                the vertical by more than `TURN_TOLERANCE_DEG` (from its start, or from its target
-                               compartment's axes where the task says so: the caddy's books);
+                               compartment's axes where the task says so: the caddy's books); T-7's book must lie
+                               flat: its thinnest side within the tilt tolerance of vertical, its long side along
+                               either of the shelf's walls;
 - `PositionUnchanged(obj)`     `obj` is within `NEIGHBOUR_DISPLACEMENT_TOLERANCE_M` of its start position;
 - `IsInside(obj, region)`      LIBERO's `In`, judged on `obj`'s centre of mass instead of its body origin (used
                                where the origin sits below the region although the object rests inside: T-4).
@@ -41,6 +43,7 @@ from lerobot_jiti.envs.libero_elegant.scene import (
     body_position,
     body_rotation,
     centre_of_mass,
+    collision_points,
     contact_map,
     contacts_of,
     is_grasping,
@@ -63,6 +66,9 @@ PREDICATE_CRITERION = {
 }
 REFERENCE_ATTRIBUTE = "_jiti_reference_poses"
 TURN_TARGETS_ATTRIBUTE = "_jiti_turn_targets"  # object -> the region whose axes its turn is measured against
+#: object that must end lying flat -> (its thinnest body axis, its longest body axis, the holder whose walls its
+#: turn is measured against)
+FLAT_RESTS_ATTRIBUTE = "_jiti_flat_rests"
 
 
 @dataclass
@@ -105,10 +111,18 @@ def target_centre(object_state: Any) -> np.ndarray:
 
 def tilt_and_turn(env: Any, name: str) -> tuple[float, float]:
     """(tilt, turn) in degrees (inf, inf without a reference). Tilt is since the start of the episode; so is the
-    turn, unless the task measures it against its target region (`ElegantTask.turn_with_target`)."""
+    turn, unless the task measures it against its target region (`ElegantTask.turn_with_target`). An object
+    that must end lying flat (`ElegantTask.lies_flat`): the tilt of its thinnest side from vertical and the turn
+    of its long side from the holder's walls."""
     reference = _reference(env, name)
     if reference is None:
         return float("inf"), float("inf")
+    flat = getattr(env, FLAT_RESTS_ATTRIBUTE, {}).get(name)
+    if flat is not None:  # its thinnest side up (either face), its long side along either wall of the holder
+        thin, long, holder = flat
+        rotation = body_rotation(env, name)
+        tilt = float(np.degrees(np.arccos(np.clip(abs(rotation[2, thin]), 0.0, 1.0))))
+        return tilt, turn_from_axis(rotation[:, long], body_rotation(env, holder)[:, 0], period=90.0)
     tilt, turn = tilt_and_turn_degrees(reference["rotation"], body_rotation(env, name))
     region = getattr(env, TURN_TARGETS_ATTRIBUTE, {}).get(name)
     if region is not None:
@@ -117,6 +131,13 @@ def tilt_and_turn(env: Any, name: str) -> tuple[float, float]:
         turn = turn_from_axis(body_rotation(env, name)[:, 0], np.array(env.sim.data.get_site_xmat(region))[:, 0],
                               period=90.0 if square else 180.0)
     return tilt, turn
+
+
+def body_axes_by_extent(env: Any, name: str) -> tuple[int, int, int]:
+    """The object's body axes (0-2) from its thinnest to its longest collision extent."""
+    local = (collision_points(env, name) - body_position(env, name)) @ body_rotation(env, name)
+    thinnest, middle, longest = (int(axis) for axis in np.argsort(np.ptp(local, axis=0)))
+    return thinnest, middle, longest
 
 
 def turn_from_axis(axis: np.ndarray, reference_axis: np.ndarray, period: float = 180.0) -> float:
@@ -238,6 +259,7 @@ class ElegancyMonitor:
         self.holder = task.holder
         self.neighbours = task.neighbours
         self._target, self._turn_with_target = task.target, task.turn_with_target
+        self._lies_flat = task.lies_flat
         self.fall_probe = SubstepFallProbe()
         self._movable: list[str] = []
         self._holder_movable = False
@@ -269,6 +291,8 @@ class ElegancyMonitor:
                      for name in self._movable}
         setattr(env, REFERENCE_ATTRIBUTE, reference)
         setattr(env, TURN_TARGETS_ATTRIBUTE, {self.manipulated: self._target} if self._turn_with_target else {})
+        setattr(env, FLAT_RESTS_ATTRIBUTE, {self.manipulated: (*body_axes_by_extent(env, self.manipulated)[::2],
+                                                                self.holder)} if self._lies_flat else {})
         if constraints:
             self.fall_probe.attach(env, self.manipulated)
         self._clear()

@@ -81,7 +81,8 @@ KNOB_ON_RAD = 0.8  # TurnKnob twists until the knob is this far on (LIBERO's Tur
 RIM_GRASPED_KINDS = ("akita_black_bowl",)  # hollow objects wider than the open hand: taken by the rim
 HANDLE_GRASPED_KINDS = ("chefmate_8_frypan",)  # taken by the handle
 HANDLE_END_MARGIN_M = 0.015  # a handle is gripped at least this far from either of its ends
-HANDLE_CLEARANCE_M = 0.02  # the palm gripping a handle keeps this far from the neighbours (else: by the rim)
+GRIP_CLEARANCE_M = 0.02  # the palm gripping a handle or rim keeps this far from the neighbours where it can
+RIM_GRIP_TURNS_DEG = (0.0, 20.0, -20.0, 40.0, -40.0, 60.0, -60.0, 80.0, -80.0)  # rim points tried, round from -x
 #: The palm (robosuite's Panda hand collision box) relative to the grip point: it reaches this far either way
 #: along the fingers' closing line and across it, and its bottom is this far above the grip point.
 PALM_HALF_LENGTH_M, PALM_HALF_WIDTH_M, PALM_BOTTOM_ABOVE_GRIP_M = 0.105, 0.035, 0.024
@@ -174,19 +175,29 @@ def _palm_clearance(sim: Any, point: np.ndarray, closing: np.ndarray, neighbours
     return clearance
 
 
-def _rim_grasp(points: np.ndarray, centre: np.ndarray) -> GraspPose:
-    """Grip the rim nearest the robot (its base is at -x), fingers across the wall, 1.5 cm below the wall's top
-    there (a frying pan's handle rises above its rim)."""
+def _rim_grasp(sim: Any, points: np.ndarray, centre: np.ndarray, neighbours: tuple[str, ...]) -> GraspPose:
+    """Grip the rim, fingers across the wall, 1.5 cm below the wall's top there (a frying pan's handle rises
+    above its rim): at the side nearest the robot (its base is at -x), or the nearest side round from it where
+    the palm (21 cm long along the fingers, so reaching 10 cm out past the rim) stays `GRIP_CLEARANCE_M` clear
+    of the neighbours (T-2's wine bottle stands 10-12 cm from the bowl in 8 of 50 init states)."""
     radius = (points[:, 0].max() - points[:, 0].min()) / 2.0
-    toward_robot = np.array([-1.0, 0.0, 0.0])
-    point = centre + toward_robot * (radius - 0.01)
-    wall_top = points[points[:, 0] <= points[:, 0].min() + 0.02, 2].max()
-    return GraspPose(np.array([point[0], point[1], wall_top - 0.015]), _heading(toward_robot))
+    best, best_clearance = None, -1.0
+    for turn in np.radians(RIM_GRIP_TURNS_DEG):
+        outward = np.array([-np.cos(turn), np.sin(turn), 0.0])
+        point = centre + outward * (radius - 0.01)
+        wall = points[(points[:, :2] - centre[:2]) @ outward[:2] >= radius - 0.02]
+        point[2] = (wall[:, 2].max() if len(wall) else points[:, 2].max()) - 0.015
+        clearance = _palm_clearance(sim, point, outward[:2], neighbours)
+        if clearance >= GRIP_CLEARANCE_M:
+            return GraspPose(point, _heading(outward))
+        if clearance > best_clearance:
+            best, best_clearance = GraspPose(point, _heading(outward)), clearance
+    return best
 
 
 def _handle_grasp(sim: Any, name: str, centre: np.ndarray, neighbours: tuple[str, ...]) -> GraspPose | None:
     """Grip the handle (the collision geom farthest from the object's centre) square across it, where along it
-    the palm stays clear of the neighbours by `HANDLE_CLEARANCE_M` (nearest the handle's middle); None where
+    the palm stays clear of the neighbours by `GRIP_CLEARANCE_M` (nearest the handle's middle); None where
     no such point exists. (The palm is 21 cm long across the fingers: over the frying pan's handle it reaches
     T-3's moka pot in 3 of 8 init states; gripping the handle turned 30-45 deg lets the pan slip out.)"""
     model, data = sim.sim.model._model, sim.sim.data._data
@@ -200,7 +211,7 @@ def _handle_grasp(sim: Any, name: str, centre: np.ndarray, neighbours: tuple[str
     z = float(data.geom_xpos[handle][2])
     clear = [point for point in (np.append(centre[:2] + along * r, z) for r in
                                  np.arange(reach.min() + HANDLE_END_MARGIN_M, reach.max() - HANDLE_END_MARGIN_M, 0.005))
-             if _palm_clearance(sim, point, closing, neighbours) >= HANDLE_CLEARANCE_M]
+             if _palm_clearance(sim, point, closing, neighbours) >= GRIP_CLEARANCE_M]
     if not clear:
         return None
     best = min(clear, key=lambda point: abs(np.dot(point[:2] - centre[:2], along) - middle))
@@ -216,9 +227,9 @@ def grasp_pose(sim: Any, name: str, neighbours: tuple[str, ...] = ()) -> GraspPo
     top, bottom = points[:, 2].max(), points[:, 2].min()
     kind = _kind(name)
     if kind in HANDLE_GRASPED_KINDS:  # by the handle, or by the rim where the palm over the handle meets a neighbour
-        return _handle_grasp(sim, name, centre, neighbours) or _rim_grasp(points, centre)
+        return _handle_grasp(sim, name, centre, neighbours) or _rim_grasp(sim, points, centre, neighbours)
     if kind in RIM_GRASPED_KINDS:
-        return _rim_grasp(points, centre)
+        return _rim_grasp(sim, points, centre, neighbours)
     rotation = body_rotation(sim, name)
     local = (points - body_position(sim, name)) @ rotation
     size = local.max(axis=0) - local.min(axis=0)

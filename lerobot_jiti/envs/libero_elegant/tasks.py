@@ -59,6 +59,10 @@ class ElegantTask:
             body origin. Needed for T-4: an upright book resting on the floor of the caddy's back compartment has
             its origin (at the book's bottom edge) 3.5 mm below that region's lower bound, so LIBERO's own `In`
             can never hold there.
+        lies_flat: the object ends lying on its broadest face, so IsOrientationAligned measures the tilt of its
+            thinnest side from vertical and its turn against the holder's walls (along either): T-7's book stands
+            13.5 cm tall and the shelf's top compartment is 13.5 cm high (plank top 0.958 m, ceiling 0.093 m
+            above), so it cannot go in standing, not even leaning at the 20 deg tilt tolerance (13.7 cm).
     """
 
     name: str
@@ -73,6 +77,7 @@ class ElegantTask:
     max_steps: int
     turn_with_target: bool = False
     inside_by_centre: bool = False
+    lies_flat: bool = False
 
     @property
     def bddl_file(self) -> Path:
@@ -124,7 +129,7 @@ TASKS: dict[str, ElegantTask] = {
                     ("akita_black_bowl_1", "wine_bottle_1"), 300),
         ElegantTask("T-7", "libero_90", 86, "pick up the book in the middle and place it on the cabinet shelf",
                     "black_book_1", "wooden_two_layer_shelf_1", "wooden_two_layer_shelf_1_top_region",
-                    "wooden_two_layer_shelf_1", ("yellow_book_1", "yellow_book_2"), 400),
+                    "wooden_two_layer_shelf_1", ("yellow_book_1", "yellow_book_2"), 400, lies_flat=True),
         # generalization split (libero_object): critic trained on the seen objects, tested on the unseen ones
         _object_task(0, "G-alphabet_soup", "pick up the alphabet soup and place it in the basket", "alphabet_soup_1",
                      ("salad_dressing_1", "cream_cheese_1", "milk_1", "tomato_sauce_1", "butter_1")),

@@ -91,10 +91,12 @@ TOLERANCES: tuple[Tolerance, ...] = (
               "region's centre, or an object's centre of mass)"),
     Tolerance("TILT_TOLERANCE_DEG", TILT_TOLERANCE_DEG, "deg", "pose alignment", "isorientationaligned (tilt)",
               "angle between world up and the object's initial up direction carried along with it (tipped, "
-              "leaning, lying on its side)"),
+              "leaning, lying on its side); for T-7's book, which must lie flat (standing, it is as tall as the "
+              "shelf's compartment is high), between world up and its thinnest side"),
     Tolerance("TURN_TOLERANCE_DEG", TURN_TOLERANCE_DEG, "deg", "pose alignment", "isorientationaligned (turn)",
               "rotation about the vertical since the start (twist of the swing-twist decomposition); for the "
-              "caddy's books (T-4, T-5) against the compartment's walls instead, either way round; not checked "
+              "caddy's books (T-4, T-5) against the compartment's walls instead, either way round (T-7's book: "
+              "its long side against either of the shelf's walls); not checked "
               "for bowls, plates and cans, which look the same turned"),
     Tolerance("NEIGHBOUR_DISPLACEMENT_TOLERANCE_M", NEIGHBOUR_DISPLACEMENT_TOLERANCE_M, "m",
               "collision-free execution", "neighbour_displaced / positionunchanged",
