@@ -47,7 +47,7 @@ WINDOW_FRAMES = 25
 FPS = 20
 #: Tasks the scripted demonstrator is verified on (README "The scripted demonstrator, task by task" says why the
 #: others are not yet: T-3's knob, T-4's back wall, T-6's plate turning under the push, T-7's low compartment).
-COLLECTABLE_TASKS = ("T-0", "T-1", "T-2", "T-3", "T-5", "G-milk", "G-alphabet_soup", "G-salad_dressing", "G-bbq_sauce",
+COLLECTABLE_TASKS = ("T-0", "T-1", "T-2", "T-3", "T-4", "T-5", "G-milk", "G-alphabet_soup", "G-salad_dressing", "G-bbq_sauce",
                      "G-tomato_sauce", "G-orange_juice")
 
 

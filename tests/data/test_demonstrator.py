@@ -77,7 +77,7 @@ def test_demo_check_runs_and_resumes(tmp_path):
 
 #: (task, a violation style it shows): collected through the CLI with --styles, one episode each
 VIOLATION_OF_TASK = {"T-0": "collision", "T-1": "premature_release", "T-2": "collision", "T-3": "misaligned",
-                     "T-5": "misaligned"}
+                     "T-4": "collision", "T-5": "misaligned"}
 
 
 @pytest.mark.parametrize(

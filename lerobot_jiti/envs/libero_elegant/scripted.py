@@ -62,10 +62,14 @@ PUSH_CLEARANCE_M = 0.025  # a pushed object passes neighbours this far apart (ed
 PUSH_CONTACT_BEHIND_M = 0.03  # the fingertips press this far behind the pushed object's centre
 PUSH_STEP_M = 0.02  # the push aims the hand this far ahead of where it is (~0.6 cm per step)
 PUSH_HEIGHT_M = 0.013  # hand height above the pushed object's bottom: fingertips pressing lightly on its floor
+FINGER_GEOM_PREFIX = "gripper0_finger"  # robosuite's Panda finger (and pad) collision geoms
 MISALIGN_TURN_DEG = 50.0  # the misaligned style's turn (tolerance 30 deg; a square compartment folds it to 40)
 SWEEP_DISPLACEMENT_M = 0.04  # collision style: the sweep stops once the neighbour is shoved this far (tolerance 2 cm)
 DETOUR_DEPTH_M = 0.02  # collision style: the carried object's bottom passes this far below the neighbour's top
 CLEARANCE_M = 0.06  # carried object's lowest point above the highest thing of the scene it passes
+LOOSEN_RATE = 0.04  # gripper command drop per step while loosening the grip (closed 1 to open -1 in 50 steps)
+WALL_SHIFT_M = 0.015  # most a placement moves along the closing line to keep the fingers off the holder's walls
+FINGER_WALL_CLEARANCE_M = 0.01  # ... and how far they keep from those walls (the hand sways a few mm as it lowers)
 RELEASE_HEIGHT_M = 0.10  # premature_release: the object's bottom this far above where it would rest
 GRASP_DEPTH_M = 0.028  # top grasp: the grip point this far below the object's top (or 1 cm above its bottom);
                        # the palm sits ~3 cm above the grip point and must not land on the object
@@ -74,6 +78,7 @@ GRASP_DEPTH_M = 0.028  # top grasp: the grip point this far below the object's t
 #: book is still 5-6 cm above the floor.
 EDGE_GRASPED_KINDS = ("black_book",)
 EDGE_GRASP_DEPTH_M = 0.02
+EDGE_TURN_SPEED = 0.3  # turn action cap while carrying an edge-held object (~1 deg per step)
 GAIN = 12.0  # translation action per metre of error (1 unit ~ 1 cm per step at full scale)
 YAW_GAIN = 10.0  # yaw action per radian of error (1 unit turns the hand ~3.5 deg per step)
 HEADING_DEAD_BAND_RAD = np.radians(3.0)  # a carried object's heading is left alone within this of its goal
@@ -133,11 +138,13 @@ class Hand:
         data = self.sim.sim.data
         return _heading(data.get_geom_xpos("gripper0_finger2_collision") - data.get_geom_xpos("gripper0_finger1_collision"))
 
-    def action(self, target: np.ndarray, gripper: float, yaw_error: float = 0.0, speed: float = 1.0) -> np.ndarray:
-        """The OSC action toward `target` (m, world), turning the hand to cancel `yaw_error` (rad)."""
+    def action(self, target: np.ndarray, gripper: float, yaw_error: float = 0.0, speed: float = 1.0,
+               yaw_speed: float = 1.0) -> np.ndarray:
+        """The OSC action toward `target` (m, world), turning the hand to cancel `yaw_error` (rad); `speed` and
+        `yaw_speed` cap the translation and turn actions."""
         action = np.zeros(7)
         action[:3] = np.clip(GAIN * (target - self.position()), -speed, speed) + self.rng.normal(0.0, self.noise, 3)
-        action[5] = np.clip(-YAW_GAIN * yaw_error, -1.0, 1.0)
+        action[5] = np.clip(-YAW_GAIN * yaw_error, -yaw_speed, yaw_speed)
         action[6] = gripper
         return np.clip(action, -1.0, 1.0)
 
@@ -154,25 +161,36 @@ class GraspPose:
     closing_yaw: float | None
 
 
+def _rectangle_gap(centre: np.ndarray, axis: np.ndarray, along: tuple[float, float], across: tuple[float, float],
+                   boxes: list[np.ndarray]) -> float:
+    """Horizontal distance (m) between a rectangle and the nearest of `boxes` (0: they overlap).
+
+    The rectangle spans `along` (lo, hi) on the unit vector `axis` (2-D) and `across` (lo, hi) on its normal,
+    from `centre` (2-D); each box is given by its corners (8, 3) and taken as their horizontal bounding box."""
+    normal = np.array([-axis[1], axis[0]])
+    u, v = np.meshgrid(np.linspace(*along, 21), np.linspace(*across, 7))
+    points = centre + u.reshape(-1, 1) * axis + v.reshape(-1, 1) * normal  # (147, 2)
+    gap = np.inf
+    for corners in boxes:
+        low, high = corners[:, :2].min(axis=0), corners[:, :2].max(axis=0)
+        gap = min(gap, float(np.linalg.norm(np.maximum(np.maximum(low - points, points - high), 0.0), axis=1).min()))
+    return gap
+
+
+def _geom_boxes(sim: Any, names: tuple[str, ...], above: float) -> list[np.ndarray]:
+    """Corners (8, 3) of the collision geoms of the objects `names` whose top reaches above height `above`."""
+    model, data = sim.sim.model._model, sim.sim.data._data
+    boxes = [geom_corners(model, data, model.geom(geom).id) for name in names for geom in model_of(sim, name).contact_geoms]
+    return [corners for corners in boxes if corners[:, 2].max() > above]
+
+
 def _palm_clearance(sim: Any, point: np.ndarray, closing: np.ndarray, neighbours: tuple[str, ...]) -> float:
     """Horizontal distance (m) between the palm, with the grip point at `point` and the fingers closing along
     the unit vector `closing` (2-D), and the nearest neighbour geom reaching above the palm's bottom (0: they
     overlap)."""
-    model, data = sim.sim.model._model, sim.sim.data._data
-    across = np.array([-closing[1], closing[0]])
-    u, v = np.meshgrid(np.linspace(-PALM_HALF_LENGTH_M, PALM_HALF_LENGTH_M, 21),
-                       np.linspace(-PALM_HALF_WIDTH_M, PALM_HALF_WIDTH_M, 7))
-    palm = point[:2] + u.reshape(-1, 1) * closing + v.reshape(-1, 1) * across  # (147, 2)
-    clearance = np.inf
-    for name in neighbours:
-        for geom in model_of(sim, name).contact_geoms:
-            corners = geom_corners(model, data, model.geom(geom).id)
-            if corners[:, 2].max() < point[2] + PALM_BOTTOM_ABOVE_GRIP_M:
-                continue
-            low, high = corners[:, :2].min(axis=0), corners[:, :2].max(axis=0)
-            gap = np.linalg.norm(np.maximum(np.maximum(low - palm, palm - high), 0.0), axis=1)
-            clearance = min(clearance, float(gap.min()))
-    return clearance
+    return _rectangle_gap(point[:2], closing, (-PALM_HALF_LENGTH_M, PALM_HALF_LENGTH_M),
+                          (-PALM_HALF_WIDTH_M, PALM_HALF_WIDTH_M),
+                          _geom_boxes(sim, neighbours, point[2] + PALM_BOTTOM_ABOVE_GRIP_M))
 
 
 def _rim_grasp(sim: Any, points: np.ndarray, centre: np.ndarray, neighbours: tuple[str, ...]) -> GraspPose:
@@ -267,6 +285,9 @@ class PickAndPlace(Skill):
         rotation = body_rotation(sim, task.manipulated)
         self._heading_axis = 0 if task.turn_with_target else int(np.argmax(np.linalg.norm(rotation[:2, :], axis=0)))
         self._start_heading = self._object_heading()
+        # an object held by its top edge pivots in the grip when turned fast (T-4's book: 7-9 deg, and tilted
+        # it does not enter the 5.6 cm compartment)
+        self._turn_speed = EDGE_TURN_SPEED if _kind(task.manipulated) in EDGE_GRASPED_KINDS else 1.0
         self._carry_z = 0.0
         self._hang = 0.0  # height of the hand above the held object's lowest point
         self._beside: np.ndarray | None = None  # collision style: where the sweep through the neighbour starts
@@ -303,6 +324,39 @@ class PickAndPlace(Skill):
             centre = centre + np.array([OFF_CENTRE_M, 0.0, 0.0])
         hanging = object_centre(sim, self.task.manipulated) - self.hand.position()
         return centre - np.array([hanging[0], hanging[1], 0.0])
+
+    def _clear_of_walls(self, point: np.ndarray) -> np.ndarray:
+        """`point` moved along the fingers' closing line, by the least of up to `WALL_SHIFT_M` that works, so
+        that with the object resting on the holder the fingers clear the holder's walls that reach above the
+        fingertips and the object clears its walls: T-4's back compartment is 6 cm across for a 3-4 cm book, its
+        back wall rises above the fingertips and its front divider does not, and a finger over the back wall
+        stops the book 3-5 cm above the floor. Unchanged where no shift works."""
+        sim, hand, task = self.hand.sim, self.hand, self.task
+        closing = np.array([np.cos(hand.closing_yaw()), np.sin(hand.closing_yaw())])
+        normal = np.array([-closing[1], closing[0]])
+        model, data = sim.sim.model._model, sim.sim.data._data
+        fingers = np.concatenate([geom_corners(model, data, g) for g in range(model.ngeom)
+                                  if model.geom(g).name.startswith(FINGER_GEOM_PREFIX) and model.geom_contype[g]])
+        held = collision_points(sim, task.manipulated)
+        rest_z = self._resting_hand_height()
+        tips_z = rest_z + (fingers[:, 2].min() - hand.position()[2])
+        bottom_z = rest_z - (hand.position()[2] - held[:, 2].min())
+        finger_walls = _geom_boxes(sim, (task.holder,), tips_z + 0.002)
+        object_walls = _geom_boxes(sim, (task.holder,), bottom_z + 0.005)
+
+        def extent(points: np.ndarray) -> tuple[tuple[float, float], tuple[float, float]]:
+            relative = points[:, :2] - hand.position()[:2]
+            return ((relative @ closing).min(), (relative @ closing).max()), ((relative @ normal).min(),
+                                                                              (relative @ normal).max())
+
+        finger_extent, held_extent = extent(fingers), extent(held)
+        held_gap = min(_rectangle_gap(point[:2], closing, *held_extent, object_walls), 0.002)  # not made worse
+        for shift in sorted(np.arange(-WALL_SHIFT_M, WALL_SHIFT_M + 1e-9, 0.0025), key=abs):
+            centre = point[:2] + closing * shift
+            if (_rectangle_gap(centre, closing, *finger_extent, finger_walls) > FINGER_WALL_CLEARANCE_M
+                    and _rectangle_gap(centre, closing, *held_extent, object_walls) >= held_gap):
+                return np.array([centre[0], centre[1], point[2]])
+        return point
 
     def _scene_top(self) -> float:
         """Highest point of the holder, the target object and the neighbours (what the carry passes over)."""
@@ -363,14 +417,14 @@ class PickAndPlace(Skill):
             point = self._placement_point()
             goal = np.array([point[0], point[1], self._carry_z])
             heading_error = self._heading_error()
-            action = hand.action(goal, 1.0, heading_error)
+            action = hand.action(goal, 1.0, heading_error, yaw_speed=self._turn_speed)
             if (hand.distance(goal) < 0.01 and abs(heading_error) < 0.05) or self.counter > 150:
-                self._point = self._placement_point()
+                self._point = self._clear_of_walls(self._placement_point())
                 self._next("release_high" if self.style == "premature_release" else "lower")
         elif self.phase == "release_high":  # down to RELEASE_HEIGHT_M above the resting height, then open
             rest_z = self._resting_hand_height()
             goal = np.array([self._point[0], self._point[1], max(rest_z + RELEASE_HEIGHT_M, hand.position()[2] - 0.3)])
-            action = hand.action(goal, 1.0, self._heading_error())
+            action = hand.action(goal, 1.0, self._heading_error(), yaw_speed=self._turn_speed)
             if hand.distance(goal) < 0.01 or self.counter > 60:
                 self._next("open")
         elif self.phase == "lower":  # slowly down until the object rests on the holder (the hand stalls)
@@ -380,13 +434,22 @@ class PickAndPlace(Skill):
             # compartment on the way in), then stop: turning the hand against the holder wedges the object
             landed = touches(sim, task.manipulated, task.holder, contacts)
             heading_error = 0.0 if landed else self._heading_error()
-            action = hand.action(np.array([point[0], point[1], point[2] - 0.15]), 1.0, heading_error, speed=0.3)
+            action = hand.action(np.array([point[0], point[1], point[2] - 0.15]), 1.0, heading_error, speed=0.3,
+                                 yaw_speed=self._turn_speed)
             self._heights.append(hand.position()[2])
             stalled = len(self._heights) > 6 and self._heights[-7] - self._heights[-1] < 0.002
-            # Resting: the object sits on the holder, or the hand itself is stopped by the holder (a short
-            # object such as the alphabet soup can hangs below a hand that meets the basket's rim first).
-            on_holder = landed or touches_robot(contacts_of(sim, task.holder, contacts))
-            if (on_holder and stalled) or self.counter > 150:
+            # Resting: the object sits on the holder; or the hand itself is stopped by the holder with the object
+            # still above it (fingers on the wall of T-4's narrow compartment, or on the basket's rim above a
+            # short can): then the grip is loosened for the object to slide down between the fingers (T-4: 11 of
+            # 12 init states placed gently this way, 9 of 12 opening at once).
+            if (stalled and landed) or self.counter > 150:
+                self._next("open")
+            elif stalled and touches_robot(contacts_of(sim, task.holder, contacts)):
+                self._next("loosen")
+        elif self.phase == "loosen":  # open the fingers slowly until the sliding object touches the holder
+            grip = 1.0 - LOOSEN_RATE * self.counter
+            action = hand.action(hand.position(), grip)
+            if touches(sim, task.manipulated, task.holder) or grip <= -1.0:
                 self._next("open")
         elif self.phase == "open":
             action = hand.action(hand.position(), -1.0)
