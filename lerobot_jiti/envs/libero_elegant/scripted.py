@@ -30,6 +30,7 @@ import numpy as np
 
 from lerobot_jiti.envs.libero_elegant.constraints import displacement, object_centre, target_centre
 from lerobot_jiti.envs.libero_elegant.scene import (
+    FINGER_GEOMS,
     body_position,
     body_rotation,
     collision_points,
@@ -62,7 +63,6 @@ PUSH_CLEARANCE_M = 0.025  # a pushed object passes neighbours this far apart (ed
 PUSH_CONTACT_BEHIND_M = 0.03  # the fingertips press this far behind the pushed object's centre
 PUSH_STEP_M = 0.02  # the push aims the hand this far ahead of where it is (~0.6 cm per step)
 PUSH_HEIGHT_M = 0.013  # hand height above the pushed object's bottom: fingertips pressing lightly on its floor
-FINGER_GEOM_PREFIX = "gripper0_finger"  # robosuite's Panda finger (and pad) collision geoms
 MISALIGN_TURN_DEG = 50.0  # the misaligned style's turn (tolerance 30 deg; a square compartment folds it to 40)
 SWEEP_DISPLACEMENT_M = 0.04  # collision style: the sweep stops once the neighbour is shoved this far (tolerance 2 cm)
 DETOUR_DEPTH_M = 0.02  # collision style: the carried object's bottom passes this far below the neighbour's top
@@ -78,7 +78,8 @@ GRASP_DEPTH_M = 0.028  # top grasp: the grip point this far below the object's t
 #: book is still 5-6 cm above the floor.
 EDGE_GRASPED_KINDS = ("black_book",)
 EDGE_GRASP_DEPTH_M = 0.02
-EDGE_TURN_SPEED = 0.3  # turn action cap while carrying an edge-held object (~1 deg per step)
+EDGE_TURN_SPEED = 0.3  # turn action cap while carrying an edge-held object into a narrow compartment (~1 deg/step)
+NARROW_COMPARTMENT_M = 0.08  # a target region narrower than this (T-4's: 5.6 cm) leaves the fingers no room
 GAIN = 12.0  # translation action per metre of error (1 unit ~ 1 cm per step at full scale)
 YAW_GAIN = 10.0  # yaw action per radian of error (1 unit turns the hand ~3.5 deg per step)
 HEADING_DEAD_BAND_RAD = np.radians(3.0)  # a carried object's heading is left alone within this of its goal
@@ -285,9 +286,13 @@ class PickAndPlace(Skill):
         rotation = body_rotation(sim, task.manipulated)
         self._heading_axis = 0 if task.turn_with_target else int(np.argmax(np.linalg.norm(rotation[:2, :], axis=0)))
         self._start_heading = self._object_heading()
-        # an object held by its top edge pivots in the grip when turned fast (T-4's book: 7-9 deg, and tilted
-        # it does not enter the 5.6 cm compartment)
-        self._turn_speed = EDGE_TURN_SPEED if _kind(task.manipulated) in EDGE_GRASPED_KINDS else 1.0
+        # A compartment narrower than the hand: there an object held by its top edge is turned slowly (fast, it
+        # pivots in the grip, T-4's book by 7-9 deg, and tilted it does not enter), and its placement moves off
+        # the walls the fingers would meet. (Into T-5's 12 cm square compartment both made the book miss.)
+        site = sim.object_sites_dict.get(task.target)
+        self._narrow_target = site is not None and 2 * min(site.size[:2]) < NARROW_COMPARTMENT_M
+        edge_held = _kind(task.manipulated) in EDGE_GRASPED_KINDS
+        self._turn_speed = EDGE_TURN_SPEED if edge_held and self._narrow_target else 1.0
         self._carry_z = 0.0
         self._hang = 0.0  # height of the hand above the held object's lowest point
         self._beside: np.ndarray | None = None  # collision style: where the sweep through the neighbour starts
@@ -336,7 +341,7 @@ class PickAndPlace(Skill):
         normal = np.array([-closing[1], closing[0]])
         model, data = sim.sim.model._model, sim.sim.data._data
         fingers = np.concatenate([geom_corners(model, data, g) for g in range(model.ngeom)
-                                  if model.geom(g).name.startswith(FINGER_GEOM_PREFIX) and model.geom_contype[g]])
+                                  if model.geom(g).name.startswith(FINGER_GEOMS) and model.geom_contype[g]])
         held = collision_points(sim, task.manipulated)
         rest_z = self._resting_hand_height()
         tips_z = rest_z + (fingers[:, 2].min() - hand.position()[2])
@@ -419,7 +424,8 @@ class PickAndPlace(Skill):
             heading_error = self._heading_error()
             action = hand.action(goal, 1.0, heading_error, yaw_speed=self._turn_speed)
             if (hand.distance(goal) < 0.01 and abs(heading_error) < 0.05) or self.counter > 150:
-                self._point = self._clear_of_walls(self._placement_point())
+                point = self._placement_point()
+                self._point = self._clear_of_walls(point) if self._narrow_target else point
                 self._next("release_high" if self.style == "premature_release" else "lower")
         elif self.phase == "release_high":  # down to RELEASE_HEIGHT_M above the resting height, then open
             rest_z = self._resting_hand_height()
