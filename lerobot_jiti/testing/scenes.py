@@ -33,6 +33,12 @@ def rotated(scene: "Scene", name: str, axis: str, degrees: float) -> np.ndarray:
     return _rotation_about(axis, degrees) @ body_rotation(scene.inner, name)
 
 
+def rotation_about_axis(axis: np.ndarray, radians: float) -> np.ndarray:
+    """The rotation (3, 3) by `radians` about the unit vector `axis` (Rodrigues' formula)."""
+    skew = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + np.sin(radians) * skew + (1 - np.cos(radians)) * skew @ skew
+
+
 def laid_flat(scene: "Scene", name: str, turn_degrees: float = 0.0) -> np.ndarray:
     """The object's orientation tipped over onto its broadest face (its thinnest body axis turned to vertical
     about a horizontal axis), then turned `turn_degrees` about the vertical."""
@@ -44,9 +50,7 @@ def laid_flat(scene: "Scene", name: str, turn_degrees: float = 0.0) -> np.ndarra
     angle = np.arcsin(np.clip(np.linalg.norm(axis), -1.0, 1.0))
     if thin[2] < 0:
         angle = np.pi - angle
-    axis = axis / np.linalg.norm(axis)
-    skew = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    tip = np.eye(3) + np.sin(angle) * skew + (1 - np.cos(angle)) * skew @ skew
+    tip = rotation_about_axis(axis / np.linalg.norm(axis), angle)
     return _rotation_about("z", turn_degrees) @ tip @ rotation
 
 

@@ -131,20 +131,13 @@ def test_t7_book_cannot_stand_in_the_shelfs_top_compartment(scene):
     """Why T-7's book is judged lying flat: standing it is as tall as the compartment is high, and leaning at the
     tilt tolerance it is taller still."""
     from lerobot_jiti.envs.libero_elegant.constraints import body_axes_by_extent
-    from lerobot_jiti.envs.libero_elegant.scene import (
-        body_position,
-        body_rotation,
-        collision_points,
-        geom_corners,
-        model_of,
-    )
+    from lerobot_jiti.envs.libero_elegant.scene import body_extents, geom_corners, model_of
 
     s = scene("T-7")
     inner = s.inner
-    local = (collision_points(inner, "black_book_1") - body_position(inner, "black_book_1")) @ body_rotation(
-        inner, "black_book_1")
+    extents = body_extents(inner, "black_book_1")
     thin, _, long = body_axes_by_extent(inner, "black_book_1")
-    height, thickness = np.ptp(local[:, long]), np.ptp(local[:, thin])
+    height, thickness = extents[long], extents[thin]
     model, data = inner.sim.model._model, inner.sim.data._data
     planks = [geom_corners(model, data, model.geom(g).id) for g in model_of(inner, "wooden_two_layer_shelf_1").contact_geoms]
     planks = [p for p in planks if np.ptp(p[:, 2]) < 0.01]  # the horizontal ones (the walls are 21 cm tall)
@@ -163,7 +156,7 @@ def test_t7_book_is_aligned_lying_flat_and_square_to_the_shelf(scene, tip, turn,
     """Lying on either broad face, its long side along either of the shelf's walls within the turn tolerance;
     tipped from flat by more than the tilt tolerance (standing up: 90 deg) it is not aligned."""
     from lerobot_jiti.envs.libero_elegant.constraints import body_axes_by_extent, tilt_and_turn
-    from lerobot_jiti.testing.scenes import _rotation_about, laid_flat
+    from lerobot_jiti.testing.scenes import _rotation_about, laid_flat, rotation_about_axis
 
     s = scene("T-7")
     book = "black_book_1"
@@ -171,9 +164,7 @@ def test_t7_book_is_aligned_lying_flat_and_square_to_the_shelf(scene, tip, turn,
     long = flat[:, body_axes_by_extent(s.inner, book)[2]]
     square = _rotation_about("z", -np.degrees(np.arctan2(long[1], long[0])) + turn) @ flat  # long side along x
     middle = square[:, body_axes_by_extent(s.inner, book)[1]]  # tip about the book's middle axis (horizontal)
-    skew = np.array([[0, -middle[2], middle[1]], [middle[2], 0, -middle[0]], [-middle[1], middle[0], 0]])
-    angle = np.radians(tip)
-    tipped = (np.eye(3) + np.sin(angle) * skew + (1 - np.cos(angle)) * skew @ skew) @ square
+    tipped = rotation_about_axis(middle, np.radians(tip)) @ square
     s.place(book, s.centre(book) + [0, 0, 0.2], tipped)
     tilt, measured_turn = tilt_and_turn(s.inner, book)
     assert tilt == pytest.approx(tip, abs=0.1)

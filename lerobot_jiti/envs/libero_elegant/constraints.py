@@ -42,8 +42,8 @@ from lerobot_jiti.envs.libero_elegant.scene import (
     SubstepFallProbe,
     body_position,
     body_rotation,
+    body_extents,
     centre_of_mass,
-    collision_points,
     contact_map,
     contacts_of,
     is_grasping,
@@ -135,8 +135,7 @@ def tilt_and_turn(env: Any, name: str) -> tuple[float, float]:
 
 def body_axes_by_extent(env: Any, name: str) -> tuple[int, int, int]:
     """The object's body axes (0-2) from its thinnest to its longest collision extent."""
-    local = (collision_points(env, name) - body_position(env, name)) @ body_rotation(env, name)
-    thinnest, middle, longest = (int(axis) for axis in np.argsort(np.ptp(local, axis=0)))
+    thinnest, middle, longest = (int(axis) for axis in np.argsort(body_extents(env, name)))
     return thinnest, middle, longest
 
 

@@ -64,6 +64,12 @@ def collision_points(env: Any, name: str) -> np.ndarray:
     return np.concatenate([geom_corners(model, data, model.geom(geom).id) for geom in model_of(env, name).contact_geoms])
 
 
+def body_extents(env: Any, name: str) -> np.ndarray:
+    """Extent (m) of the object's collision geometry along each of its body axes, (3,)."""
+    local = (collision_points(env, name) - body_position(env, name)) @ body_rotation(env, name)
+    return np.ptp(local, axis=0)
+
+
 # --- orientation -------------------------------------------------------------------------------------------
 def tilt_and_turn_degrees(reference: np.ndarray, current: np.ndarray) -> tuple[float, float]:
     """How far an object tipped and turned between two world orientations ((3, 3) rotation matrices).

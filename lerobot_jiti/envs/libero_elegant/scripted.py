@@ -31,7 +31,7 @@ import numpy as np
 from lerobot_jiti.envs.libero_elegant.constraints import displacement, object_centre, target_centre
 from lerobot_jiti.envs.libero_elegant.scene import (
     FINGER_GEOMS,
-    body_position,
+    body_extents,
     body_rotation,
     collision_points,
     contact_map,
@@ -105,6 +105,14 @@ def styles_for(task: ElegantTask) -> tuple[str, ...]:
 def _footprint_radius(points: np.ndarray) -> float:
     """Half the larger horizontal extent of an object's collision points (N, 3)."""
     return float(max(np.ptp(points[:, 0]), np.ptp(points[:, 1])) / 2.0)
+
+
+def _horizontal_axes_by_size(rotation: np.ndarray, size: np.ndarray) -> tuple[int, int]:
+    """(narrow, wide): the two body axes of `rotation` (3, 3) lying flattest, ordered by the extent `size` (3,)
+    along them."""
+    horizontal = np.argsort(-np.linalg.norm(rotation[:2, :], axis=0))[:2]
+    narrow, wide = sorted(horizontal, key=lambda axis: size[axis])
+    return int(narrow), int(wide)
 
 
 def _kind(name: str) -> str:
@@ -250,10 +258,8 @@ def grasp_pose(sim: Any, name: str, neighbours: tuple[str, ...] = ()) -> GraspPo
     if kind in RIM_GRASPED_KINDS:
         return _rim_grasp(sim, points, centre, neighbours)
     rotation = body_rotation(sim, name)
-    local = (points - body_position(sim, name)) @ rotation
-    size = local.max(axis=0) - local.min(axis=0)
-    horizontal = np.argsort(-np.linalg.norm(rotation[:2, :], axis=0))[:2]  # the two body axes lying flattest
-    narrow, wide = sorted(horizontal, key=lambda axis: size[axis])
+    size = body_extents(sim, name)
+    narrow, wide = _horizontal_axes_by_size(rotation, size)
     depth = EDGE_GRASP_DEPTH_M if kind in EDGE_GRASPED_KINDS else GRASP_DEPTH_M
     point = np.array([centre[0], centre[1], max(top - depth, bottom + 0.01)])
     if size[narrow] > 0.8 * size[wide]:  # round (cans): any heading
@@ -446,8 +452,8 @@ class PickAndPlace(Skill):
             stalled = len(self._heights) > 6 and self._heights[-7] - self._heights[-1] < 0.002
             # Resting: the object sits on the holder; or the hand itself is stopped by the holder with the object
             # still above it (fingers on the wall of T-4's narrow compartment, or on the basket's rim above a
-            # short can): then the grip is loosened for the object to slide down between the fingers (T-4: 11 of
-            # 12 init states placed gently this way, 9 of 12 opening at once).
+            # short can): then the grip is loosened for the object to slide down between the fingers (on T-4 this
+            # turned init states 0 and 12 from a release above the floor into gentle placements).
             if (stalled and landed) or self.counter > 150:
                 self._next("open")
             elif stalled and touches_robot(contacts_of(sim, task.holder, contacts)):
@@ -500,8 +506,7 @@ class TurnKnob(Skill):
         anchor = np.array(data.xanchor[self._joint_id])
         rotation = np.array(data.xmat[body]).reshape(3, 3)
         local = (fin - anchor) @ rotation
-        horizontal = np.argsort(-np.linalg.norm(rotation[:2, :], axis=0))[:2]
-        narrow = min(horizontal, key=lambda axis: np.ptp(local[:, axis]))
+        narrow, _ = _horizontal_axes_by_size(rotation, np.ptp(local, axis=0))
         # the fin's middle across its width, over the knob's axis along its length, 2 cm below its top
         across = rotation[:, narrow] * (local[:, narrow].max() + local[:, narrow].min()) / 2.0
         self.grip_point = np.array([anchor[0] + across[0], anchor[1] + across[1], fin[:, 2].max() - 0.02])

@@ -61,8 +61,7 @@ class ElegantTask:
             can never hold there.
         lies_flat: the object ends lying on its broadest face, so IsOrientationAligned measures the tilt of its
             thinnest side from vertical and its turn against the holder's walls (along either): T-7's book stands
-            13.5 cm tall and the shelf's top compartment is 13.5 cm high (plank top 0.958 m, ceiling 0.093 m
-            above), so it cannot go in standing, not even leaning at the 20 deg tilt tolerance (13.7 cm).
+            13.5 cm tall and the shelf's top compartment is 13.5 cm high (plank top 0.958 m, ceiling 1.093 m), so it cannot go in standing, not even leaning at the 20 deg tilt tolerance (13.7 cm).
     """
 
     name: str
