@@ -63,6 +63,28 @@ def test_state_observation_carries_the_hand_to_object_and_object_to_target_offse
     assert np.linalg.norm(state[HAND_TO_OBJECT_SLICE]) > 0.05  # the hand starts away from the object
 
 
+def test_an_init_state_is_the_same_scene_on_every_reset_fixtures_included(envs):
+    """LIBERO's reset places the fixtures from numpy's global generator; the scene must depend on the init
+    state alone (not on the reset's seed or on what else drew from numpy), and numpy's generator is left alone."""
+    env = envs("T-3")  # the stove is a fixture
+
+    def scene(init_state: int, seed: int | None) -> tuple[np.ndarray, np.ndarray]:
+        env.init_state_id = init_state
+        env.reset(seed=seed)
+        sim = env._env.env.sim
+        return sim.model.body_pos.copy(), sim.data.qpos.copy()
+
+    first = scene(3, seed=None)
+    stove = env._env.env.obj_body_id["flat_stove_1"]
+    np.random.seed(123)
+    second = scene(3, seed=7)
+    assert np.random.rand() == np.random.RandomState(123).rand()  # the global generator untouched
+    np.testing.assert_array_equal(first[0], second[0])
+    np.testing.assert_array_equal(first[1], second[1])
+    other = scene(4, seed=None)
+    assert np.abs(other[0][stove] - first[0][stove]).max() > 1e-4  # the placement still varies across init states
+
+
 @pytest.mark.parametrize(
     "task", ["T-0"] + [pytest.param(f"T-{i}", marks=(pytest.mark.long, pytest.mark.slow)) for i in range(1, 8)]
 )

@@ -18,14 +18,22 @@ Observation types: "pixels_agent_pos" (LeRobot's LIBERO layout: two cameras + ro
 "state" (no rendering at all): `agent_pos` = the same 8-D state, `environment_state` = the manipulated
 object's pose, its target's centre, the neighbours' poses (zero-padded to `MAX_NEIGHBOURS`), then the
 hand-to-object and object-to-target offsets (51-D, layout in `tasks.py`).
+
+Scenes are a function of the init state: LIBERO's init states hold the movable objects' joints only, while its
+reset places the fixtures (stove, cabinet, caddy...) anew from numpy's global generator, so the same init
+state gave a stove up to ~1 cm elsewhere on every reset (LeRobot reseeds that generator with the reset's seed,
+or with fresh entropy for `seed=None`). `reset` draws the placement from a seed of the task and init state
+instead, leaving numpy's global generator as it found it; the reset's `seed` seeds the env's own `np_random`.
 """
 
 from __future__ import annotations
 
 import json
+import zlib
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
@@ -197,13 +205,26 @@ class LiberoElegantEnv(LiberoEnv):
     # --- episode ---------------------------------------------------------------------------------------
     def reset(self, seed=None, **kwargs):
         self._refuse_if_closed("reset")
-        self._episode_init_state = self.init_state_id
-        observation, info = super().reset(seed=seed, **kwargs)
+        self._ensure_env()
+        known = self._init_states is not None and len(self._init_states)
+        self._episode_init_state = self.init_state_id % len(self._init_states) if known else self.init_state_id
+        global_numpy_state, own_generator = np.random.get_state(), self._np_random
+        try:
+            observation, info = super().reset(seed=self.scene_seed(self._episode_init_state), **kwargs)
+        finally:
+            np.random.set_state(global_numpy_state)
+        self._np_random = own_generator
+        if seed is not None:
+            gym.Env.reset(self, seed=seed)
         self.monitor.reset(self._env.env, constraints=self.constraint_monitors)
         self._judged = False
         self._hold = None
         self._steps = 0
         return observation, self._info(task_success=False, elegant=False)
+
+    def scene_seed(self, init_state: int) -> int:
+        """The seed LIBERO's fixture placement draws from for `init_state` of this task (stable across processes)."""
+        return zlib.crc32(f"{self.elegant_task.name}/{init_state}".encode())
 
     def close(self) -> None:
         """Free the simulation; the env cannot be stepped or reset afterwards (create a new one)."""
