@@ -126,6 +126,10 @@ CRITERION_OF_STYLE = {
     + [("T-2", s, 0) for s in ("elegant", "premature_release", "collision")]
     + [("T-5", s, 0) for s in ("elegant", "misaligned", "collision")]
     + [("T-0", s, 0) for s in ("elegant", "premature_release", "misaligned", "collision")]
+    # turned +50 deg the cheese touched a neighbour here: the turn now goes the way round clear of them
+    + [("T-1", "misaligned", 1)]
+    # turned 50 deg the ketchup pivoted back to 29 deg (tolerance 30) as it landed in the basket
+    + [pytest.param("T-0", "misaligned", 3, marks=(pytest.mark.long, pytest.mark.slow))]
     + [pytest.param("T-1", s, 5, marks=(pytest.mark.long, pytest.mark.slow)) for s in ("elegant", *CRITERION_OF_STYLE)]
     + [pytest.param(t, s, 5, marks=(pytest.mark.long, pytest.mark.slow))
        for t, s in (("T-2", "elegant"), ("T-2", "collision"), ("T-5", "elegant"), ("T-5", "misaligned"),

@@ -13,7 +13,8 @@ mixed-quality datasets collected:
     elegant            every constraint kept
     premature_release  opens high above the holder: the object drops (task sequence)
     off_centre         places / pushes it `OFF_CENTRE_M` from the target's centre, still on it (target pose)
-    misaligned         sets it down turned `MISALIGN_TURN_DEG` about the vertical (pose alignment)
+    misaligned         sets it down turned `MISALIGN_TURN_DEG` about the vertical, the way round farther from
+                       the neighbours (pose alignment)
     collision          carries it down beside a neighbour and low through it, or (pushing) sweeps the hand
                        through one first
                        (collision-free)
@@ -63,7 +64,8 @@ PUSH_CLEARANCE_M = 0.025  # a pushed object passes neighbours this far apart (ed
 PUSH_CONTACT_BEHIND_M = 0.03  # the fingertips press this far behind the pushed object's centre
 PUSH_STEP_M = 0.02  # the push aims the hand this far ahead of where it is (~0.6 cm per step)
 PUSH_HEIGHT_M = 0.013  # hand height above the pushed object's bottom: fingertips pressing lightly on its floor
-MISALIGN_TURN_DEG = 50.0  # the misaligned style's turn (tolerance 30 deg; a square compartment folds it to 40)
+MISALIGN_TURN_DEG = 65.0  # the misaligned style's turn (tolerance 30 deg; set down, T-0's ketchup pivots back ~20)
+MISALIGN_COMPARTMENT_TURN_DEG = 50.0  # ... into a caddy compartment (T-5's square one folds it to -40)
 SWEEP_DISPLACEMENT_M = 0.04  # collision style: the sweep stops once the neighbour is shoved this far (tolerance 2 cm)
 DETOUR_DEPTH_M = 0.02  # collision style: the carried object's bottom passes this far below the neighbour's top
 CLEARANCE_M = 0.06  # carried object's lowest point above the highest thing of the scene it passes
@@ -292,6 +294,7 @@ class PickAndPlace(Skill):
         rotation = body_rotation(sim, task.manipulated)
         self._heading_axis = 0 if task.turn_with_target else int(np.argmax(np.linalg.norm(rotation[:2, :], axis=0)))
         self._start_heading = self._object_heading()
+        self._misalign_turn = self._misalignment() if style == "misaligned" else 0.0
         # A compartment narrower than the hand: there an object held by its top edge is turned slowly (fast, it
         # pivots in the grip, T-4's book by 7-9 deg, and tilted it does not enter), and its placement moves off
         # the walls the fingers would meet. (Into T-5's 12 cm square compartment both made the book miss.)
@@ -314,17 +317,45 @@ class PickAndPlace(Skill):
         """Radians the object's heading is off where it should be set down (0 for turn-symmetric objects)."""
         if is_turn_symmetric(self.task.manipulated):
             return 0.0
-        offset = np.radians(MISALIGN_TURN_DEG) if self.style == "misaligned" else 0.0
-        heading = self._object_heading()
-        if self.task.turn_with_target:  # along the compartment's walls, whichever way round is nearest
-            sim = self.hand.sim
-            size = sim.object_sites_dict[self.task.target].size
-            period = np.pi / 2 if abs(size[0] - size[1]) <= 0.05 * max(size[0], size[1]) else np.pi
-            region = _heading(np.array(sim.sim.data.get_site_xmat(self.task.target))[:, 0])
-            error = _wrap(heading - region - offset, period)
-        else:
-            error = _wrap(heading - self._start_heading - offset)
+        goal, period = self._goal_heading()
+        error = _wrap(self._object_heading() - goal - self._misalign_turn, period)
         return 0.0 if abs(error) < HEADING_DEAD_BAND_RAD else error
+
+    def _goal_heading(self) -> tuple[float, float]:
+        """The heading (rad) the object is set down at, and the period its alignment repeats with: along the
+        compartment's walls, whichever way round is nearest (turn_with_target), else its start heading."""
+        if not self.task.turn_with_target:
+            return self._start_heading, 2 * np.pi
+        sim = self.hand.sim
+        size = sim.object_sites_dict[self.task.target].size
+        period = np.pi / 2 if abs(size[0] - size[1]) <= 0.05 * max(size[0], size[1]) else np.pi
+        return _heading(np.array(sim.sim.data.get_site_xmat(self.task.target))[:, 0]), period
+
+    def _misalignment(self) -> float:
+        """The misaligned style's turn (rad): into a compartment `MISALIGN_COMPARTMENT_TURN_DEG` (the way that
+        enters it: turned -40 deg, T-5's book misses its square compartment 2 times in 3); elsewhere
+        `MISALIGN_TURN_DEG`, the way round that leaves the object's footprint, set down on the target's centre,
+        farthest from the neighbours (so the style breaks the alignment alone)."""
+        if is_turn_symmetric(self.task.manipulated):
+            return 0.0
+        if self.task.turn_with_target:
+            return float(np.radians(MISALIGN_COMPARTMENT_TURN_DEG))
+        sim = self.hand.sim
+        goal, _ = self._goal_heading()
+        turn = np.radians(MISALIGN_TURN_DEG)
+        points = collision_points(sim, self.task.manipulated)
+        centre = object_centre(sim, self.task.manipulated)
+        axis = np.array([np.cos(self._start_heading), np.sin(self._start_heading)])
+        local = np.stack([(points[:, :2] - centre[:2]) @ axis, (points[:, :2] - centre[:2]) @ [-axis[1], axis[0]]], 1)
+        target = target_centre(sim.object_states_dict[self.task.target])
+        boxes = _geom_boxes(sim, self.task.neighbours, target[2])
+
+        def gap(sign: float) -> float:
+            heading = goal + sign * turn
+            return _rectangle_gap(target[:2], np.array([np.cos(heading), np.sin(heading)]),
+                                  (local[:, 0].min(), local[:, 0].max()), (local[:, 1].min(), local[:, 1].max()), boxes)
+
+        return turn if gap(1.0) >= gap(-1.0) else -turn
 
     def _placement_point(self) -> np.ndarray:
         """Where the hand goes so that the object's centre of mass lands on the target's centre (plus the
