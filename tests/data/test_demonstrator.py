@@ -196,7 +196,7 @@ def test_t4_book_is_set_down_clear_of_the_back_wall(task_env):
 def test_benchmark_sample_has_one_episode_of_each_demonstrable_task():
     """The committed `tests/fixtures/libero_elegant_benchmark_sample/` (rebuilt by build_benchmark_sample.py)
     loads as a LeRobot dataset with one episode per benchmark task the demonstrator performs, each with its
-    verdict and rewards that follow its segments."""
+    verdict, the task done (the flawed styles included), and rewards that follow its segments."""
     import numpy as np
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
@@ -213,4 +213,5 @@ def test_benchmark_sample_has_one_episode_of_each_demonstrable_task():
         rewards = table["next.reward"][table["episode_index"] == index]
         elegant = [s for s in segments if s["episode"] == index and s["label"] == "elegant"]
         assert (rewards.sum() > 0) == bool(elegant) == episode["elegant_success"], episode
+        assert episode["task_success"], episode
         assert np.isin(rewards, (0.0, 1.0)).all()
