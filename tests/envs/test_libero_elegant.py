@@ -126,6 +126,11 @@ CRITERION_OF_STYLE = {
     + [("T-2", s, 0) for s in ("elegant", "premature_release", "collision")]
     + [("T-5", s, 0) for s in ("elegant", "misaligned", "collision")]
     + [("T-0", s, 0) for s in ("elegant", "premature_release", "misaligned", "collision")]
+    # the plate dragged clear of the cabinet, then pushed by its lip with the front finger holding it down (it
+    # shoves the cream cheese off its goal), then dragged the last 3 cm
+    + [("T-6", "elegant", 0)]
+    # turned as fast as the push direction swung near the goal, the open hand flung the plate off the region
+    + [pytest.param("T-6", "elegant", 6, marks=(pytest.mark.long, pytest.mark.slow))]
     # turned +50 deg the cheese touched a neighbour here: the turn now goes the way round clear of them
     + [("T-1", "misaligned", 1)]
     # turned 50 deg the ketchup pivoted back to 29 deg (tolerance 30) as it landed in the basket

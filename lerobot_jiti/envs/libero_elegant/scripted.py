@@ -59,11 +59,28 @@ UNSHOWABLE_STYLES: dict[str, dict[str, str]] = {
             "misaligned": "the plate looks the same turned (only its tilt counts) and a push does not tip it"},
 }
 OFF_CENTRE_M = 0.045  # placement offset of the off_centre style (tolerance 3 cm)
-PUSH_OFF_CENTRE_M = 0.035  # over-push of the off_centre style (T-6's region allows 4 cm along each axis)
+PUSH_OFF_CENTRE_M = 0.043  # over-push of the off_centre style, along the region's diagonal (T-6's region allows
+                           # 4 cm along each axis, 5.7 along its diagonals; the tolerance is 3 cm, the push stops
+                           # within 0.8 cm)
 PUSH_CLEARANCE_M = 0.025  # a pushed object passes neighbours this far apart (edge to edge)
-PUSH_CONTACT_BEHIND_M = 0.03  # the fingertips press this far behind the pushed object's centre
-PUSH_STEP_M = 0.02  # the push aims the hand this far ahead of where it is (~0.6 cm per step)
+PUSH_STEP_M = 0.02  # the push aims the hand this far ahead of where it is (~0.2 cm per step)
+PUSH_LOST_M = 0.02  # the hand this far from the object's centre has lost it (it slipped back): press afresh
+PUSH_RELIFT_M = 0.012  # ... lifting this far to move back over it (the object is left alone for ~10 steps)
 PUSH_HEIGHT_M = 0.013  # hand height above the pushed object's bottom: fingertips pressing lightly on its floor
+PUSH_DRAG_M = 0.02  # the drag moves the object at least this far, and on until the open hand fits behind it
+PUSH_STRADDLE_HEIGHT_M = 0.019  # straddling: grip point above the object's bottom (fingertips 6 mm up: the front
+                                # one on the floor, 8.6 mm up, the rear one against the lip, 13-19 mm up)
+PUSH_LIP_GAP_M = 0.003  # straddling: the rear finger's inner face comes down this far behind the object's rim
+PUSH_STRADDLE_LIFT_M = 0.03  # ... comes down onto it from this far above (the fingertips then 1.2 cm over the lip)
+PUSH_STRADDLE_TURN_SPEED = 0.3  # ... turning at most ~1 deg a step (turned fast, the open fingers fling the plate)
+PUSH_OVER_LIP_M = 0.035  # ... and has gone over the lip once the hand is this far ahead of where it should be
+OPEN_FINGER_INNER_M, OPEN_FINGER_OUTER_M = 0.032, 0.068  # open hand: each finger's inner and outer face from the
+FINGER_HALF_WIDTH_M = 0.013                               # grip point along the closing line; half its width
+PUSH_VIA_M = 0.02  # a via point counts as reached within this
+PUSH_FINISH_M = 0.03  # the straddle hands over to a drag this close to the goal (pushed by its rim the plate turns
+                      # and runs on past it)
+PUSH_DONE_M = 0.008  # the push ends with the object's centre this close to its goal
+PUSH_MIN_STEP_M = 0.01  # ... slowing down to no shorter a step than this (less does not overcome the friction)
 MISALIGN_TURN_DEG = 65.0  # the misaligned style's turn (tolerance 30 deg; set down, T-0's ketchup pivots back ~20)
 MISALIGN_COMPARTMENT_TURN_DEG = 50.0  # ... into a caddy compartment (T-5's square one folds it to -40)
 SWEEP_DISPLACEMENT_M = 0.04  # collision style: the sweep stops once the neighbour is shoved this far (tolerance 2 cm)
@@ -584,12 +601,25 @@ class TurnKnob(Skill):
 
 
 class Push(Skill):
-    """Push the manipulated object along the table onto its target region with the closed hand, then rise.
+    """Push the manipulated object along the table onto its target region, then rise.
 
-    The fingertips press lightly on the object's floor just ahead of its centre and drag it by friction (T-6's
-    plate: the cabinet stands 2.7 cm behind it, no room for a hand behind it, and fingertips against its low
-    sloped rim ride over it). The hand's finger line (its long side, 20 cm) points along the push, so the hand
-    stays inside the object's swept path; the path bends round any neighbour the straight line would brush.
+    T-6's plate (11 g: a 6 cm floor, the only part resting on the table, and a rim sloping out at ~20 deg to a
+    lip 1.3-1.9 cm up) takes three stages:
+
+    1. drag: the closed fingertips press on its floor at its centre and drag it by friction, until the open hand
+       fits behind it (the cabinet stands 2.7-4.4 cm behind it). The drag only just holds (finger-plate friction
+       1.0 against plate-table 0.95): whenever the plate slips `PUSH_LOST_M` back under the fingers the hand lifts
+       `PUSH_RELIFT_M` and presses down on its centre afresh; and it has no force to spare for the cream cheese
+       the plate must shove off its goal.
+    2. straddle: the hand open, its closing line along the push, the rear finger's inner face against the lip
+       behind (pushing it forward and down) and the front finger on the floor (holding the plate down: pushed
+       from behind alone, the plate climbs onto the cheese, and fingers below the lip lift it). A new leg of the
+       path is taken up afresh from just above the plate.
+    3. finish: within `PUSH_FINISH_M` of the goal the closed hand drags it the rest of the way (pushed by its
+       rim, the plate turns and runs on past the goal).
+
+    The hand's long side (the closing line, 21 cm) points along the push, so it stays within the plate's swept
+    path; the path bends round each neighbour the plate would pass too close to.
     """
 
     def __init__(self, hand: Hand, task: ElegantTask, style: str):
@@ -597,24 +627,37 @@ class Push(Skill):
         sim = hand.sim
         points = collision_points(sim, task.manipulated)
         self.radius = _footprint_radius(points)
-        self.push_z = points[:, 2].min() + PUSH_HEIGHT_M
+        self.bottom = points[:, 2].min()
         self.top = points[:, 2].max() + 0.10
-        start = object_centre(sim, task.manipulated)
+        self.start = object_centre(sim, task.manipulated)
         goal = target_centre(sim.object_states_dict[task.target])
-        if style == "off_centre":  # over-push: past the centre along the push
-            direction = (goal - start)[:2] / np.linalg.norm((goal - start)[:2])
-            goal = goal + np.append(direction * PUSH_OFF_CENTRE_M, 0.0)
-        self.path = [*self._detours(start, goal), goal]
+        if style == "off_centre":  # over-push: past the centre, along the region's diagonal nearest the push
+            goal = goal + np.append(self._over_push(sim, task.target, goal - self.start), 0.0)
+        self.path = [*self._detours(self.start, goal), goal]
+        self.drag_heading = _heading(goal - self.start)
+        self.obstacles = tuple(name for name in (*sim.objects_dict, *sim.fixtures_dict) if name != task.manipulated)
+        self._finishing = False  # stage 3: the last PUSH_FINISH_M is dragged
+
+    @staticmethod
+    def _over_push(sim: Any, target: str, push: np.ndarray) -> np.ndarray:
+        """The off_centre style's offset (2-D) from the target's centre: `PUSH_OFF_CENTRE_M` along the diagonal of
+        the (square) region nearest the push direction, where the region reaches farthest from its centre (so the
+        object ends off-centre by more than the tolerance plus the push's stopping error, and still in the region)."""
+        site = sim.object_sites_dict.get(target)
+        axes = np.array(sim.sim.data.get_site_xmat(target))[:2, :2] if site is not None else np.eye(2)
+        diagonals = [axes @ np.array([sx, sy]) / np.sqrt(2.0) for sx in (-1.0, 1.0) for sy in (-1.0, 1.0)]
+        diagonal = max(diagonals, key=lambda d: float(np.dot(d, push[:2])))
+        return diagonal / np.linalg.norm(diagonal) * PUSH_OFF_CENTRE_M
 
     def _detours(self, start: np.ndarray, goal: np.ndarray) -> list[np.ndarray]:
-        """Via points that keep the pushed object `PUSH_CLEARANCE_M` clear of each neighbour on its way."""
+        """Via points that keep the pushed object `PUSH_CLEARANCE_M` clear of each neighbour on its way (the
+        hand, 7 cm wide across the push, stays within the object's own width)."""
         sim, vias = self.hand.sim, []
         line = (goal - start)[:2]
         for name in self.task.neighbours:
             points = collision_points(sim, name)
             centre = object_centre(sim, name)
-            swept = max(self.radius, PALM_HALF_LENGTH_M)  # the hand lies across the push
-            reach = swept + _footprint_radius(points) + PUSH_CLEARANCE_M
+            reach = max(self.radius, PALM_HALF_WIDTH_M) + _footprint_radius(points) + PUSH_CLEARANCE_M
             along = float(np.clip(np.dot(centre[:2] - start[:2], line) / np.dot(line, line), 0.0, 1.0))
             closest = start[:2] + along * line
             away = closest - centre[:2]
@@ -630,42 +673,111 @@ class Push(Skill):
         distance = float(np.linalg.norm(offset))
         return np.append(offset / max(distance, 1e-9), 0.0), distance
 
+    def _straddle_point(self, centre: np.ndarray, direction: np.ndarray) -> np.ndarray:
+        """Where the open hand's grip point goes to straddle the rim behind the object's centre: the rear finger's
+        inner face `PUSH_LIP_GAP_M` behind the object's rearmost point."""
+        points = collision_points(self.hand.sim, self.task.manipulated)
+        rear = float(np.max((points[:, :2] - centre[:2]) @ -direction[:2]))
+        point = centre - direction * (rear + PUSH_LIP_GAP_M - OPEN_FINGER_INNER_M)
+        point[2] = self.bottom + PUSH_STRADDLE_HEIGHT_M
+        return point
+
+    def _room_to_straddle(self, centre: np.ndarray, direction: np.ndarray) -> bool:
+        """Whether the open hand fits behind the object: its palm `GRIP_CLEARANCE_M` clear of everything reaching
+        above the palm's bottom, its rear finger `FINGER_WALL_CLEARANCE_M` clear of everything on the table."""
+        sim, point = self.hand.sim, self._straddle_point(centre, direction)
+        palm = _palm_clearance(sim, point, direction[:2], self.obstacles)
+        finger = _rectangle_gap(point[:2], direction[:2], (-OPEN_FINGER_OUTER_M, -OPEN_FINGER_INNER_M),
+                                (-FINGER_HALF_WIDTH_M, FINGER_HALF_WIDTH_M),
+                                _geom_boxes(sim, self.obstacles, self.bottom + 0.003))
+        return palm >= GRIP_CLEARANCE_M and finger >= FINGER_WALL_CLEARANCE_M
+
+    def _advance(self, pressing: np.ndarray, direction: np.ndarray, remaining: float, yaw_error: float,
+                 gripper: float, yaw_speed: float = 1.0) -> np.ndarray:
+        """Step `PUSH_STEP_M` on from where the hand is (down to `PUSH_MIN_STEP_M` before the goal), steered back
+        onto the line through the object's centre; pops reached way-points and ends the push at the goal."""
+        final = len(self.path) == 1
+        position = self.hand.position()
+        off_line = (pressing - position) - np.dot(pressing - position, direction) * direction
+        step = float(np.clip(remaining, PUSH_MIN_STEP_M, PUSH_STEP_M)) if final else PUSH_STEP_M
+        action = self.hand.action(position + direction * step + off_line, gripper, yaw_error, yaw_speed=yaw_speed)
+        if remaining < (PUSH_DONE_M if final else PUSH_VIA_M):
+            if final:
+                self._next("retreat")
+            else:
+                self.path.pop(0)
+        return action
+
     def act(self) -> np.ndarray:
         hand = self.hand
         centre = object_centre(hand.sim, self.task.manipulated)
         direction, remaining = self._direction()
-        inside = centre - direction * PUSH_CONTACT_BEHIND_M
-        inside[2] = self.push_z
-        yaw_error = _wrap(hand.closing_yaw() - _heading(direction) - np.pi / 2, np.pi)
         self.counter += 1
-        if self.phase == "above":
-            goal = inside + np.array([0, 0, self.top - self.push_z])
+        if self.phase in ("above", "descend", "drag", "lift"):
+            action = self._drag(centre, direction, remaining)
+        elif self.phase in ("straddle_above", "straddle_descend", "straddle"):
+            action = self._straddle(centre, direction, remaining)
+        else:  # straight up out of the plate
+            goal = hand.position().copy()
+            goal[2] = self.top
+            action = hand.action(goal, -1.0 if self.phase == "retreat_open" else 1.0, speed=0.5)
+            if hand.distance(goal) < 0.02 or self.counter > 40:
+                self.done = True
+        return action
+
+    def _drag(self, centre: np.ndarray, direction: np.ndarray, remaining: float) -> np.ndarray:
+        hand = self.hand
+        pressing = centre.copy()
+        pressing[2] = self.bottom + PUSH_HEIGHT_M
+        yaw_error = _wrap(hand.closing_yaw() - self.drag_heading, np.pi)
+        if self.phase == "above":  # (finishing: from just above the plate, quick, so it is not taken as let go)
+            goal = pressing + np.array([0, 0, PUSH_STRADDLE_LIFT_M if self._finishing else self.top - pressing[2]])
             action = hand.action(goal, 1.0, yaw_error)
             if (hand.distance(goal) < 0.01 and abs(yaw_error) < 0.05) or self.counter > 100:
                 self._next("descend")
         elif self.phase == "descend":
-            action = hand.action(inside, 1.0, yaw_error, speed=0.5)
-            if hand.distance(inside) < 0.008 or self.counter > 60:
-                self._next("push")
-        elif self.phase == "push":  # advance along the push, steering back onto the line through the centre
-            position = hand.position()
-            across = (inside - position) - np.dot(inside - position, direction) * direction
-            final = len(self.path) == 1
-            step = min(PUSH_STEP_M, remaining) if final else PUSH_STEP_M
-            action = hand.action(position + direction * step + across, 1.0, yaw_error)
-            if remaining < (0.006 if final else 0.02):
-                if final:
-                    self._next("retreat")
-                else:
-                    self.path.pop(0)
+            action = hand.action(pressing, 1.0, yaw_error, speed=0.5)
+            if hand.distance(pressing) < 0.008 or self.counter > 60:
+                self._next("drag")
+        elif self.phase == "drag":
+            action = self._advance(pressing, direction, remaining, yaw_error, 1.0)
+            if self.phase != "drag":
+                pass  # the drag itself reached the goal
+            elif (not self._finishing and np.linalg.norm((centre - self.start)[:2]) > PUSH_DRAG_M
+                  and self._room_to_straddle(centre, direction)):
+                self._next("straddle_above")
+            elif np.linalg.norm((hand.position() - pressing)[:2]) > PUSH_LOST_M:
+                self._next("lift")
+        else:  # lift: just off the object and back over its centre, then press down again
+            goal = pressing + np.array([0.0, 0.0, PUSH_RELIFT_M])
+            action = hand.action(goal, 1.0, yaw_error)
+            if np.linalg.norm((hand.position() - goal)[:2]) < 0.005 or self.counter > 15:
+                self._next("descend")
+        return action
+
+    def _straddle(self, centre: np.ndarray, direction: np.ndarray, remaining: float) -> np.ndarray:
+        hand = self.hand
+        point = self._straddle_point(centre, direction)
+        yaw_error = _wrap(hand.closing_yaw() - _heading(direction), np.pi)
+        if self.phase == "straddle_above":  # open, turned along the push, just above the plate's lip (quick, so
+            goal = point + np.array([0.0, 0.0, PUSH_STRADDLE_LIFT_M])  # that the plate is not taken as let go)
+            action = hand.action(goal, -1.0, yaw_error, yaw_speed=PUSH_STRADDLE_TURN_SPEED)
+            if (hand.distance(goal) < 0.008 and abs(yaw_error) < 0.05) or self.counter > 80:
+                self._next("straddle_descend")
+        elif self.phase == "straddle_descend":
+            action = hand.action(point, -1.0, yaw_error)
+            if hand.distance(point) < 0.005 or self.counter > 60:
+                self._next("straddle")
+        else:
+            legs = len(self.path)
+            action = self._advance(point, direction, remaining, yaw_error, -1.0, yaw_speed=PUSH_STRADDLE_TURN_SPEED)
+            if self.phase == "retreat" or (legs == 1 and remaining < PUSH_FINISH_M):
+                self._finishing = True
+                self._next("above")  # close the hand above the plate's centre and drag it the rest of the way
+            elif len(self.path) < legs or float(np.dot(hand.position() - point, direction)) > PUSH_OVER_LIP_M:
+                self._next("straddle_above")  # a new leg, or the rear finger slipped over the lip: afresh
             elif self.counter > 250:
-                self._next("retreat")
-        else:  # straight up out of the plate
-            goal = hand.position().copy()
-            goal[2] = self.top
-            action = hand.action(goal, 1.0, speed=0.5)
-            if hand.distance(goal) < 0.02 or self.counter > 40:
-                self.done = True
+                self._next("retreat_open")
         return action
 
 
