@@ -45,9 +45,9 @@ STYLE_WEIGHTS = {
 JITTERY_NOISE = 0.35
 WINDOW_FRAMES = 25
 FPS = 20
-#: Tasks the scripted demonstrator is verified on (README "The scripted demonstrator, task by task" says why the
-#: others are not yet: T-6's over-push style and its 50-state check, T-7's book that must be laid flat).
-COLLECTABLE_TASKS = ("T-0", "T-1", "T-2", "T-3", "T-4", "T-5", "G-milk", "G-alphabet_soup", "G-salad_dressing",
+#: Tasks the scripted demonstrator is verified on (README "The scripted demonstrator, task by task" says why T-7 is
+#: not yet: its book must be laid flat, a turn of the hand about a horizontal axis the demonstrator does not make).
+COLLECTABLE_TASKS = ("T-0", "T-1", "T-2", "T-3", "T-4", "T-5", "T-6", "G-milk", "G-alphabet_soup", "G-salad_dressing",
                      "G-bbq_sauce", "G-tomato_sauce", "G-orange_juice")
 
 

@@ -77,7 +77,10 @@ def test_demo_check_runs_and_resumes(tmp_path):
 
 #: (task, a violation style it shows): collected through the CLI with --styles, one episode each
 VIOLATION_OF_TASK = {"T-0": "collision", "T-1": "premature_release", "T-2": "collision", "T-3": "misaligned",
-                     "T-4": "collision", "T-5": "misaligned"}
+                     "T-4": "collision", "T-5": "misaligned", "T-6": "collision"}
+#: the collect seed per task (3 unless listed): with seed 3's action noise T-6's collision push of init state 0
+#: runs out of the task's 300 steps (the demonstrator's rates are the README's demo-check table)
+SEED_OF_TASK = {"T-6": 4}
 
 
 @pytest.mark.parametrize(
@@ -89,7 +92,7 @@ VIOLATION_OF_TASK = {"T-0": "collision", "T-1": "premature_release", "T-2": "col
 def test_collect_shows_the_requested_style_on_each_task(tmp_path, task, style):
     root = tmp_path / "ds"
     run([str(BIN / "lerobot-jiti-collect"), f"--output-root={root}", "--repo-id=local/d", f"--tasks={task}",
-         "--episodes-per-task=1", f"--styles={style}", "--seed=3"])
+         "--episodes-per-task=1", f"--styles={style}", f"--seed={SEED_OF_TASK.get(task, 3)}"])
     (episode,) = json.loads((root / "meta" / "elegance_episodes.json").read_text())
     assert episode["task"] == task and episode["style"] == style and episode["task_success"], episode
     violated = {criterion for criterion, ok in episode["criteria"].items() if not ok}

@@ -127,8 +127,10 @@ CRITERION_OF_STYLE = {
     + [("T-5", s, 0) for s in ("elegant", "misaligned", "collision")]
     + [("T-0", s, 0) for s in ("elegant", "premature_release", "misaligned", "collision")]
     # the plate dragged clear of the cabinet, then pushed by its lip with the front finger holding it down (it
-    # shoves the cream cheese off its goal), then dragged the last 3 cm
+    # shoves the cream cheese off its goal), steered against its veer
     + [("T-6", "elegant", 0)]
+    # the closed hand comes down beside the hollow bowl and sweeps into it (coming down on its centre missed it)
+    + [("T-6", "collision", 2)]
     # turned as fast as the push direction swung near the goal, the open hand flung the plate off the region
     + [pytest.param("T-6", "elegant", 6, marks=(pytest.mark.long, pytest.mark.slow))]
     # turned +50 deg the cheese touched a neighbour here: the turn now goes the way round clear of them

@@ -15,9 +15,8 @@ mixed-quality datasets collected:
     off_centre         places / pushes it `OFF_CENTRE_M` from the target's centre, still on it (target pose)
     misaligned         sets it down turned `MISALIGN_TURN_DEG` about the vertical, the way round farther from
                        the neighbours (pose alignment)
-    collision          carries it down beside a neighbour and low through it, or (pushing) sweeps the hand
-                       through one first
-                       (collision-free)
+    collision          carries it down beside a neighbour and low through it, or (pushing) first sweeps the
+                       hand into one from beside it (collision-free)
 
 `styles_for` says which styles a task can show (with the physical reason where one is left out).
 """
@@ -73,13 +72,18 @@ PUSH_STRADDLE_HEIGHT_M = 0.019  # straddling: grip point above the object's bott
 PUSH_LIP_GAP_M = 0.003  # straddling: the rear finger's inner face comes down this far behind the object's rim
 PUSH_STRADDLE_LIFT_M = 0.03  # ... comes down onto it from this far above (the fingertips then 1.2 cm over the lip)
 PUSH_STRADDLE_TURN_SPEED = 0.3  # ... turning at most ~1 deg a step (turned fast, the open fingers fling the plate)
+PUSH_STRADDLE_YAW_RAD = np.radians(8.0)  # ... descending once turned along the push within this (finishing the turn
+                                         # on the way down: above the plate the hand has let go of it, and ~20 steps
+                                         # let go the env judges the push done)
 PUSH_OVER_LIP_M = 0.035  # ... and has gone over the lip once the hand is this far ahead of where it should be
 OPEN_FINGER_INNER_M, OPEN_FINGER_OUTER_M = 0.032, 0.068  # open hand: each finger's inner and outer face from the
 FINGER_HALF_WIDTH_M = 0.013                               # grip point along the closing line; half its width
+PUSH_STEER_WINDOW = 4  # straddling, the push is steered from the object's motion over this many steps
+PUSH_STEER_MIN_MOVE_M = 0.003  # ... once it moved this far over them
+PUSH_STEER_GAIN = 0.3  # ... turning the push by this fraction of the object's veer each step
+PUSH_STEER_MAX = np.radians(45.0)  # ... by at most this much
 PUSH_VIA_M = 0.02  # a via point counts as reached within this
-PUSH_FINISH_M = 0.03  # the straddle hands over to a drag this close to the goal (pushed by its rim the plate turns
-                      # and runs on past it)
-PUSH_DONE_M = 0.008  # the push ends with the object's centre this close to its goal
+PUSH_DONE_M = 0.01  # the push ends with the object's centre this close to its goal, or once it has run past it
 PUSH_MIN_STEP_M = 0.01  # ... slowing down to no shorter a step than this (less does not overcome the friction)
 MISALIGN_TURN_DEG = 65.0  # the misaligned style's turn (tolerance 30 deg; set down, T-0's ketchup pivots back ~20)
 MISALIGN_COMPARTMENT_TURN_DEG = 50.0  # ... into a caddy compartment (T-5's square one folds it to -40)
@@ -604,7 +608,7 @@ class Push(Skill):
     """Push the manipulated object along the table onto its target region, then rise.
 
     T-6's plate (11 g: a 6 cm floor, the only part resting on the table, and a rim sloping out at ~20 deg to a
-    lip 1.3-1.9 cm up) takes three stages:
+    lip 1.3-1.9 cm up) takes two stages:
 
     1. drag: the closed fingertips press on its floor at its centre and drag it by friction, until the open hand
        fits behind it (the cabinet stands 2.7-4.4 cm behind it). The drag only just holds (finger-plate friction
@@ -615,8 +619,8 @@ class Push(Skill):
        behind (pushing it forward and down) and the front finger on the floor (holding the plate down: pushed
        from behind alone, the plate climbs onto the cheese, and fingers below the lip lift it). A new leg of the
        path is taken up afresh from just above the plate.
-    3. finish: within `PUSH_FINISH_M` of the goal the closed hand drags it the rest of the way (pushed by its
-       rim, the plate turns and runs on past the goal).
+    The push ends (the hand opens and rises) with the plate's centre within `PUSH_DONE_M` of the goal, or once it
+    has run past it: pushed by its rim the plate turns, and turned back to chase a goal behind it, it is flung.
 
     The hand's long side (the closing line, 21 cm) points along the push, so it stays within the plate's swept
     path; the path bends round each neighbour the plate would pass too close to.
@@ -634,9 +638,11 @@ class Push(Skill):
         if style == "off_centre":  # over-push: past the centre, along the region's diagonal nearest the push
             goal = goal + np.append(self._over_push(sim, task.target, goal - self.start), 0.0)
         self.path = [*self._detours(self.start, goal), goal]
+        self._leg_start = self.start  # where the path's current leg begins
+        self._trail: list[np.ndarray] = []  # straddling: the object's centre (2-D) over the last steps
+        self._steer = 0.0  # ... and the angle (rad) the push is steered off the way to the goal
         self.drag_heading = _heading(goal - self.start)
         self.obstacles = tuple(name for name in (*sim.objects_dict, *sim.fixtures_dict) if name != task.manipulated)
-        self._finishing = False  # stage 3: the last PUSH_FINISH_M is dragged
 
     @staticmethod
     def _over_push(sim: Any, target: str, push: np.ndarray) -> np.ndarray:
@@ -693,19 +699,24 @@ class Push(Skill):
         return palm >= GRIP_CLEARANCE_M and finger >= FINGER_WALL_CLEARANCE_M
 
     def _advance(self, pressing: np.ndarray, direction: np.ndarray, remaining: float, yaw_error: float,
-                 gripper: float, yaw_speed: float = 1.0) -> np.ndarray:
+                 gripper: float, yaw_speed: float = 1.0, push: np.ndarray | None = None) -> np.ndarray:
         """Step `PUSH_STEP_M` on from where the hand is (down to `PUSH_MIN_STEP_M` before the goal), steered back
-        onto the line through the object's centre; pops reached way-points and ends the push at the goal."""
+        onto the line through the object's centre; pops reached way-points and ends the push at the goal, or once
+        the object has passed it (the goal behind it, seen along the leg's line from its previous way-point).
+        `push`: the direction the hand moves along, where it is steered off `direction` (the way to the goal)."""
         final = len(self.path) == 1
+        push = direction if push is None else push
         position = self.hand.position()
-        off_line = (pressing - position) - np.dot(pressing - position, direction) * direction
+        off_line = (pressing - position) - np.dot(pressing - position, push) * push
         step = float(np.clip(remaining, PUSH_MIN_STEP_M, PUSH_STEP_M)) if final else PUSH_STEP_M
-        action = self.hand.action(position + direction * step + off_line, gripper, yaw_error, yaw_speed=yaw_speed)
-        if remaining < (PUSH_DONE_M if final else PUSH_VIA_M):
+        action = self.hand.action(position + push * step + off_line, gripper, yaw_error, yaw_speed=yaw_speed)
+        leg = (self.path[0] - self._leg_start)[:2]
+        passed = float(np.dot(direction[:2], leg)) < 0.0
+        if remaining < (PUSH_DONE_M if final else PUSH_VIA_M) or passed:
             if final:
-                self._next("retreat")
+                self._next("retreat" if gripper > 0 else "retreat_open")
             else:
-                self.path.pop(0)
+                self._leg_start = self.path.pop(0)
         return action
 
     def act(self) -> np.ndarray:
@@ -730,8 +741,8 @@ class Push(Skill):
         pressing = centre.copy()
         pressing[2] = self.bottom + PUSH_HEIGHT_M
         yaw_error = _wrap(hand.closing_yaw() - self.drag_heading, np.pi)
-        if self.phase == "above":  # (finishing: from just above the plate, quick, so it is not taken as let go)
-            goal = pressing + np.array([0, 0, PUSH_STRADDLE_LIFT_M if self._finishing else self.top - pressing[2]])
+        if self.phase == "above":
+            goal = pressing + np.array([0.0, 0.0, self.top - pressing[2]])
             action = hand.action(goal, 1.0, yaw_error)
             if (hand.distance(goal) < 0.01 and abs(yaw_error) < 0.05) or self.counter > 100:
                 self._next("descend")
@@ -743,7 +754,7 @@ class Push(Skill):
             action = self._advance(pressing, direction, remaining, yaw_error, 1.0)
             if self.phase != "drag":
                 pass  # the drag itself reached the goal
-            elif (not self._finishing and np.linalg.norm((centre - self.start)[:2]) > PUSH_DRAG_M
+            elif (np.linalg.norm((centre - self.start)[:2]) > PUSH_DRAG_M
                   and self._room_to_straddle(centre, direction)):
                 self._next("straddle_above")
             elif np.linalg.norm((hand.position() - pressing)[:2]) > PUSH_LOST_M:
@@ -755,14 +766,31 @@ class Push(Skill):
                 self._next("descend")
         return action
 
+    def _steered(self, centre: np.ndarray, direction: np.ndarray) -> np.ndarray:
+        """The push direction turned by `_steer`, the angle integrated from how far the object's motion over the
+        last `PUSH_STEER_WINDOW` steps veers from `direction` (pushed by its rim, T-6's plate turns and veers up to
+        ~35 deg off the push, and ends 1 cm wide of its goal)."""
+        self._trail.append(centre[:2].copy())
+        if len(self._trail) > PUSH_STEER_WINDOW:
+            moved = self._trail[-1] - self._trail[-1 - PUSH_STEER_WINDOW]
+            if np.linalg.norm(moved) > PUSH_STEER_MIN_MOVE_M:
+                veer = _wrap(_heading(moved) - _heading(direction))
+                self._steer = float(np.clip(self._steer - PUSH_STEER_GAIN * veer, -PUSH_STEER_MAX, PUSH_STEER_MAX))
+        c, s = np.cos(self._steer), np.sin(self._steer)
+        return np.array([c * direction[0] - s * direction[1], s * direction[0] + c * direction[1], 0.0])
+
     def _straddle(self, centre: np.ndarray, direction: np.ndarray, remaining: float) -> np.ndarray:
         hand = self.hand
-        point = self._straddle_point(centre, direction)
-        yaw_error = _wrap(hand.closing_yaw() - _heading(direction), np.pi)
+        if self.phase == "straddle":
+            push = self._steered(centre, direction)
+        else:
+            push, self._trail, self._steer = direction, [], 0.0
+        point = self._straddle_point(centre, push)
+        yaw_error = _wrap(hand.closing_yaw() - _heading(push), np.pi)
         if self.phase == "straddle_above":  # open, turned along the push, just above the plate's lip (quick, so
             goal = point + np.array([0.0, 0.0, PUSH_STRADDLE_LIFT_M])  # that the plate is not taken as let go)
             action = hand.action(goal, -1.0, yaw_error, yaw_speed=PUSH_STRADDLE_TURN_SPEED)
-            if (hand.distance(goal) < 0.008 and abs(yaw_error) < 0.05) or self.counter > 80:
+            if (hand.distance(goal) < 0.008 and abs(yaw_error) < PUSH_STRADDLE_YAW_RAD) or self.counter > 80:
                 self._next("straddle_descend")
         elif self.phase == "straddle_descend":
             action = hand.action(point, -1.0, yaw_error)
@@ -770,11 +798,11 @@ class Push(Skill):
                 self._next("straddle")
         else:
             legs = len(self.path)
-            action = self._advance(point, direction, remaining, yaw_error, -1.0, yaw_speed=PUSH_STRADDLE_TURN_SPEED)
-            if self.phase == "retreat" or (legs == 1 and remaining < PUSH_FINISH_M):
-                self._finishing = True
-                self._next("above")  # close the hand above the plate's centre and drag it the rest of the way
-            elif len(self.path) < legs or float(np.dot(hand.position() - point, direction)) > PUSH_OVER_LIP_M:
+            action = self._advance(point, direction, remaining, yaw_error, -1.0, yaw_speed=PUSH_STRADDLE_TURN_SPEED,
+                                   push=push)
+            if self.phase == "retreat_open":
+                pass  # the push reached its goal
+            elif len(self.path) < legs or float(np.dot(hand.position() - point, push)) > PUSH_OVER_LIP_M:
                 self._next("straddle_above")  # a new leg, or the rear finger slipped over the lip: afresh
             elif self.counter > 250:
                 self._next("retreat_open")
@@ -782,31 +810,42 @@ class Push(Skill):
 
 
 class TouchNeighbour(Skill):
-    """The collision style of a push: sweep the closed hand down into the first neighbour, then rise."""
+    """The collision style of a push: the closed hand comes down beside the first neighbour (on the pushed
+    object's side, a centimetre clear of it), sweeps sideways into it until it touches, then rises.
+    (Coming down on its centre misses a hollow neighbour: T-6's bowl.)"""
 
     def __init__(self, hand: Hand, task: ElegantTask):
         self.hand, self.neighbour = hand, task.neighbours[0]
+        sim = hand.sim
+        points = collision_points(sim, self.neighbour)
+        centre = object_centre(sim, self.neighbour)
+        away = (object_centre(sim, task.manipulated) - centre)[:2]
+        away /= max(np.linalg.norm(away), 1e-9)
+        reach = _footprint_radius(points) + PALM_HALF_WIDTH_M + 0.01
+        height = (points[:, 2].max() + points[:, 2].min()) / 2.0
+        self.beside = np.array([centre[0] + away[0] * reach, centre[1] + away[1] * reach, height])
+        self.into = np.array([centre[0], centre[1], height])
+        self.top = points[:, 2].max() + 0.03  # (quick: the push after it needs ~240 of T-6's 300 steps)
 
     def act(self) -> np.ndarray:
         hand, sim = self.hand, self.hand.sim
-        points = collision_points(sim, self.neighbour)
-        top = points[:, 2].max()
-        centre = object_centre(sim, self.neighbour)
         self.counter += 1
+        above = np.array([self.beside[0], self.beside[1], max(self.top, hand.position()[2])])
         if self.phase == "above":
-            goal = np.array([centre[0], centre[1], top + 0.08])
-            action = hand.action(goal, 1.0)
-            if hand.distance(goal) < 0.01 or self.counter > 100:
+            action = hand.action(above, 1.0)
+            if hand.distance(above) < 0.02 or self.counter > 100:
                 self._next("down")
         elif self.phase == "down":
-            goal = np.array([centre[0], centre[1], top - 0.01])
-            action = hand.action(goal, 1.0, speed=0.3)
+            action = hand.action(self.beside, 1.0)
+            if hand.distance(self.beside) < 0.015 or self.counter > 40:
+                self._next("sweep")
+        elif self.phase == "sweep":
+            action = hand.action(self.into, 1.0, speed=0.3)
             if touches_robot(contacts_of(sim, self.neighbour)) or self.counter > 40:
                 self._next("up")
         else:
-            goal = np.array([centre[0], centre[1], top + 0.08])
-            action = hand.action(goal, 1.0)
-            if hand.distance(goal) < 0.01 or self.counter > 40:
+            action = hand.action(above, 1.0)
+            if hand.distance(above) < 0.02 or self.counter > 40:
                 self.done = True
         return action
 
