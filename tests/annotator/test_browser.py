@@ -167,7 +167,7 @@ def test_libero_screenshots(annotator, page, tmp_path, artifacts, tab):
     if tab == "dataset":
         page.wait_for_selector("#summary-table tr.episode-row >> nth=2")
         labelled = len({s["episode"] for s in monitor_segments})
-        assert f"{labelled} / 3 episodes labelled" in page.inner_text("#summary-totals")
+        assert f"{labelled} / 4 episodes labelled" in page.inner_text("#summary-totals")
         assert f"{len(elegant)} with an elegant segment" in page.inner_text("#summary-totals")
     else:
         page.wait_for_selector(f"body[data-episode='{episode}'][data-frame='{frame}'][data-ready='1']")
@@ -182,3 +182,20 @@ def test_libero_screenshots(annotator, page, tmp_path, artifacts, tab):
             assert "frames differing from the dataset's next.reward" in page.inner_text("#episode-stats")
     page.wait_for_timeout(300)  # let the canvases settle before the picture
     page.screenshot(path=str(artifacts / f"libero_{tab}.png"))
+
+
+def test_libero_non_basket_episode_shows_its_own_task(annotator, page, tmp_path, artifacts):
+    """The video sample's T-1 episode (the cheese carried into a neighbour): its own task, ITC text and the
+    monitor's violation segment, not T-0's."""
+    server = annotator(["--dataset.repo_id=local/libero_elegant_sample", f"--dataset.root={LIBERO_VIDEO_SAMPLE}",
+                        f"--segments={tmp_path / 'segments.json'}"])
+    monitor_segments = json.loads((LIBERO_VIDEO_SAMPLE / "meta" / "elegance_segments.json").read_text())["segments"]
+    (violation, *_) = [s for s in monitor_segments if s["episode"] == 3 and s["label"] == "violation"]
+    frame = (violation["start"] + violation["end"]) // 2
+    page.goto(server.url + f"#episode=3&frame={frame}&tab=annotate")
+    page.wait_for_selector(f"body[data-episode='3'][data-frame='{frame}'][data-ready='1']")
+    assert page.inner_text("#task-title") == "T-1: pick up the cream cheese and put it in the tray"
+    assert "alphabet soup" in page.inner_text("#task-itc")  # its neighbours, not the basket scene's
+    page.wait_for_selector(f"#segments li[data-start='{violation['start']}'][data-end='{violation['end']}']"
+                           "[data-label='violation']", state="attached")
+    page.screenshot(path=str(artifacts / "libero_t1_annotate.png"))
