@@ -323,6 +323,9 @@ class PickAndPlace(Skill):
         self._narrow_target = site is not None and 2 * min(site.size[:2]) < NARROW_COMPARTMENT_M
         edge_held = _kind(task.manipulated) in EDGE_GRASPED_KINDS
         self._turn_speed = EDGE_TURN_SPEED if edge_held and self._narrow_target else 1.0
+        # An object held by its handle is let go as soon as it rests on the holder: the hand cannot press it down,
+        # and lowered on, it tipped T-3's pan (hanging ~20 deg from its handle) back up and dragged it 3 cm off.
+        self._open_on_landing = _kind(task.manipulated) in HANDLE_GRASPED_KINDS
         self._carry_z = 0.0
         self._hang = 0.0  # height of the hand above the held object's lowest point
         self._beside: np.ndarray | None = None  # collision style: where the sweep through the neighbour starts
@@ -506,7 +509,7 @@ class PickAndPlace(Skill):
             # still above it (fingers on the wall of T-4's narrow compartment, or on the basket's rim above a
             # short can): then the grip is loosened for the object to slide down between the fingers (on T-4 this
             # turned init states 0 and 12 from a release above the floor into gentle placements).
-            if (stalled and landed) or self.counter > 150:
+            if (landed and (stalled or self._open_on_landing)) or self.counter > 150:
                 self._next("open")
             elif stalled and touches_robot(contacts_of(sim, task.holder, contacts)):
                 self._next("loosen")
