@@ -216,6 +216,14 @@ def _geom_boxes(sim: Any, names: tuple[str, ...], above: float) -> list[np.ndarr
     return [corners for corners in boxes if corners[:, 2].max() > above]
 
 
+def _beside(sim: Any, name: str, toward: str, reach: float) -> np.ndarray:
+    """The point (2-D) `reach` from object `name`'s centre, on the side of object `toward` (where the collision
+    styles come down beside a neighbour before sweeping into it)."""
+    centre = object_centre(sim, name)[:2]
+    away = object_centre(sim, toward)[:2] - centre
+    return centre + away / max(np.linalg.norm(away), 1e-9) * reach
+
+
 def _palm_clearance(sim: Any, point: np.ndarray, closing: np.ndarray, neighbours: tuple[str, ...]) -> float:
     """Horizontal distance (m) between the palm, with the grip point at `point` and the fingers closing along
     the unit vector `closing` (2-D), and the nearest neighbour geom reaching above the palm's bottom (0: they
@@ -468,9 +476,8 @@ class PickAndPlace(Skill):
             hanging = object_centre(sim, task.manipulated) - hand.position()
             centre = object_centre(sim, neighbour)
             if self._beside is None:  # on our side of it, clear of it by a centimetre
-                away = (object_centre(sim, task.manipulated) - centre)[:2]
                 reach = (np.ptp(points[:, 0]) + np.ptp(held[:, 0])) / 2 + 0.01
-                self._beside = centre[:2] + away / max(np.linalg.norm(away), 1e-9) * reach
+                self._beside = _beside(sim, neighbour, task.manipulated, reach)
             spot = self._beside if self.phase == "detour" else centre[:2]
             bottom = max(points[:, 2].max() - DETOUR_DEPTH_M, points[:, 2].min() + 0.005)
             through = np.array([spot[0] - hanging[0], spot[1] - hanging[1], bottom + self._hang])
@@ -822,11 +829,9 @@ class TouchNeighbour(Skill):
         sim = hand.sim
         points = collision_points(sim, self.neighbour)
         centre = object_centre(sim, self.neighbour)
-        away = (object_centre(sim, task.manipulated) - centre)[:2]
-        away /= max(np.linalg.norm(away), 1e-9)
-        reach = _footprint_radius(points) + PALM_HALF_WIDTH_M + 0.01
+        beside = _beside(sim, self.neighbour, task.manipulated, _footprint_radius(points) + PALM_HALF_WIDTH_M + 0.01)
         height = (points[:, 2].max() + points[:, 2].min()) / 2.0
-        self.beside = np.array([centre[0] + away[0] * reach, centre[1] + away[1] * reach, height])
+        self.beside = np.array([beside[0], beside[1], height])
         self.into = np.array([centre[0], centre[1], height])
         self.top = points[:, 2].max() + 0.03  # (quick: the push after it needs ~240 of T-6's 300 steps)
 
