@@ -11,9 +11,8 @@ WORK="${WORK:-$repo/outputs/reproduce}"
 # ones test its transfer (the paper's generalization split); the base policy learns all of them.
 SEEN_TASKS="${SEEN_TASKS:-T-0,G-milk,G-alphabet_soup}"
 UNSEEN_TASKS="${UNSEEN_TASKS:-G-salad_dressing,G-bbq_sauce,G-tomato_sauce,G-orange_juice}"
-# The other LIBERO-Elegant benchmark tasks the demonstrator performs (T-0 is among the seen tasks). T-7 joins
-# once it can demonstrate it (see README "The scripted demonstrator, task by task").
-BENCHMARK_TASKS="${BENCHMARK_TASKS:-T-1,T-2,T-3,T-4,T-5,T-6}"
+# The other LIBERO-Elegant benchmark tasks (T-0 is among the seen tasks).
+BENCHMARK_TASKS="${BENCHMARK_TASKS:-T-1,T-2,T-3,T-4,T-5,T-6,T-7}"
 EPISODES_PER_TASK="${EPISODES_PER_TASK:-50}"   # mixed-quality demonstrations per task
 BASE_STEPS="${BASE_STEPS:-20000}"             # diffusion base policy updates (the published run: ~50 min here)
 CRITIC_STEPS="${CRITIC_STEPS:-2000}"           # Cal-QL critic updates

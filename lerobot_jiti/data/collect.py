@@ -45,10 +45,10 @@ STYLE_WEIGHTS = {
 JITTERY_NOISE = 0.35
 WINDOW_FRAMES = 25
 FPS = 20
-#: Tasks the scripted demonstrator is verified on (README "The scripted demonstrator, task by task" says why T-7 is
-#: not yet: its book must be laid flat, a turn of the hand about a horizontal axis the demonstrator does not make).
-COLLECTABLE_TASKS = ("T-0", "T-1", "T-2", "T-3", "T-4", "T-5", "T-6", "G-milk", "G-alphabet_soup", "G-salad_dressing",
-                     "G-bbq_sauce", "G-tomato_sauce", "G-orange_juice")
+#: Tasks the scripted demonstrator is verified on (README "The scripted demonstrator, task by task": how often each
+#: style shows what it claims, per task).
+COLLECTABLE_TASKS = ("T-0", "T-1", "T-2", "T-3", "T-4", "T-5", "T-6", "T-7", "G-milk", "G-alphabet_soup",
+                     "G-salad_dressing", "G-bbq_sauce", "G-tomato_sauce", "G-orange_juice")
 
 
 def dataset_features(cameras: bool, image_size: int) -> dict:

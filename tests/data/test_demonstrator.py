@@ -77,7 +77,7 @@ def test_demo_check_runs_and_resumes(tmp_path):
 
 #: (task, a violation style it shows): collected through the CLI with --styles, one episode each
 VIOLATION_OF_TASK = {"T-0": "collision", "T-1": "premature_release", "T-2": "collision", "T-3": "misaligned",
-                     "T-4": "collision", "T-5": "misaligned", "T-6": "collision"}
+                     "T-4": "collision", "T-5": "misaligned", "T-6": "collision", "T-7": "collision"}
 #: the collect seed per task (3 unless listed): with seed 3's action noise T-6's collision push of init state 0
 #: runs out of the task's 300 steps (the demonstrator's rates are the README's demo-check table)
 SEED_OF_TASK = {"T-6": 4}
@@ -194,6 +194,39 @@ def test_t4_book_is_set_down_clear_of_the_back_wall(task_env):
     assert abs(np.dot(shift, closing)) == pytest.approx(np.linalg.norm(shift), abs=2e-3)  # along the closing line
     assert shift[0] > 0  # away from the back wall (the compartment's -x side)
     assert info["task_success"] and info["elegant_success"], info["violations"]
+
+
+def test_t7_book_is_tipped_slid_in_laid_down_and_pushed_in(task_env):
+    """T-7: the way in, the shelf's front and its top compartment's floor come from the scene (middle plank top
+    0.958 m); the book is carried tipped 30 deg, lies flat after the loosened-grip pivot, is pushed in, and ends
+    elegant: within 3 cm of the compartment's centre, the yellow books untouched."""
+    import numpy as np
+
+    from lerobot_jiti.envs.libero_elegant.constraints import object_centre, target_centre, tilt_and_turn
+    from lerobot_jiti.envs.libero_elegant.scene import collision_points
+    from lerobot_jiti.envs.libero_elegant.scripted import ScriptedDemonstrator, ShelveFlat
+
+    env = task_env("T-7", 0)
+    sim = env._env.env
+    script = ScriptedDemonstrator(env, "elegant")
+    (skill,) = script.skills
+    assert isinstance(skill, ShelveFlat)
+    assert skill.inward @ np.array([0.0, 1.0, 0.0]) > 0.99  # the shelf opens toward the books (-y)
+    shelf = collision_points(sim, "wooden_two_layer_shelf_1")
+    assert skill.front == pytest.approx(shelf[:, 1].min(), abs=1e-3)
+    assert skill.floor == pytest.approx(0.958, abs=2e-3)
+    yellow = np.concatenate([collision_points(sim, name) for name in ("yellow_book_1", "yellow_book_2")])
+    assert skill.neighbour_far == pytest.approx(yellow[:, 1].max(), abs=1e-6)
+    tilts: dict[str, float] = {}
+    terminated = truncated = False
+    while not (terminated or truncated):
+        phase = script.phase
+        _, _, terminated, truncated, info = env.step(script.act())
+        tilts.setdefault(phase, tilt_and_turn(sim, "black_book_1")[0])  # lies-flat tilt as each phase starts
+    assert tilts["ShelveFlat.slide"] > 25.0 and tilts["ShelveFlat.free"] < 10.0, tilts
+    assert list(tilts).index("ShelveFlat.palm_push") < list(tilts).index("ShelveFlat.poke")
+    offset = object_centre(sim, "black_book_1") - target_centre(sim.object_states_dict[env.elegant_task.target])
+    assert np.linalg.norm(offset[:2]) < 0.03 and info["elegant_success"], info["violations"]
 
 
 def test_benchmark_sample_has_one_episode_of_each_demonstrable_task():

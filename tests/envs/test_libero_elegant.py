@@ -131,6 +131,11 @@ CRITERION_OF_STYLE = {
     + [("T-6", "elegant", 0)]
     # the closed hand comes down beside the hollow bowl and sweeps into it (coming down on its centre missed it)
     + [("T-6", "collision", 2)]
+    # the book tipped, slid in over the yellow books, laid down by a loosened-grip pivot, pushed in; the collision
+    # style carries it standing through the first yellow book first
+    + [("T-7", "elegant", 0), ("T-7", "collision", 0)]
+    # the shelf 1 cm nearer the books: the back-off before the poke stops where the hand's underside clears them
+    + [pytest.param("T-7", "elegant", 13, marks=(pytest.mark.long, pytest.mark.slow))]
     # turned as fast as the push direction swung near the goal, the open hand flung the plate off the region
     + [pytest.param("T-6", "elegant", 6, marks=(pytest.mark.long, pytest.mark.slow))]
     # turned +50 deg the cheese touched a neighbour here: the turn now goes the way round clear of them

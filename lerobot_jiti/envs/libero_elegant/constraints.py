@@ -271,6 +271,7 @@ class ElegancyMonitor:
         self._was_grasped = False
         self._ungrasped_steps = 0
         self._free_steps = 0
+        self._touched_holder = False  # whether the object touched its holder since it was last free of the robot
         self._released_checked = False
         self._window: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=tol.SETTLE_WINDOW_STEPS + 1)
         self._at_rest = False
@@ -324,15 +325,23 @@ class ElegancyMonitor:
             return
         if grasped:
             self._was_grasped, self._ungrasped_steps, self._free_steps, self._released_checked = True, 0, 0, False
+            self._touched_holder = False
         elif self._was_grasped:
             self._ungrasped_steps += 1
             if self._ungrasped_steps == 1:
                 self.release_step = self._step  # the key moment of a pick-and-place (last release wins)
-            # free: no robot part touches it any more (an object sliding down an opening finger is not let go yet)
-            self._free_steps = 0 if on_robot else self._free_steps + 1
+            # free: no robot part touches it any more (an object sliding down an opening finger is not let go yet);
+            # it must touch the holder at some step of the window (resting there, contact can drop out for a step
+            # when the hand nudges it: T-7's book pushed along the shelf)
+            if on_robot:
+                self._free_steps, self._touched_holder = 0, False
+            else:
+                self._free_steps += 1
+                self._touched_holder = self._touched_holder or (
+                    self.holder is not None and touches(env, self.manipulated, self.holder, everything))
             if self._free_steps == tol.RELEASE_CONFIRM_STEPS and not self._released_checked:
                 self._released_checked = True
-                if self.holder is not None and not touches(env, self.manipulated, self.holder, everything):
+                if self.holder is not None and not self._touched_holder:
                     height = float(body_position(env, self.manipulated)[2] - body_position(env, self.holder)[2])
                     self._flag("task_sequence", "premature_release", height, 0.0, "released away from the holder")
         if not on_robot and fastest_fall > tol.DROP_SPEED_TOLERANCE_MPS:

@@ -57,6 +57,16 @@ def geom_corners(model: Any, data: Any, geom: int) -> np.ndarray:
     return data.geom_xpos[geom] + (centre + signs * half) @ data.geom_xmat[geom].reshape(3, 3).T
 
 
+def geom_points(model: Any, data: Any, geom: int) -> np.ndarray:
+    """World points (N, 3) of one geom's shape: a mesh's vertices (MuJoCo collides with their convex hull), the
+    corners of any other geom's bounding box."""
+    if model.geom_type[geom] != 7:  # mjGEOM_MESH
+        return geom_corners(model, data, geom)
+    mesh = model.geom_dataid[geom]
+    start, count = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
+    return model.mesh_vert[start:start + count] @ data.geom_xmat[geom].reshape(3, 3).T + data.geom_xpos[geom]
+
+
 def collision_points(env: Any, name: str) -> np.ndarray:
     """Corners (N, 3), in world coordinates, of the bounding boxes of an object's collision geoms: its extent
     (top, bottom, footprint) as the scripted demonstrator plans with it."""

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from lerobot_jiti.envs.libero_elegant.constraints import displacement, object_centre, target_centre
+from lerobot_jiti.envs.libero_elegant.constraints import displacement, object_centre, target_centre, tilt_and_turn
 from lerobot_jiti.envs.libero_elegant.scene import (
     FINGER_GEOMS,
     body_extents,
@@ -37,6 +37,7 @@ from lerobot_jiti.envs.libero_elegant.scene import (
     contact_map,
     contacts_of,
     geom_corners,
+    geom_points,
     is_grasping,
     model_of,
     touches,
@@ -54,6 +55,12 @@ UNSHOWABLE_STYLES: dict[str, dict[str, str]] = {
             "misaligned": "a book turned 30 deg or more does not enter the 5.6 cm wide back compartment"},
     "T-5": {"off_centre": "the 12.4 cm square compartment holds the 10 cm wide book within 1.2 cm of its centre "
                           "across its width, and along its thickness the finger outside it meets the wall"},
+    "T-7": {"premature_release": "the compartment is as high as the book: let go tilted with its far end on the floor "
+                                 "it falls flat slower than a 3 cm fall, let go 1-2 cm higher it wedges at 40 deg "
+                                 "between floor and ceiling (the task fails)",
+            "misaligned": "the book is slid in lengthwise by the hand behind it and laid down by pivoting about its "
+                          "far end; turned 30 deg it is 17.5 cm deep in the 18 cm deep compartment, and nothing steers "
+                          "it once it lies there"},
     "T-6": {"premature_release": "pushing: nothing is grasped or released",
             "misaligned": "the plate looks the same turned (only its tilt counts) and a push does not tip it"},
 }
@@ -105,6 +112,7 @@ EDGE_TURN_SPEED = 0.3  # turn action cap while carrying an edge-held object into
 NARROW_COMPARTMENT_M = 0.08  # a target region narrower than this (T-4's: 5.6 cm) leaves the fingers no room
 GAIN = 12.0  # translation action per metre of error (1 unit ~ 1 cm per step at full scale)
 YAW_GAIN = 10.0  # yaw action per radian of error (1 unit turns the hand ~3.5 deg per step)
+ROTATION_GAIN = 3.0  # rotation action per radian of orientation error (tipping the hand 60 deg takes ~25 steps)
 HEADING_DEAD_BAND_RAD = np.radians(3.0)  # a carried object's heading is left alone within this of its goal
 KNOB_ON_RAD = 0.8  # TurnKnob twists until the knob is this far on (LIBERO's Turnon: >= 0.5 rad)
 RIM_GRASPED_KINDS = ("akita_black_bowl",)  # hollow objects wider than the open hand: taken by the rim
@@ -112,6 +120,29 @@ HANDLE_GRASPED_KINDS = ("chefmate_8_frypan",)  # taken by the handle
 HANDLE_END_MARGIN_M = 0.015  # a handle is gripped at least this far from either of its ends
 GRIP_CLEARANCE_M = 0.02  # the palm gripping a handle or rim keeps this far from the neighbours where it can
 RIM_GRIP_TURNS_DEG = (0.0, 20.0, -20.0, 40.0, -40.0, 60.0, -60.0, 80.0, -80.0)  # rim points tried, round from -x
+WRIST_GEOMS = ("gripper0_hand", "robot0_link5", "robot0_link6", "robot0_link7")  # what the back-off keeps clear
+SHELVE_PHASES = ("tip", "slide", "down", "lay", "free", "palm_push", "back_off", "close_behind", "poke",
+                 "withdraw")
+SHELF_TIP_DEG = 60.0  # ShelveFlat: the hand tipped forward this far (further, the wrist comes down onto the
+                      # neighbours in front of the shelf; less, the hand's top meets the compartment's ceiling)
+SHELF_PASS_CLEARANCE_M = 0.01  # ... the lowest thing carried passes this far above the neighbours
+SHELF_HAND_REACH_BACK_M = 0.085  # ... goes on down once the hand is this far past them (its palm reaches back)
+SHELF_FRONT_GAP_M = 0.015  # ... the book's far end (before) and the fingers (deep in) this far short of the front
+SHELF_FLOOR_GAP_M = 0.02  # ... the book's far end slid in this far above the compartment's floor
+SHELF_LAY_STEPS = 80  # ... in at most this many steps (the hand goes down ~0.5 mm a step against the pivot)
+SHELF_LAY_GRIP = 0.0  # ... the grip loosened to this while the book pivots down
+SHELF_LAID_TILT_DEG = 4.0  # ... laid once it is tilted less than this (or the hand's underside is just above the
+                           # table); let go more tilted, its near end fell off the open fingers
+SHELF_FREE_DROP_M = 0.015  # ... let go, the hand goes down this far off the book's near end
+SHELF_FREE_STEPS = 8
+SHELF_PALM_GAP_M = 0.005  # ... pokes with the hand's front this far short of the compartment's front
+SHELF_PALM_REACH_M = 0.04  # ... pushes with the palm toward this far past the front (until it stalls)
+SHELF_TABLE_CLEARANCE_M = 0.006  # ... the hand's underside and its open upper finger this far off table and book
+SHELF_BACK_OFF_M = 0.012  # ... backs off until its fingertips are behind the book's near end
+SHELF_POKE_BELOW_TOP_M = 0.009  # ... the hand this far below the book's top when poking it with the fingertips
+SHELF_BACK_CLEARANCE_M = 0.0  # ... keeping the hand's underside clear of the neighbours (it comes within ~1 cm)
+SHELF_CLOSE_STEPS = 6  # ... closes its fingers there in this many steps (the book untouched for < 20 steps)
+SHELF_WITHDRAW_M = 0.03  # ... and withdraws this far before rising
 #: The palm (robosuite's Panda hand collision box) relative to the grip point: it reaches this far either way
 #: along the fingers' closing line and across it, and its bottom is this far above the grip point.
 PALM_HALF_LENGTH_M, PALM_HALF_WIDTH_M, PALM_BOTTOM_ABOVE_GRIP_M = 0.105, 0.035, 0.024
@@ -152,6 +183,26 @@ def _wrap(angle: float, period: float = 2 * np.pi) -> float:
     return float((angle + period / 2) % period - period / 2)
 
 
+def _axis_rotation(axis: np.ndarray, angle: float) -> np.ndarray:
+    """The rotation (3, 3) by `angle` (rad) about the unit vector `axis` (Rodrigues)."""
+    x, y, z = axis
+    skew = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    return np.eye(3) + np.sin(angle) * skew + (1.0 - np.cos(angle)) * skew @ skew
+
+
+def _rotation_vector(rotation: np.ndarray) -> np.ndarray:
+    """The axis-angle vector (3,) of a rotation (3, 3): its axis times its angle (rad)."""
+    angle = float(np.arccos(np.clip((np.trace(rotation) - 1.0) / 2.0, -1.0, 1.0)))
+    if angle < 1e-6:
+        return np.zeros(3)
+    if angle > np.pi - 1e-3:  # near a half turn the skew part vanishes: the axis is the dominant column of R + I
+        column = rotation + np.eye(3)
+        axis = column[:, int(np.argmax(np.linalg.norm(column, axis=0)))]
+        return axis / np.linalg.norm(axis) * angle
+    axis = np.array([rotation[2, 1] - rotation[1, 2], rotation[0, 2] - rotation[2, 0], rotation[1, 0] - rotation[0, 1]])
+    return axis / (2.0 * np.sin(angle)) * angle
+
+
 class Hand:
     """The robot's end effector: where it is, where its fingers close, and the action that moves it."""
 
@@ -170,15 +221,26 @@ class Hand:
         data = self.sim.sim.data
         return _heading(data.get_geom_xpos("gripper0_finger2_collision") - data.get_geom_xpos("gripper0_finger1_collision"))
 
+    def orientation(self) -> np.ndarray:
+        """The hand's orientation (3, 3), world frame."""
+        return np.array(self.sim.robots[0].controller.ee_ori_mat)
+
     def action(self, target: np.ndarray, gripper: float, yaw_error: float = 0.0, speed: float = 1.0,
-               yaw_speed: float = 1.0) -> np.ndarray:
-        """The OSC action toward `target` (m, world), turning the hand to cancel `yaw_error` (rad); `speed` and
-        `yaw_speed` cap the translation and turn actions."""
+               yaw_speed: float = 1.0, orientation: np.ndarray | None = None) -> np.ndarray:
+        """The OSC action toward `target` (m, world), turning the hand to cancel `yaw_error` (rad), or toward the
+        full `orientation` (3, 3) where given; `speed` and `yaw_speed` cap the translation and turn actions."""
         action = np.zeros(7)
         action[:3] = np.clip(GAIN * (target - self.position()), -speed, speed) + self.rng.normal(0.0, self.noise, 3)
-        action[5] = np.clip(-YAW_GAIN * yaw_error, -yaw_speed, yaw_speed)
+        if orientation is None:
+            action[5] = np.clip(-YAW_GAIN * yaw_error, -yaw_speed, yaw_speed)
+        else:  # OSC's rotation input is an axis-angle in the world frame
+            action[3:6] = np.clip(ROTATION_GAIN * _rotation_vector(orientation @ self.orientation().T), -1.0, 1.0)
         action[6] = gripper
         return np.clip(action, -1.0, 1.0)
+
+    def orientation_error(self, orientation: np.ndarray) -> float:
+        """Angle (rad) between the hand's orientation and `orientation` (3, 3)."""
+        return float(np.linalg.norm(_rotation_vector(orientation @ self.orientation().T)))
 
     def distance(self, target: np.ndarray) -> float:
         return float(np.linalg.norm(target - self.position()))
@@ -546,6 +608,209 @@ class PickAndPlace(Skill):
         floor = collision_points(sim, self.task.holder)[:, 2].min() if self.task.holder else target[2]
         return max(floor, target[2] - 0.06) + hang
 
+class ShelveFlat(PickAndPlace):
+    """Lay a standing book flat into a shelf compartment that is open at the front (T-7).
+
+    The compartment is as high as the book (13.5 cm), so the book goes in lying down, and the hand, 21 cm along
+    its fingers' closing line, cannot follow it in. Taken by its top edge (fingers across its thickness, the
+    closing line turned along the way in), the book is tipped forward with the hand by `SHELF_TIP_DEG`: it then
+    juts ahead of the fingers, tilted 30 deg. The hand carries it over the neighbours in front of the shelf (its
+    lowest part `SHELF_PASS_CLEARANCE_M` above their tops), slides it in under the compartment's ceiling until the
+    fingers are `SHELF_FRONT_GAP_M` short of the front, and lowers it until its far end rests on the floor. Then
+    the grip is loosened while the hand goes on down: the book pivots in the fingers about its far end and lies
+    down (tipped further with a rigid grip, the wrist would come down onto the neighbours). Let go, it settles
+    flat with its near end over the floor's front edge; the open hand, as low as the table allows (its top then
+    passes under the ceiling), pushes it in with its palm, backs off over its near end (no nearer the neighbours
+    than its underside and wrist clear them: the hand reaches 13-15 cm back), closes, and pokes it on with the
+    fingertips as far as the hand reaches (the book's centre ends ~2 cm short of the compartment's centre), then
+    withdraws. The push and the poke follow the release within a few steps, so the book never rests untouched
+    before it is in (the episode would be judged there).
+
+    Styles: off_centre slides it in `OFF_CENTRE_M` along the compartment's width; collision first carries the
+    standing book through the first neighbour (as `PickAndPlace` does).
+    """
+
+    def __init__(self, hand: Hand, task: ElegantTask, style: str):
+        super().__init__(hand, task, style)
+        sim = hand.sim
+        target = target_centre(sim.object_states_dict[task.target])
+        start = object_centre(sim, task.manipulated)
+        axes = body_rotation(sim, task.holder)[:2, :2].T  # the holder's horizontal body axes, as rows
+        way_in = (target - start)[:2]
+        axis = max((sign * a for a in axes for sign in (1.0, -1.0)), key=lambda a: float(np.dot(a, way_in)))
+        self.inward = np.append(axis / np.linalg.norm(axis), 0.0)  # horizontal, into the compartment
+        self.lateral = np.array([-self.inward[1], self.inward[0], 0.0])  # along its width
+        model, data = sim.sim.model._model, sim.sim.data._data
+        boxes = [geom_corners(model, data, model.geom(g).id) for g in model_of(sim, task.holder).contact_geoms]
+        self.front = min(float((box @ self.inward).min()) for box in boxes)
+        over_target = [box for box in boxes if np.all(box[:, :2].min(axis=0) <= target[:2])
+                       and np.all(box[:, :2].max(axis=0) >= target[:2])]
+        self.floor = max(box[:, 2].max() for box in over_target if box[:, 2].max() <= target[2])
+        neighbours = np.concatenate([collision_points(sim, name) for name in task.neighbours])
+        self.neighbour_top = float(neighbours[:, 2].max())
+        self.table_top = float(collision_points(sim, task.manipulated)[:, 2].min())  # the book stands on it
+        self.neighbour_far = float((neighbours @ self.inward).max())  # how far toward the shelf they reach
+        self.target_across = float(target @ self.lateral) + (OFF_CENTRE_M if style == "off_centre" else 0.0)
+        self._tipped: np.ndarray | None = None  # the hand's orientation with the book tipped
+        self._hold = np.zeros(3)  # where the hand stays while turning, letting go, pushing
+        self._across = self.target_across  # the hand's place across the compartment (the book centred on it)
+        self._path: list[np.ndarray] = []  # way-points (world) of the slide in
+        self._lay_along = 0.0  # where along the way in the hand lays the book down
+        self._tail = 0.0  # where the book's near end is when the hand backs off behind it
+        self._poke: list[float] = []  # the hand's position along the way in while poking
+        self._arm = np.zeros((0, 3))  # the hand's and wrist's shape (N, 3), relative to the grip point, tipped
+        self._back_limit = -np.inf  # the nearest the hand may back off toward the neighbours
+
+    def _along(self, point: np.ndarray) -> float:
+        return float(point @ self.inward)
+
+    def _at(self, along: float, height: float) -> np.ndarray:
+        """The world point `along` the way in, at the hand's place across the compartment, at `height`."""
+        return along * self.inward + self._across * self.lateral + np.array([0.0, 0.0, height])
+
+    def _book_extent(self) -> tuple[float, float, float, float]:
+        """The book's near and far end along the way in, and its bottom and top (m)."""
+        points = collision_points(self.hand.sim, self.task.manipulated)
+        along = points @ self.inward
+        return float(along.min()), float(along.max()), float(points[:, 2].min()), float(points[:, 2].max())
+
+    def _plan_slide(self) -> list[np.ndarray]:
+        """The slide's way-points, from the tipped book's pose in the hand: ahead of the shelf with the book's far
+        end `SHELF_FRONT_GAP_M` short of the front, at the pass height; on along the way in once the hand is past
+        the neighbours; down and in until the fingers are `SHELF_FRONT_GAP_M` short of the front, the far end
+        `SHELF_FLOOR_GAP_M` above the floor."""
+        hand, sim = self.hand, self.hand.sim
+        position = hand.position()
+        _, far, bottom, _ = self._book_extent()
+        model, data = sim.sim.model._model, sim.sim.data._data
+        gripper = np.concatenate([geom_corners(model, data, g) for g in range(model.ngeom)
+                                  if model.geom(g).name.startswith("gripper0") and model.geom_contype[g]])
+        below = position[2] - min(bottom, float(gripper[:, 2].min()))  # the lowest thing carried, below the hand
+        ahead = far - self._along(position)
+        across = self.target_across - float((object_centre(sim, self.task.manipulated) - position) @ self.lateral)
+        self._across = across
+        pass_z = self.neighbour_top + SHELF_PASS_CLEARANCE_M + below
+        outside = self.front - SHELF_FRONT_GAP_M - ahead
+        clear = max(outside, self.neighbour_far + SHELF_HAND_REACH_BACK_M)
+        deep_z = self.floor + SHELF_FLOOR_GAP_M + (position[2] - bottom)
+        return [self._at(outside, pass_z), self._at(clear, pass_z), self._at(self.front - SHELF_FRONT_GAP_M, deep_z)]
+
+    def _palm_push_height(self) -> float:
+        """The grip point's height for the palm push: the hand's underside `SHELF_TABLE_CLEARANCE_M` above the table
+        the book stood on, the open upper finger as far above the book's top."""
+        model, data = self.hand.sim.sim.model._model, self.hand.sim.sim.data._data
+        position = self.hand.position()
+        fingers = np.concatenate([geom_points(model, data, g) for g in range(model.ngeom)
+                                  if model.geom(g).name.startswith(FINGER_GEOMS) and model.geom_contype[g]])
+        upper = fingers[fingers[:, 2] > position[2]][:, 2].min() - position[2]
+        _, _, _, top = self._book_extent()
+        return max(self.table_top - self._arm[:, 2].min(), top - upper) + SHELF_TABLE_CLEARANCE_M
+
+    def _nearest_behind(self, height: float) -> float:
+        """The nearest the hand may come back toward the neighbours (along the way in) with its grip point at
+        `height`: every part of the hand and wrist lower than `SHELF_PASS_CLEARANCE_M` above their tops stays that
+        far in front of them (the hand's underside reaches 13 cm back)."""
+        low = self._arm[height + self._arm[:, 2] < self.neighbour_top + SHELF_BACK_CLEARANCE_M]
+        if not len(low):
+            return -np.inf
+        return self.neighbour_far + SHELF_BACK_CLEARANCE_M - float((low @ self.inward).min())
+
+    def act(self) -> np.ndarray:
+        if self.phase == "carry":  # the way-points of PickAndPlace end here: tip the book instead of carrying it
+            self._next("tip")
+        if self.phase not in SHELVE_PHASES:
+            return super().act()
+        hand, task, sim = self.hand, self.task, self.hand.sim
+        self.counter += 1
+        if self.phase == "tip":  # in place: the closing line turned along the way in, then pitched forward
+            if self._tipped is None:
+                turn = _wrap(hand.closing_yaw() - _heading(self.inward), np.pi)
+                pitch_axis = np.cross([0.0, 0.0, -1.0], self.inward)
+                self._tipped = (_axis_rotation(pitch_axis / np.linalg.norm(pitch_axis), np.radians(SHELF_TIP_DEG))
+                                @ _axis_rotation(np.array([0.0, 0.0, 1.0]), -turn) @ hand.orientation())
+                self._hold = hand.position()
+            action = hand.action(self._hold, 1.0, orientation=self._tipped)
+            if hand.orientation_error(self._tipped) < 0.03 or self.counter > 60:
+                self._path = self._plan_slide()
+                model, data = sim.sim.model._model, sim.sim.data._data
+                self._arm = np.concatenate([geom_points(model, data, g) for g in range(model.ngeom)
+                                            if model.geom(g).name.startswith(WRIST_GEOMS) and model.geom_contype[g]])
+                self._arm -= hand.position()
+                self._next("slide")
+            return action
+        tipped = self._tipped
+        if self.phase == "slide":  # through the way-points, slowing down for the last one
+            goal = self._path[0]
+            last = len(self._path) == 1
+            action = hand.action(goal, 1.0, speed=0.5 if last else 1.0, orientation=tipped)
+            if hand.distance(goal) < 0.008 or self.counter > 80:
+                self._path.pop(0)
+                self.counter = 0
+                if not self._path:
+                    self._lay_along = self._along(hand.position())
+                    self._next("down")
+        elif self.phase == "down":  # until the book's far end rests on the floor
+            action = hand.action(hand.position() - np.array([0.0, 0.0, 0.05]), 1.0, speed=0.2, orientation=tipped)
+            if touches(sim, task.manipulated, task.holder) or self.counter > 40:
+                self._lay_along = self._along(hand.position())
+                self._next("lay")
+        elif self.phase == "lay":  # the grip loosened, the hand going down where it is (let drift back with the
+            # book's near end, its underside met the neighbours): the book pivots about its far end
+            grip = max(1.0 - LOOSEN_RATE * self.counter, SHELF_LAY_GRIP)
+            position = hand.position()
+            action = hand.action(self._at(self._lay_along, position[2] - 0.01), grip, speed=0.3, orientation=tipped)
+            tilt, _ = tilt_and_turn(sim, task.manipulated)
+            lowest = self.table_top - self._arm[:, 2].min() + SHELF_TABLE_CLEARANCE_M
+            if tilt < SHELF_LAID_TILT_DEG or position[2] < lowest or self.counter > SHELF_LAY_STEPS:
+                self._next("free")
+        elif self.phase == "free":  # open, and down a little: the book settles flat off the fingers
+            if self.counter == 1:
+                self._hold = self._at(self._lay_along, hand.position()[2] - SHELF_FREE_DROP_M)
+            action = hand.action(self._hold, -1.0, orientation=tipped)
+            if self.counter >= SHELF_FREE_STEPS:
+                self._next("palm_push")
+        elif self.phase == "palm_push":  # the open hand's palm pushes the book's near end in, as low as the hand
+            # goes (its top then passes under the compartment's ceiling)
+            if self.counter == 1:
+                self._hold = self._at(self.front + SHELF_PALM_REACH_M, self._palm_push_height())
+            action = hand.action(self._hold, -1.0, speed=0.4, orientation=tipped)
+            self._poke.append(self._along(hand.position()))
+            stalled = len(self._poke) > 4 and self._poke[-1] - self._poke[-5] < 0.001
+            if hand.distance(self._hold) < 0.005 or (self.counter > 6 and stalled) or self.counter > 30:
+                near, _, _, _ = self._book_extent()
+                self._tail, self._poke = near, []
+                top = self.floor + float(body_extents(sim, task.manipulated).min())  # the book's top, lying flat
+                self._hold = self._at(near - 3 * SHELF_BACK_OFF_M, top - SHELF_POKE_BELOW_TOP_M)
+                self._back_limit = self._nearest_behind(self._hold[2])
+                self._next("back_off")
+        elif self.phase == "back_off":  # open, fast back and up at once behind the book's near end (the lower
+            # finger leaves from under it backward, the upper one passes over it), then close there: the book is
+            # left untouched for ~15 steps
+            action = hand.action(self._hold, -1.0, orientation=tipped)
+            position = hand.position()
+            behind = self._along(position) < max(self._tail - SHELF_BACK_OFF_M, self._back_limit)
+            if (behind and position[2] > self._hold[2] - 0.008) or self.counter > 15:
+                self._hold = self._at(self._along(position), self._hold[2])
+                self._next("close_behind")
+        elif self.phase == "close_behind":
+            action = hand.action(self._hold, 1.0, orientation=tipped)
+            if self.counter >= SHELF_CLOSE_STEPS:
+                self._next("poke")
+        elif self.phase == "poke":  # the closed fingertips push it on, as far as the hand reaches
+            action = hand.action(self._at(self.front - SHELF_PALM_GAP_M, self._hold[2]), 1.0, speed=0.5,
+                                 orientation=tipped)
+            self._poke.append(self._along(hand.position()))
+            stalled = len(self._poke) > 4 and self._poke[-1] - self._poke[-5] < 0.001
+            if (self.counter > 6 and stalled) or self.counter > 40:
+                self._hold = self._at(self._along(hand.position()) - SHELF_WITHDRAW_M, hand.position()[2])
+                self._next("withdraw")
+        else:  # withdraw: back out of the front, then PickAndPlace's retreat straight up
+            action = hand.action(self._hold, 1.0, orientation=tipped)
+            if hand.distance(self._hold) < 0.01 or self.counter > 20:
+                self._next("retreat")
+        return action
+
+
 class TurnKnob(Skill):
     """Turn an appliance on by its knob: grip the knob's fin across its narrow side, twist the hand about the
     knob's axis until the knob is `KNOB_ON_RAD` on, let go, rise.
@@ -894,7 +1159,7 @@ class ScriptedDemonstrator:
                 skills.append(TouchNeighbour(self.hand, task))
             skills.append(Push(self.hand, task, self.style))
         else:
-            skills.append(PickAndPlace(self.hand, task, self.style))
+            skills.append((ShelveFlat if task.lies_flat else PickAndPlace)(self.hand, task, self.style))
         return skills
 
     @property
