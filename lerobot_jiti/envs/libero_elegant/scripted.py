@@ -623,8 +623,9 @@ class ShelveFlat(PickAndPlace):
     passes under the ceiling), pushes it in with its palm, backs off over its near end (no nearer the neighbours
     than its underside and wrist clear them: the hand reaches 13-15 cm back), closes, and pokes it on with the
     fingertips as far as the hand reaches (the book's centre ends ~2 cm short of the compartment's centre), then
-    withdraws. The push and the poke follow the release within a few steps, so the book never rests untouched
-    before it is in (the episode would be judged there).
+    withdraws. The push and the poke follow the release within a few steps, and the back-off starts as soon as the
+    pushed book slides on ahead of the palm, so the book never rests untouched for 20 steps before it is in (the
+    episode would be judged there: on 15 of 50 init states the back-off waited for the hand to stall first).
 
     Styles: off_centre slides it in `OFF_CENTRE_M` along the compartment's width; collision first carries the
     standing book through the first neighbour (as `PickAndPlace` does).
@@ -656,6 +657,7 @@ class ShelveFlat(PickAndPlace):
         self._across = self.target_across  # the hand's place across the compartment (the book centred on it)
         self._path: list[np.ndarray] = []  # way-points (world) of the slide in
         self._lay_along = 0.0  # where along the way in the hand lays the book down
+        self._pushed = False  # whether the palm push has reached the book
         self._tail = 0.0  # where the book's near end is when the hand backs off behind it
         self._poke: list[float] = []  # the hand's position along the way in while poking
         self._arm = np.zeros((0, 3))  # the hand's and wrist's shape (N, 3), relative to the grip point, tipped
@@ -776,7 +778,10 @@ class ShelveFlat(PickAndPlace):
             action = hand.action(self._hold, -1.0, speed=0.4, orientation=tipped)
             self._poke.append(self._along(hand.position()))
             stalled = len(self._poke) > 4 and self._poke[-1] - self._poke[-5] < 0.001
-            if hand.distance(self._hold) < 0.005 or (self.counter > 6 and stalled) or self.counter > 30:
+            touching = touches_robot(contacts_of(sim, task.manipulated))
+            self._pushed = self._pushed or touching
+            left = self._pushed and not touching  # the book slid on ahead of the palm: no time to lose
+            if hand.distance(self._hold) < 0.005 or (self.counter > 6 and stalled) or left or self.counter > 30:
                 near, _, _, _ = self._book_extent()
                 self._tail, self._poke = near, []
                 top = self.floor + float(body_extents(sim, task.manipulated).min())  # the book's top, lying flat
