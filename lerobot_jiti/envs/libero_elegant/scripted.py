@@ -278,6 +278,14 @@ def _geom_boxes(sim: Any, names: tuple[str, ...], above: float) -> list[np.ndarr
     return [corners for corners in boxes if corners[:, 2].max() > above]
 
 
+def _robot_points(sim: Any, prefixes: tuple[str, ...] | str, shape: Any = geom_points) -> np.ndarray:
+    """World points (N, 3) of the colliding robot geoms whose names start with `prefixes`: their mesh vertices, or
+    with `shape=geom_corners` their bounding boxes' corners."""
+    model, data = sim.sim.model._model, sim.sim.data._data
+    return np.concatenate([shape(model, data, g) for g in range(model.ngeom)
+                           if model.geom(g).name.startswith(prefixes) and model.geom_contype[g]])
+
+
 def _beside(sim: Any, name: str, toward: str, reach: float) -> np.ndarray:
     """The point (2-D) `reach` from object `name`'s centre, on the side of object `toward` (where the collision
     styles come down beside a neighbour before sweeping into it)."""
@@ -659,7 +667,7 @@ class ShelveFlat(PickAndPlace):
         self._lay_along = 0.0  # where along the way in the hand lays the book down
         self._pushed = False  # whether the palm push has reached the book
         self._tail = 0.0  # where the book's near end is when the hand backs off behind it
-        self._poke: list[float] = []  # the hand's position along the way in while poking
+        self._progress: list[float] = []  # the hand's place along the way in, while pushing or poking
         self._arm = np.zeros((0, 3))  # the hand's and wrist's shape (N, 3), relative to the grip point, tipped
         self._back_limit = -np.inf  # the nearest the hand may back off toward the neighbours
 
@@ -684,9 +692,7 @@ class ShelveFlat(PickAndPlace):
         hand, sim = self.hand, self.hand.sim
         position = hand.position()
         _, far, bottom, _ = self._book_extent()
-        model, data = sim.sim.model._model, sim.sim.data._data
-        gripper = np.concatenate([geom_corners(model, data, g) for g in range(model.ngeom)
-                                  if model.geom(g).name.startswith("gripper0") and model.geom_contype[g]])
+        gripper = _robot_points(sim, "gripper0", shape=geom_corners)
         below = position[2] - min(bottom, float(gripper[:, 2].min()))  # the lowest thing carried, below the hand
         ahead = far - self._along(position)
         across = self.target_across - float((object_centre(sim, self.task.manipulated) - position) @ self.lateral)
@@ -700,18 +706,25 @@ class ShelveFlat(PickAndPlace):
     def _palm_push_height(self) -> float:
         """The grip point's height for the palm push: the hand's underside `SHELF_TABLE_CLEARANCE_M` above the table
         the book stood on, the open upper finger as far above the book's top."""
-        model, data = self.hand.sim.sim.model._model, self.hand.sim.sim.data._data
         position = self.hand.position()
-        fingers = np.concatenate([geom_points(model, data, g) for g in range(model.ngeom)
-                                  if model.geom(g).name.startswith(FINGER_GEOMS) and model.geom_contype[g]])
+        fingers = _robot_points(self.hand.sim, FINGER_GEOMS)
         upper = fingers[fingers[:, 2] > position[2]][:, 2].min() - position[2]
         _, _, _, top = self._book_extent()
-        return max(self.table_top - self._arm[:, 2].min(), top - upper) + SHELF_TABLE_CLEARANCE_M
+        return max(self._lowest_height(), top - upper + SHELF_TABLE_CLEARANCE_M)
+
+    def _lowest_height(self) -> float:
+        """The lowest the grip point may go: the hand's underside `SHELF_TABLE_CLEARANCE_M` above the table."""
+        return self.table_top - self._arm[:, 2].min() + SHELF_TABLE_CLEARANCE_M
+
+    def _stalled(self) -> bool:
+        """Record the hand's place along the way in; whether it moved less than 1 mm over the last 4 steps."""
+        self._progress.append(self._along(self.hand.position()))
+        return len(self._progress) > 4 and self._progress[-1] - self._progress[-5] < 0.001
 
     def _nearest_behind(self, height: float) -> float:
         """The nearest the hand may come back toward the neighbours (along the way in) with its grip point at
-        `height`: every part of the hand and wrist lower than `SHELF_PASS_CLEARANCE_M` above their tops stays that
-        far in front of them (the hand's underside reaches 13 cm back)."""
+        `height`: every part of the hand and wrist lower than the clearance above their tops stays that
+        far in front of them (the hand's underside reaches 13 cm back); `SHELF_BACK_CLEARANCE_M` both ways."""
         low = self._arm[height + self._arm[:, 2] < self.neighbour_top + SHELF_BACK_CLEARANCE_M]
         if not len(low):
             return -np.inf
@@ -734,10 +747,7 @@ class ShelveFlat(PickAndPlace):
             action = hand.action(self._hold, 1.0, orientation=self._tipped)
             if hand.orientation_error(self._tipped) < 0.03 or self.counter > 60:
                 self._path = self._plan_slide()
-                model, data = sim.sim.model._model, sim.sim.data._data
-                self._arm = np.concatenate([geom_points(model, data, g) for g in range(model.ngeom)
-                                            if model.geom(g).name.startswith(WRIST_GEOMS) and model.geom_contype[g]])
-                self._arm -= hand.position()
+                self._arm = _robot_points(sim, WRIST_GEOMS) - hand.position()
                 self._next("slide")
             return action
         tipped = self._tipped
@@ -762,8 +772,7 @@ class ShelveFlat(PickAndPlace):
             position = hand.position()
             action = hand.action(self._at(self._lay_along, position[2] - 0.01), grip, speed=0.3, orientation=tipped)
             tilt, _ = tilt_and_turn(sim, task.manipulated)
-            lowest = self.table_top - self._arm[:, 2].min() + SHELF_TABLE_CLEARANCE_M
-            if tilt < SHELF_LAID_TILT_DEG or position[2] < lowest or self.counter > SHELF_LAY_STEPS:
+            if tilt < SHELF_LAID_TILT_DEG or position[2] < self._lowest_height() or self.counter > SHELF_LAY_STEPS:
                 self._next("free")
         elif self.phase == "free":  # open, and down a little: the book settles flat off the fingers
             if self.counter == 1:
@@ -776,14 +785,13 @@ class ShelveFlat(PickAndPlace):
             if self.counter == 1:
                 self._hold = self._at(self.front + SHELF_PALM_REACH_M, self._palm_push_height())
             action = hand.action(self._hold, -1.0, speed=0.4, orientation=tipped)
-            self._poke.append(self._along(hand.position()))
-            stalled = len(self._poke) > 4 and self._poke[-1] - self._poke[-5] < 0.001
+            stalled = self._stalled()
             touching = touches_robot(contacts_of(sim, task.manipulated))
             self._pushed = self._pushed or touching
             left = self._pushed and not touching  # the book slid on ahead of the palm: no time to lose
             if hand.distance(self._hold) < 0.005 or (self.counter > 6 and stalled) or left or self.counter > 30:
                 near, _, _, _ = self._book_extent()
-                self._tail, self._poke = near, []
+                self._tail, self._progress = near, []
                 top = self.floor + float(body_extents(sim, task.manipulated).min())  # the book's top, lying flat
                 self._hold = self._at(near - 3 * SHELF_BACK_OFF_M, top - SHELF_POKE_BELOW_TOP_M)
                 self._back_limit = self._nearest_behind(self._hold[2])
@@ -804,8 +812,7 @@ class ShelveFlat(PickAndPlace):
         elif self.phase == "poke":  # the closed fingertips push it on, as far as the hand reaches
             action = hand.action(self._at(self.front - SHELF_PALM_GAP_M, self._hold[2]), 1.0, speed=0.5,
                                  orientation=tipped)
-            self._poke.append(self._along(hand.position()))
-            stalled = len(self._poke) > 4 and self._poke[-1] - self._poke[-5] < 0.001
+            stalled = self._stalled()
             if (self.counter > 6 and stalled) or self.counter > 40:
                 self._hold = self._at(self._along(hand.position()) - SHELF_WITHDRAW_M, hand.position()[2])
                 self._next("withdraw")
