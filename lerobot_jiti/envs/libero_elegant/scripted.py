@@ -478,9 +478,7 @@ class PickAndPlace(Skill):
         sim, hand, task = self.hand.sim, self.hand, self.task
         closing = np.array([np.cos(hand.closing_yaw()), np.sin(hand.closing_yaw())])
         normal = np.array([-closing[1], closing[0]])
-        model, data = sim.sim.model._model, sim.sim.data._data
-        fingers = np.concatenate([geom_corners(model, data, g) for g in range(model.ngeom)
-                                  if model.geom(g).name.startswith(FINGER_GEOMS) and model.geom_contype[g]])
+        fingers = _robot_points(sim, FINGER_GEOMS, shape=geom_corners)
         held = collision_points(sim, task.manipulated)
         rest_z = self._resting_hand_height()
         tips_z = rest_z + (fingers[:, 2].min() - hand.position()[2])
