@@ -198,8 +198,9 @@ def test_t4_book_is_set_down_clear_of_the_back_wall(task_env):
 
 def test_t7_book_is_tipped_slid_in_laid_down_and_pushed_in(task_env):
     """T-7: the way in, the shelf's front and its top compartment's floor come from the scene (middle plank top
-    0.958 m); the book is carried tipped 30 deg, lies flat after the loosened-grip pivot, is pushed in, and ends
-    elegant: within 3 cm of the compartment's centre, the yellow books untouched."""
+    0.958 m); the book is carried tipped 30 deg, lies flat after the loosened-grip pivot, slides in gripped by its
+    near end, is pushed in, and ends elegant: within 3 cm of the compartment's centre (the measured margin is 1.5 cm),
+    the yellow books untouched."""
     import numpy as np
 
     from lerobot_jiti.envs.libero_elegant.constraints import object_centre, target_centre, tilt_and_turn
@@ -218,15 +219,18 @@ def test_t7_book_is_tipped_slid_in_laid_down_and_pushed_in(task_env):
     yellow = np.concatenate([collision_points(sim, name) for name in ("yellow_book_1", "yellow_book_2")])
     assert skill.neighbour_far == pytest.approx(yellow[:, 1].max(), abs=1e-6)
     tilts: dict[str, float] = {}
+    depths: dict[str, float] = {}
     terminated = truncated = False
     while not (terminated or truncated):
         phase = script.phase
         _, _, terminated, truncated, info = env.step(script.act())
         tilts.setdefault(phase, tilt_and_turn(sim, "black_book_1")[0])  # lies-flat tilt as each phase starts
-    assert tilts["ShelveFlat.slide"] > 25.0 and tilts["ShelveFlat.free"] < 10.0, tilts
+        depths.setdefault(phase, float(object_centre(sim, "black_book_1") @ skill.inward))
+    assert tilts["ShelveFlat.slide"] > 25.0 and tilts["ShelveFlat.slide_in"] < 10.0, tilts
+    assert depths["ShelveFlat.free"] - depths["ShelveFlat.slide_in"] > 0.01, depths  # slid in while gripped
     assert list(tilts).index("ShelveFlat.palm_push") < list(tilts).index("ShelveFlat.poke")
     offset = object_centre(sim, "black_book_1") - target_centre(sim.object_states_dict[env.elegant_task.target])
-    assert np.linalg.norm(offset[:2]) < 0.03 and info["elegant_success"], info["violations"]
+    assert np.linalg.norm(offset[:2]) < 0.025 and info["elegant_success"], info["violations"]
 
 
 def test_benchmark_sample_has_one_episode_of_each_demonstrable_task():

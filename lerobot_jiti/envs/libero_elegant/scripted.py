@@ -121,7 +121,7 @@ HANDLE_END_MARGIN_M = 0.015  # a handle is gripped at least this far from either
 GRIP_CLEARANCE_M = 0.02  # the palm gripping a handle or rim keeps this far from the neighbours where it can
 RIM_GRIP_TURNS_DEG = (0.0, 20.0, -20.0, 40.0, -40.0, 60.0, -60.0, 80.0, -80.0)  # rim points tried, round from -x
 WRIST_GEOMS = ("gripper0_hand", "robot0_link5", "robot0_link6", "robot0_link7")  # what the back-off keeps clear
-SHELVE_PHASES = ("tip", "slide", "down", "lay", "free", "palm_push", "back_off", "close_behind", "poke",
+SHELVE_PHASES = ("tip", "slide", "down", "lay", "slide_in", "free", "palm_push", "back_off", "close_behind", "poke",
                  "withdraw")
 SHELF_TIP_DEG = 60.0  # ShelveFlat: the hand tipped forward this far (further, the wrist comes down onto the
                       # neighbours in front of the shelf; less, the hand's top meets the compartment's ceiling)
@@ -133,15 +133,21 @@ SHELF_LAY_STEPS = 80  # ... in at most this many steps (the hand goes down ~0.5 
 SHELF_LAY_GRIP = 0.0  # ... the grip loosened to this while the book pivots down
 SHELF_LAID_TILT_DEG = 4.0  # ... laid once it is tilted less than this (or the hand's underside is just above the
                            # table); let go more tilted, its near end fell off the open fingers
+SHELF_SLIDE_IN_GAP_M = 0.005  # ... then, gripped again, slides it on in until the lower finger (under the book's
+                              # overhanging near end) is this far short of the floor's front edge
+SHELF_SLIDE_IN_STEPS = 30
 SHELF_FREE_DROP_M = 0.015  # ... let go, the hand goes down this far off the book's near end
 SHELF_FREE_STEPS = 8
-SHELF_PALM_GAP_M = 0.005  # ... pokes with the hand's front this far short of the compartment's front
+SHELF_POKE_DEPTH_M = 0.005  # ... pokes toward the grip point this far past the compartment's front (the hand's top
+                            # meets the ceiling's front edge about there)
 SHELF_PALM_REACH_M = 0.04  # ... pushes with the palm toward this far past the front (until it stalls)
 SHELF_TABLE_CLEARANCE_M = 0.006  # ... the hand's underside and its open upper finger this far off table and book
 SHELF_BACK_OFF_M = 0.012  # ... backs off until its fingertips are behind the book's near end
 SHELF_POKE_BELOW_TOP_M = 0.009  # ... the hand this far below the book's top when poking it with the fingertips
 SHELF_BACK_CLEARANCE_M = 0.0  # ... keeping the hand's underside clear of the neighbours (it comes within ~1 cm)
-SHELF_CLOSE_STEPS = 6  # ... closes its fingers there in this many steps (the book untouched for < 20 steps)
+SHELF_CLOSED_M = 0.004  # ... pokes once its fingers are this close (3 cm apart, the book's edge slid in between
+                        # them and was pinched)
+SHELF_CLOSE_STEPS = 10  # ... or after this many steps of closing behind it (the book untouched for < 20 steps)
 SHELF_WITHDRAW_M = 0.03  # ... and withdraws this far before rising
 #: The palm (robosuite's Panda hand collision box) relative to the grip point: it reaches this far either way
 #: along the fingers' closing line and across it, and its bottom is this far above the grip point.
@@ -220,6 +226,11 @@ class Hand:
         """Heading (rad) of the line between the two fingers (the direction they close along)."""
         data = self.sim.sim.data
         return _heading(data.get_geom_xpos("gripper0_finger2_collision") - data.get_geom_xpos("gripper0_finger1_collision"))
+
+    def finger_opening(self) -> float:
+        """How far apart the fingers are (m; the Panda's open 8 cm, 0 closed)."""
+        data = self.sim.sim.data
+        return float(data.get_joint_qpos("gripper0_finger_joint1") - data.get_joint_qpos("gripper0_finger_joint2"))
 
     def orientation(self) -> np.ndarray:
         """The hand's orientation (3, 3), world frame."""
@@ -624,14 +635,16 @@ class ShelveFlat(PickAndPlace):
     lowest part `SHELF_PASS_CLEARANCE_M` above their tops), slides it in under the compartment's ceiling until the
     fingers are `SHELF_FRONT_GAP_M` short of the front, and lowers it until its far end rests on the floor. Then
     the grip is loosened while the hand goes on down: the book pivots in the fingers about its far end and lies
-    down (tipped further with a rigid grip, the wrist would come down onto the neighbours). Let go, it settles
-    flat with its near end over the floor's front edge; the open hand, as low as the table allows (its top then
-    passes under the ceiling), pushes it in with its palm, backs off over its near end (no nearer the neighbours
-    than its underside and wrist clear them: the hand reaches 13-15 cm back), closes, and pokes it on with the
-    fingertips as far as the hand reaches (the book's centre ends ~2 cm short of the compartment's centre), then
-    withdraws. The push and the poke follow the release within a few steps, and the back-off starts as soon as the
-    pushed book slides on ahead of the palm, so the book never rests untouched for 20 steps before it is in (the
-    episode would be judged there: on 15 of 50 init states the back-off waited for the hand to stall first).
+    down (tipped further with a rigid grip, the wrist would come down onto the neighbours). Gripped again by its
+    near end, which overhangs the floor's front edge, it slides in on its floor with the hand (~2 cm) until the
+    lower finger, under the overhang, nears that edge. Let go, the open hand, as low as the table allows (its top
+    then passes under the ceiling), pushes it in with its palm, backs off over its near end (no nearer the
+    neighbours than its underside and wrist clear them: the hand reaches 13-15 cm back) closing its fingers on the
+    way, and once they are shut (3 cm apart, the book's edge slipped in between and was pinched) pokes it on with
+    the fingertips until the hand's top meets the ceiling's front edge (the book's centre ends ~1.5 cm short of the
+    compartment's centre), then withdraws. The push and the poke follow the release within a few steps, and the
+    back-off starts as soon as the pushed book slides on ahead of the palm, so the book never rests untouched for
+    20 steps before it is in (the episode would be judged there).
 
     Styles: off_centre slides it in `OFF_CENTRE_M` along the compartment's width; collision first carries the
     standing book through the first neighbour (as `PickAndPlace` does).
@@ -653,6 +666,8 @@ class ShelveFlat(PickAndPlace):
         over_target = [box for box in boxes if np.all(box[:, :2].min(axis=0) <= target[:2])
                        and np.all(box[:, :2].max(axis=0) >= target[:2])]
         self.floor = max(box[:, 2].max() for box in over_target if box[:, 2].max() <= target[2])
+        self.floor_front = min(float((box @ self.inward).min()) for box in over_target
+                               if box[:, 2].max() == self.floor)
         neighbours = np.concatenate([collision_points(sim, name) for name in task.neighbours])
         self.neighbour_top = float(neighbours[:, 2].max())
         self.table_top = float(collision_points(sim, task.manipulated)[:, 2].min())  # the book stands on it
@@ -719,6 +734,15 @@ class ShelveFlat(PickAndPlace):
         self._progress.append(self._along(self.hand.position()))
         return len(self._progress) > 4 and self._progress[-1] - self._progress[-5] < 0.001
 
+    def _room_under_overhang(self) -> float:
+        """How much further in the fingers below the compartment's floor level may go: the lower finger stays
+        `SHELF_SLIDE_IN_GAP_M` short of the floor's front edge."""
+        fingers = _robot_points(self.hand.sim, FINGER_GEOMS)
+        low = fingers[fingers[:, 2] < self.floor + 0.003]
+        if not len(low):
+            return np.inf
+        return self.floor_front - SHELF_SLIDE_IN_GAP_M - float((low @ self.inward).max())
+
     def _nearest_behind(self, height: float) -> float:
         """The nearest the hand may come back toward the neighbours (along the way in) with its grip point at
         `height`: every part of the hand and wrist lower than the clearance above their tops stays that
@@ -771,6 +795,16 @@ class ShelveFlat(PickAndPlace):
             action = hand.action(self._at(self._lay_along, position[2] - 0.01), grip, speed=0.3, orientation=tipped)
             tilt, _ = tilt_and_turn(sim, task.manipulated)
             if tilt < SHELF_LAID_TILT_DEG or position[2] < self._lowest_height() or self.counter > SHELF_LAY_STEPS:
+                self._next("slide_in")
+        elif self.phase == "slide_in":  # gripped by its near end, the laid book slides in on its floor with the hand
+            # as far as the lower finger, under the near end's overhang, clears the floor's front edge (~2 cm)
+            position = hand.position()
+            room = self._room_under_overhang()
+            action = hand.action(self._at(self._along(position) + min(room, 0.03), position[2]), 1.0, speed=0.4,
+                                 orientation=tipped)
+            if room < 0.003 or (self.counter > 6 and self._stalled()) or self.counter > SHELF_SLIDE_IN_STEPS:
+                self._progress = []
+                self._lay_along = self._along(position)
                 self._next("free")
         elif self.phase == "free":  # open, and down a little: the book settles flat off the fingers
             if self.counter == 1:
@@ -794,10 +828,10 @@ class ShelveFlat(PickAndPlace):
                 self._hold = self._at(near - 3 * SHELF_BACK_OFF_M, top - SHELF_POKE_BELOW_TOP_M)
                 self._back_limit = self._nearest_behind(self._hold[2])
                 self._next("back_off")
-        elif self.phase == "back_off":  # open, fast back and up at once behind the book's near end (the lower
-            # finger leaves from under it backward, the upper one passes over it), then close there: the book is
-            # left untouched for ~15 steps
-            action = hand.action(self._hold, -1.0, orientation=tipped)
+        elif self.phase == "back_off":  # fast back and up at once behind the book's near end, closing the fingers
+            # on the way (the lower finger leaves from under it backward, the upper one passes over it), then finish
+            # closing there: the book is left untouched for ~15 steps
+            action = hand.action(self._hold, 1.0, orientation=tipped)
             position = hand.position()
             behind = self._along(position) < max(self._tail - SHELF_BACK_OFF_M, self._back_limit)
             if (behind and position[2] > self._hold[2] - 0.008) or self.counter > 15:
@@ -805,10 +839,10 @@ class ShelveFlat(PickAndPlace):
                 self._next("close_behind")
         elif self.phase == "close_behind":
             action = hand.action(self._hold, 1.0, orientation=tipped)
-            if self.counter >= SHELF_CLOSE_STEPS:
+            if hand.finger_opening() < SHELF_CLOSED_M or self.counter >= SHELF_CLOSE_STEPS:
                 self._next("poke")
         elif self.phase == "poke":  # the closed fingertips push it on, as far as the hand reaches
-            action = hand.action(self._at(self.front - SHELF_PALM_GAP_M, self._hold[2]), 1.0, speed=0.5,
+            action = hand.action(self._at(self.front + SHELF_POKE_DEPTH_M, self._hold[2]), 1.0, speed=0.5,
                                  orientation=tipped)
             stalled = self._stalled()
             if (self.counter > 6 and stalled) or self.counter > 40:
