@@ -677,7 +677,7 @@ class ShelveFlat(PickAndPlace):
         self._hold = np.zeros(3)  # where the hand stays while turning, letting go, pushing
         self._across = self.target_across  # the hand's place across the compartment (the book centred on it)
         self._path: list[np.ndarray] = []  # way-points (world) of the slide in
-        self._lay_along = 0.0  # where along the way in the hand lays the book down
+        self._lay_along = 0.0  # where along the way in the hand lays the book down (after slide_in: lets it go)
         self._pushed = False  # whether the palm push has reached the book
         self._tail = 0.0  # where the book's near end is when the hand backs off behind it
         self._progress: list[float] = []  # the hand's place along the way in, while pushing or poking
