@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import time
 from pathlib import Path
 
 import pytest
@@ -10,6 +11,9 @@ import pytest
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("TOKENIZERS_PARALLELISM", "false")
 
+#: Unix time after which tests not yet started are skipped (set by `.ci/run` for the long run, so that it ends
+#: within CI's budget: the cases it did not reach are reported as skipped, with this reason, not cut off).
+DEADLINE_VARIABLE = "LEROBOT_JITI_TEST_DEADLINE"
 REPRODUCE_MARKER = "reproduce"
 LONG_MARKER = "long"
 #: markers whose tests the default run (`python -m pytest tests`) leaves out; a `-m` expression chooses them
@@ -37,6 +41,12 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     if deselected:
         config.hook.pytest_deselected(items=deselected)
         items[:] = kept
+
+
+def pytest_runtest_setup(item: pytest.Item) -> None:
+    deadline = os.environ.get(DEADLINE_VARIABLE)
+    if deadline and time.time() > float(deadline):
+        pytest.skip(f"{DEADLINE_VARIABLE} passed: CI's time budget ran out before this test started")
 
 
 @pytest.fixture(scope="session")

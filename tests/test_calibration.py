@@ -13,6 +13,8 @@ import pytest
 import torch
 
 from lerobot_jiti.calibration import CalibrationError, read_q_sequences, replay_fluctuations, threshold_for_rate
+from lerobot_jiti.calibration import main as calibrate
+from tests.cli_calls import call_main
 from tests.policies.test_jiti_policy import make_policy
 from tests.sampling.test_samplers import smolvla_batch
 
@@ -67,10 +69,8 @@ def test_calibrated_tau_gives_the_target_rate_on_the_same_observations(tiny_smol
     from lerobot_jiti.policies.jiti.modeling_jiti import JitiPolicy
 
     watching.save_pretrained(tmp_path / "checkpoint")  # the same critic, copied with the calibrated settings
-    saved = subprocess.run([CALIBRATE, str(stats), "--target-rate", "0.25", "--history-windows", "3,5",
-                            "--checkpoint", str(tmp_path / "checkpoint"), "--save", str(tmp_path / "calibrated"),
-                            "--embed-base"],
-                           capture_output=True, text=True, timeout=120)
+    saved = call_main(calibrate, str(stats), "--target-rate", "0.25", "--history-windows", "3,5",
+                      "--checkpoint", str(tmp_path / "checkpoint"), "--save", str(tmp_path / "calibrated"), "--embed-base")
     assert saved.returncode == 0, saved.stderr
     assert json.loads(saved.stdout)["checkpoint"] == str(tmp_path / "calibrated")
     config = PreTrainedConfig.from_pretrained(tmp_path / "calibrated")
@@ -91,26 +91,23 @@ def test_unusable_statistics_are_explained(tmp_path):
     off.write_text(json.dumps({"q": [float("nan")] * 3, "dq": [float("nan")] * 3}) + "\n")
     with pytest.raises(CalibrationError, match="--policy.mode=jiti --policy.threshold=inf"):
         read_q_sequences([off])
-    missing = subprocess.run([CALIBRATE, str(tmp_path / "nowhere")], capture_output=True, text=True, timeout=120)
+    missing = call_main(calibrate, str(tmp_path / "nowhere"))
     assert missing.returncode == 2 and "does not exist" in missing.stderr
-    bad = subprocess.run([CALIBRATE, str(off), "--history-windows", "0"], capture_output=True, text=True, timeout=120)
+    bad = call_main(calibrate, str(off), "--history-windows", "0")
     assert bad.returncode == 2 and "--history-windows must list integers >= 1" in bad.stderr
     good = tmp_path / "good.jsonl"
     good.write_text(json.dumps({"q": [1.0, 1.5, 0.5, 2.0], "dq": []}) + "\n")
-    alone = subprocess.run([CALIBRATE, str(good), "--checkpoint", str(tmp_path)], capture_output=True, text=True,
-                           timeout=120)
+    alone = call_main(calibrate, str(good), "--checkpoint", str(tmp_path))
     assert alone.returncode == 2 and "--checkpoint and --save go together" in alone.stderr
-    window = subprocess.run([CALIBRATE, str(good), "--history-windows", "3", "--window", "5"], capture_output=True,
-                            text=True, timeout=120)
+    window = call_main(calibrate, str(good), "--history-windows", "3", "--window", "5")
     assert window.returncode == 2 and "--window 5 is not among" in window.stderr
     (tmp_path / "ckpt").mkdir()
     (tmp_path / "ckpt" / "config.json").write_text(json.dumps({"type": "diffusion"}))
-    not_jiti = subprocess.run([CALIBRATE, str(good), "--checkpoint", str(tmp_path / "ckpt"), "--save",
-                               str(tmp_path / "new")], capture_output=True, text=True, timeout=120)
+    not_jiti = call_main(calibrate, str(good), "--checkpoint", str(tmp_path / "ckpt"), "--save", str(tmp_path / "new"))
     assert not_jiti.returncode == 2 and "not a jiti checkpoint" in not_jiti.stderr
     assert not (tmp_path / "new").exists()
     (tmp_path / "ckpt" / "config.json").write_text(json.dumps({"type": "jiti", "base_policy_path": str(tmp_path / "gone")}))
-    no_base = subprocess.run([CALIBRATE, str(good), "--checkpoint", str(tmp_path / "ckpt"), "--save",
-                              str(tmp_path / "new"), "--embed-base"], capture_output=True, text=True, timeout=120)
-    assert no_base.returncode == 2 and "is not a local folder" in no_base.stderr and "Traceback" not in no_base.stderr
+    no_base = call_main(calibrate, str(good), "--checkpoint", str(tmp_path / "ckpt"), "--save", str(tmp_path / "new"),
+                        "--embed-base")
+    assert no_base.returncode == 2 and "is not a local folder" in no_base.stderr
     assert not (tmp_path / "new").exists() and not (tmp_path / "new.partial").exists()

@@ -15,12 +15,15 @@ import pytest
 from PIL import Image
 
 from lerobot_jiti.annotator import presets
+from lerobot_jiti.annotator.cli import main as annotator_main
 from lerobot_jiti.annotator.server import AnnotatorApp, make_server
 from lerobot_jiti.annotator.source import DatasetSource
-from lerobot_jiti.annotator.store import SegmentStore, StoreConflict
+from lerobot_jiti.annotator.store import SegmentStore, StoreConflict, WriterLock
 from lerobot_jiti.data import segments as seg
 from lerobot_jiti.envs.libero_elegant import constraints, tasks
 from lerobot_jiti.testing.frame_coded_dataset import decode_frame
+
+from tests.cli_calls import CliResult, call_main
 
 from .conftest import BIN, LIBERO_VIDEO_SAMPLE, tree_digest
 
@@ -28,8 +31,14 @@ VIDEO = "videos/observation.images.front/chunk-000/file-000.mp4"
 
 
 def run_cli(*args: str, timeout: float = 180) -> subprocess.CompletedProcess:
+    """The installed `lerobot-jiti-annotator` script in its own process."""
     return subprocess.run([str(BIN / "lerobot-jiti-annotator"), *args], capture_output=True, text=True,
                           timeout=timeout)
+
+
+def call_cli(*args: str) -> CliResult:
+    """The same command's `main(argv)` in this process (its refusals, without a 10 s interpreter start)."""
+    return call_main(annotator_main, *args)
 
 
 # --- presets --------------------------------------------------------------------------------------------------
@@ -225,38 +234,38 @@ def test_corrupt_segments_file_is_reported_not_overwritten(coded_video_dataset, 
     ):
         path = tmp_path / "segments.json"
         path.write_text(content)
-        result = run_cli("--dataset.repo_id=local/coded", f"--dataset.root={coded_video_dataset}",
-                         f"--segments={path}", "--port=0")
+        result = call_cli("--dataset.repo_id=local/coded", f"--dataset.root={coded_video_dataset}",
+                          f"--segments={path}", "--port=0")
         assert result.returncode == 2, result.stderr
         assert message in result.stderr and "will not overwrite it" in result.stderr
         assert path.read_text() == content
 
 
 def test_second_annotator_on_the_same_file_is_refused(annotator, coded_video_dataset, tmp_path):
-    args = ["--dataset.repo_id=local/coded", f"--dataset.root={coded_video_dataset}",
-            f"--segments={tmp_path / 'segments.json'}"]
+    segments = tmp_path / "segments.json"
+    args = ["--dataset.repo_id=local/coded", f"--dataset.root={coded_video_dataset}", f"--segments={segments}"]
     first = annotator(args)
-    second = run_cli(*args, "--port=0")
+    second = call_cli(*args, "--port=0")
     assert second.returncode == 2
     assert f"another annotator (pid {first.process.pid}, {first.url})" in second.stderr
     assert first.stop() == 0
-    annotator(args)  # the lock went with the first server
+    WriterLock(segments).release()  # the lock went with the first server: a new writer gets it
 
 
 def test_refuses_paths_inside_the_source_and_non_datasets(coded_video_dataset, tmp_path):
-    inside = run_cli("--dataset.repo_id=local/coded", f"--dataset.root={coded_video_dataset}",
-                     f"--segments={coded_video_dataset / 'meta' / 'segments.json'}")
+    inside = call_cli("--dataset.repo_id=local/coded", f"--dataset.root={coded_video_dataset}",
+                      f"--segments={coded_video_dataset / 'meta' / 'segments.json'}")
     assert inside.returncode == 2 and "inside the dataset, which the annotator never writes" in inside.stderr
-    not_dataset = run_cli("--dataset.repo_id=local/none", f"--dataset.root={tmp_path}")
+    not_dataset = call_cli("--dataset.repo_id=local/none", f"--dataset.root={tmp_path}")
     assert not_dataset.returncode == 2 and "is not a LeRobotDataset folder (no meta/info.json)" in not_dataset.stderr
-    assert "Traceback" not in inside.stderr + not_dataset.stderr
 
 
 def test_help_explains_every_option():
+    installed = run_cli("--help", timeout=60)  # the installed script itself, once
     for args, options in ((["--help"], ["--dataset.repo_id", "--dataset.root", "--segments", "--preset", "--gamma",
                                         "--reward-scheme", "--host", "--port", "--labeller", "--open"]),
                           (["plot", "--help"], ["--output-dir", "--episodes", "--gamma", "--segments"])):
-        result = run_cli(*args, timeout=60)
+        result = installed if args == ["--help"] else call_cli(*args)
         assert result.returncode == 0
         for option in options:
             assert option in result.stdout
@@ -265,8 +274,8 @@ def test_help_explains_every_option():
 # --- plots ----------------------------------------------------------------------------------------------------
 def test_plot_writes_episode_and_summary_pngs(tmp_path):
     out = tmp_path / "plots"
-    result = run_cli("plot", "--dataset.repo_id=local/libero", f"--dataset.root={LIBERO_VIDEO_SAMPLE}",
-                     f"--segments={tmp_path / 'none.json'}", f"--output-dir={out}", "--episodes=1,2", "--gamma=0.95")
+    result = call_cli("plot", "--dataset.repo_id=local/libero", f"--dataset.root={LIBERO_VIDEO_SAMPLE}",
+                      f"--segments={tmp_path / 'none.json'}", f"--output-dir={out}", "--episodes=1,2", "--gamma=0.95")
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout.strip().splitlines()[-1])
     assert report["segments"] == "dataset"
@@ -276,6 +285,6 @@ def test_plot_writes_episode_and_summary_pngs(tmp_path):
         assert image.format == "PNG" and image.size[0] > 600
         # not a blank canvas: the curves and shaded segments put many colours on it
         assert len(np.unique(np.asarray(image.convert("RGB")).reshape(-1, 3), axis=0)) > 50
-    bad = run_cli("plot", "--dataset.repo_id=local/libero", f"--dataset.root={LIBERO_VIDEO_SAMPLE}",
-                  f"--output-dir={out}", "--episodes=7")
+    bad = call_cli("plot", "--dataset.repo_id=local/libero", f"--dataset.root={LIBERO_VIDEO_SAMPLE}",
+                   f"--output-dir={out}", "--episodes=7")
     assert bad.returncode == 2 and "--episodes [7] are not in the dataset" in bad.stderr

@@ -9,21 +9,27 @@ from pathlib import Path
 
 import pytest
 
+from lerobot_jiti.bench.cli import main as bench_main
+from tests.cli_calls import call_main
+
 BENCH = str(Path(sys.executable).with_name("lerobot-jiti-bench"))
 
 
-def run_bench(tmp_path: Path, command: str, *args: str) -> dict:
-    """Run one sub-command with --output and return the JSON it wrote."""
+def run_bench(tmp_path: Path, command: str, *args: str, installed: bool = False) -> dict:
+    """Run one sub-command with --output and return the JSON it wrote: in this process, or with
+    `installed=True` as the installed script in its own."""
     output = tmp_path / f"{command}.json"
-    result = subprocess.run(
-        [BENCH, command, *args, "--output", str(output)], capture_output=True, text=True, timeout=600
-    )
+    argv = [command, *args, "--output", str(output)]
+    if installed:
+        result = subprocess.run([BENCH, *argv], capture_output=True, text=True, timeout=600)
+    else:
+        result = call_main(bench_main, *argv)
     assert result.returncode == 0, result.stderr[-3000:]
     return json.loads(output.read_text())
 
 
 def test_bench_sampling_prints_json(tmp_path):
-    figures = run_bench(tmp_path, "sampling", "--repeats", "1")
+    figures = run_bench(tmp_path, "sampling", "--repeats", "1", installed=True)
     assert figures["image_tokens_per_camera"] == 64 and figures["cameras"] == 2
     for key in ("naive_ms", "shared_prefix_ms", "naive_over_shared"):
         assert sorted(figures[key], key=int) == ["1", "4", "8", "16"]
@@ -57,7 +63,7 @@ def test_bench_rollout_times_each_mode_in_the_control_loop(tmp_path):
         assert mode["decision"]["median_ms"] > 0 and isinstance(mode["decision_fits_tick"], bool)
     assert modes["off"]["intervention_rate"] == 0.0 and modes["full"]["intervention_rate"] == 1.0
     assert figures["decision_over_off"]["off"] == 1.0
-    bad = subprocess.run([BENCH, "rollout", "--camera-size", "big"], capture_output=True, text=True, timeout=120)
+    bad = call_main(bench_main, "rollout", "--camera-size", "big")
     assert bad.returncode == 2 and "--camera-size must be WIDTHxHEIGHT" in bad.stderr
 
 
@@ -71,8 +77,7 @@ def test_bench_dataloading_times_both_readers_on_a_dataset(tmp_path):
     assert figures["lerobot_reader_ms_per_sample"] > 0 and figures["in_memory_columns_ms_per_sample"] > 0
     ratio = figures["lerobot_reader_ms_per_sample"] / figures["in_memory_columns_ms_per_sample"]
     assert figures["speedup"] == pytest.approx(ratio)
-    bad = subprocess.run([BENCH, "dataloading", "--dataset-root", str(tmp_path)], capture_output=True, text=True,
-                         timeout=120)
+    bad = call_main(bench_main, "dataloading", "--dataset-root", str(tmp_path))
     assert bad.returncode == 2 and "is not a LeRobot dataset" in bad.stderr
 
 

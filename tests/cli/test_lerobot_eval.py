@@ -9,16 +9,20 @@ import sys
 from pathlib import Path
 
 import pytest
+from lerobot.scripts.lerobot_eval import main as lerobot_eval_main
 
 from lerobot_jiti.policies.jiti.configuration_jiti import JitiConfig
 from lerobot_jiti.policies.jiti.modeling_jiti import JitiPolicy
+from tests.cli_calls import call_lerobot_script
 
 LEROBOT_EVAL = str(Path(sys.executable).with_name("lerobot-eval"))
 
 
-def lerobot_eval(output_dir: Path, *policy_args: str, seed: int = 1000) -> tuple[dict, list[dict]]:
-    command = [
-        LEROBOT_EVAL,
+def lerobot_eval(output_dir: Path, *policy_args: str, seed: int = 1000, in_process: bool = True
+                 ) -> tuple[dict, list[dict]]:
+    """`lerobot-eval` on 2 synchronous jiti_reach episodes; in this process unless `in_process=False` (the
+    installed script, which must find the plugin by itself)."""
+    args = [
         *policy_args,
         "--policy.device=cpu",
         f"--policy.stats_dir={output_dir}",
@@ -26,11 +30,15 @@ def lerobot_eval(output_dir: Path, *policy_args: str, seed: int = 1000) -> tuple
         "--env.episode_length=20",
         "--eval.n_episodes=2",
         "--eval.batch_size=2",
+        "--eval.use_async_envs=false",  # worker processes would re-import torch and LeRobot (~11 s)
         f"--seed={seed}",
         f"--output_dir={output_dir}",
     ]
-    env = {**os.environ, "HF_HUB_OFFLINE": "1"}
-    result = subprocess.run(command, capture_output=True, text=True, env=env, timeout=600)
+    if in_process:
+        result = call_lerobot_script(lerobot_eval_main, *args)
+    else:
+        env = {**os.environ, "HF_HUB_OFFLINE": "1"}
+        result = subprocess.run([LEROBOT_EVAL, *args], capture_output=True, text=True, env=env, timeout=600)
     assert result.returncode == 0, result.stderr[-4000:]
     info = json.loads((output_dir / "eval_info.json").read_text())
     episodes = [json.loads(line) for line in (output_dir / "jiti_episodes.jsonl").read_text().splitlines()]
@@ -47,7 +55,8 @@ def lerobot_eval(output_dir: Path, *policy_args: str, seed: int = 1000) -> tuple
 )
 def test_eval_runs_every_mode(tiny_smolvla, tmp_path, mode_args, check):
     info, episodes = lerobot_eval(
-        tmp_path, "--policy.type=jiti", f"--policy.base_policy_path={tiny_smolvla}", *mode_args
+        tmp_path, "--policy.type=jiti", f"--policy.base_policy_path={tiny_smolvla}", *mode_args,
+        in_process=check != "jiti",
     )
     assert info["overall"]["n_episodes"] == 2
     assert len(episodes) == 2

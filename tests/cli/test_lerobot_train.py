@@ -8,7 +8,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+from lerobot.scripts.lerobot_eval import main as lerobot_eval_main
+from lerobot.scripts.lerobot_train import main as lerobot_train_main
 from safetensors.torch import load_file
+
+from tests.cli_calls import call_lerobot_script
 
 BIN = Path(sys.executable).parent
 TRAIN_CONFIG = Path(__file__).resolve().parents[2] / "policies" / "jiti_critic_train.json"
@@ -59,7 +63,10 @@ def test_train_resume_and_evaluate(tiny_smolvla, reward_dataset, tmp_path):
     assert (checkpoint / "policy_preprocessor.json").is_file()
     assert list((tmp_path / "cache").glob("*.safetensors")), "the feature cache was not built"
 
-    run([str(BIN / "lerobot-train"), f"--config_path={checkpoint / 'train_config.json'}", "--resume=true", "--steps=10"])
+    # resumed and evaluated in this process (the first run above is the installed script)
+    resumed_run = call_lerobot_script(lerobot_train_main, f"--config_path={checkpoint / 'train_config.json'}",
+                                      "--resume=true", "--steps=10")
+    assert resumed_run.returncode == 0, resumed_run.stderr[-4000:]
     resumed = output_dir / "checkpoints" / "last"
     assert json.loads((resumed / "training_state" / "training_step.json").read_text())["step"] == 10
     second = load_file(resumed / "pretrained_model" / "model.safetensors")
@@ -67,8 +74,8 @@ def test_train_resume_and_evaluate(tiny_smolvla, reward_dataset, tmp_path):
     assert not (first[key] == second[key]).all(), "resuming did not keep training the critic"
 
     eval_dir = tmp_path / "eval"
-    run([
-        str(BIN / "lerobot-eval"),
+    evaluated = call_lerobot_script(
+        lerobot_eval_main,
         f"--policy.path={resumed / 'pretrained_model'}",
         "--policy.device=cpu",
         f"--policy.stats_dir={eval_dir}",
@@ -76,8 +83,10 @@ def test_train_resume_and_evaluate(tiny_smolvla, reward_dataset, tmp_path):
         "--env.episode_length=20",
         "--eval.n_episodes=2",
         "--eval.batch_size=2",
+        "--eval.use_async_envs=false",
         f"--output_dir={eval_dir}",
-    ])
+    )
+    assert evaluated.returncode == 0, evaluated.stderr[-4000:]
     assert json.loads((eval_dir / "eval_info.json").read_text())["overall"]["n_episodes"] == 2
     episodes = [json.loads(line) for line in (eval_dir / "jiti_episodes.jsonl").read_text().splitlines()]
     assert all(len(e["q"]) == e["decisions"] == 2 for e in episodes)

@@ -9,6 +9,10 @@ import sys
 from pathlib import Path
 
 import pytest
+from lerobot.scripts.lerobot_eval import main as lerobot_eval_main
+
+from lerobot_jiti.report.cli import main as report_main
+from tests.cli_calls import call_lerobot_script, call_main
 
 BIN = Path(sys.executable).parent
 
@@ -46,7 +50,8 @@ def test_state_only_eval_with_async_workers_and_report(tiny_state_act, tmp_path)
     episodes = [json.loads(line) for line in (tmp_path / "libero_elegant_episodes.jsonl").read_text().splitlines()]
     assert sorted(e["task"] for e in episodes) == ["T-0", "T-0", "T-2", "T-2"]
     assert all(e["steps"] == 25 and not e["task_success"] for e in episodes)  # random weights, truncated
-    result = run([str(BIN / "lerobot-jiti-report"), str(tmp_path)])
+    result = call_main(report_main, str(tmp_path))
+    assert result.returncode == 0, result.stderr
     report = json.loads((tmp_path / "report.json").read_text())
     assert report["overall"]["episodes"] == 4
     assert report["overall"]["esr"] == report["lerobot_eval_pc_success"]
@@ -54,8 +59,13 @@ def test_state_only_eval_with_async_workers_and_report(tiny_state_act, tmp_path)
 
 
 def test_camera_eval_runs_a_libero_shaped_smolvla(tiny_smolvla, tmp_path):
-    run([
-        str(BIN / "lerobot-eval"),
+    """In this process (the async test above runs the installed script), synchronous: one env."""
+    # robosuite's first import keeps its importer's frames alive; imported inside eval_main it would pin
+    # eval_main's frame, and with it the policy whose release writes jiti_episodes.jsonl.
+    import robosuite  # noqa: F401
+
+    evaluated = call_lerobot_script(
+        lerobot_eval_main,
         "--policy.type=jiti",
         f"--policy.base_policy_path={tiny_smolvla}",
         "--policy.mode=full",
@@ -70,11 +80,14 @@ def test_camera_eval_runs_a_libero_shaped_smolvla(tiny_smolvla, tmp_path):
         f"--env.stats_dir={tmp_path}",
         "--eval.n_episodes=1",
         "--eval.batch_size=1",
+        "--eval.use_async_envs=false",
         f"--output_dir={tmp_path}",
-    ])
+    )
+    assert evaluated.returncode == 0, evaluated.stderr[-4000:]
     info = json.loads((tmp_path / "eval_info.json").read_text())
     assert info["overall"]["n_episodes"] == 1
-    result = run([str(BIN / "lerobot-jiti-report"), str(tmp_path), "--plot-episodes", "0"])
+    result = call_main(report_main, str(tmp_path), "--plot-episodes", "0")
+    assert result.returncode == 0, result.stderr
     report = json.loads((tmp_path / "report.json").read_text())
     assert report["overall"]["interventions_per_episode"] == 2  # full mode, 12 steps, chunks of 10
     assert (tmp_path / "q_trace_0.png").stat().st_size > 1000 and "q_trace_0.png" in result.stdout

@@ -14,6 +14,9 @@ import numpy as np
 import pytest
 
 from lerobot_jiti.data import segments as seg
+from lerobot_jiti.data.annotate import main as annotate_main
+from lerobot_jiti.data.collect import main as collect_main
+from tests.cli_calls import call_main
 
 SAMPLE = Path(__file__).resolve().parents[1] / "fixtures" / "libero_elegant_sample"
 BIN = Path(sys.executable).parent
@@ -76,8 +79,9 @@ def test_annotate_round_trip_leaves_the_source_untouched(tmp_path):
     stats = json.loads((tmp_path / "annotated" / "meta" / "stats.json").read_text())
     assert stats["next.reward"]["max"] == [1.0]
     # re-annotating the annotated copy with the binary scheme replaces the column
-    run([str(BIN / "lerobot-jiti-annotate"), f"--root={tmp_path / 'annotated'}", "--reward-scheme=binary",
-         f"--output-root={tmp_path / 'binary'}"])
+    rebinarised = call_main(annotate_main, f"--root={tmp_path / 'annotated'}", "--reward-scheme=binary",
+                            f"--output-root={tmp_path / 'binary'}")
+    assert rebinarised.returncode == 0, rebinarised.stderr[-4000:]
     binary = episode_rewards(tmp_path / "binary")
     for episode, values in binary.items():
         holds_elegant = any(s.episode == episode for s in moved)
@@ -98,8 +102,7 @@ def test_malformed_segments_name_the_entry(tmp_path, entry, message):
     first = {"episode": 0, "start": 150, "end": 175, "label": "elegant"}
     path = tmp_path / "bad.json"
     path.write_text(json.dumps({"format": seg.FORMAT, "segments": [first, entry]}))
-    result = run([str(BIN / "lerobot-jiti-annotate"), f"--root={SAMPLE}", f"--segments={path}",
-                  f"--output-root={tmp_path / 'out'}"], check=False)
+    result = call_main(annotate_main, f"--root={SAMPLE}", f"--segments={path}", f"--output-root={tmp_path / 'out'}")
     assert result.returncode == 2
     assert __import__("re").search(message, result.stderr), result.stderr[-500:]
     assert not (tmp_path / "out").exists()
@@ -112,7 +115,7 @@ def test_overlapping_elegant_segments_are_refused():
 
 
 def test_annotate_refuses_to_write_into_the_source(tmp_path):
-    result = run([str(BIN / "lerobot-jiti-annotate"), f"--root={SAMPLE}", f"--output-root={SAMPLE / 'x'}"], check=False)
+    result = call_main(annotate_main, f"--root={SAMPLE}", f"--output-root={SAMPLE / 'x'}")
     assert result.returncode == 2 and "never edited" in result.stderr
 
 
@@ -131,21 +134,19 @@ def test_collect_refuses_a_stale_libero_config(tmp_path, monkeypatch):
 
 def test_collect_is_seeded_resumable_and_styles_match_verdicts(tmp_path):
     root = tmp_path / "ds"
+    args = [f"--output-root={root}", "--repo-id=local/c", "--tasks=T-0", "--seed=7"]
 
-    def collect(episodes: int) -> subprocess.CompletedProcess:
-        return run([str(BIN / "lerobot-jiti-collect"), f"--output-root={root}", "--repo-id=local/c", "--tasks=T-0",
-                    f"--episodes-per-task={episodes}", "--seed=7"])
-
-    collect(3)
+    first_run = call_main(collect_main, *args, "--episodes-per-task=2")  # in this process
+    assert first_run.returncode == 0, first_run.stderr[-4000:]
     first = json.loads((root / "meta" / "elegance_episodes.json").read_text())
-    result = collect(5)  # resumes after episode 3
-    assert "| T-0 | 5 |" in result.stdout  # the dataset table it prints
+    result = run([str(BIN / "lerobot-jiti-collect"), *args, "--episodes-per-task=3"])  # resumes after episode 2
+    assert "| T-0 | 3 |" in result.stdout  # the dataset table it prints
     records = json.loads((root / "meta" / "elegance_episodes.json").read_text())
-    assert [r["episode"] for r in records] == list(range(5)) and records[:3] == first
+    assert [r["episode"] for r in records] == list(range(3)) and records[:2] == first
     sample = json.loads((SAMPLE / "meta" / "elegance_episodes.json").read_text())
-    assert [(r["style"], r["noise"], r["length"]) for r in first] == [
+    assert [(r["style"], r["noise"], r["length"]) for r in records] == [
         (r["style"], r["noise"], r["length"]) for r in sample[:3]
-    ], "same seed, same episodes as the committed sample"
+    ], "same seed, same episodes as the committed sample (the resumed one included)"
     agree = [verdict_agrees(r) for r in records + sample if r["style"] != "jittery"]
     assert sum(agree) / len(agree) >= 0.8, records
 
@@ -162,7 +163,8 @@ def test_train_the_critic_on_the_collected_dataset(tmp_path):
     from lerobot_jiti.testing.tiny_policies import build_tiny_state_policy
 
     base = build_tiny_state_policy("act", tmp_path / "act", env_dim=ENV_STATE_DIM, n_action_steps=10)
-    run([str(BIN / "lerobot-jiti-annotate"), f"--root={SAMPLE}", f"--output-root={tmp_path / 'annotated'}"])
+    annotated = call_main(annotate_main, f"--root={SAMPLE}", f"--output-root={tmp_path / 'annotated'}")
+    assert annotated.returncode == 0, annotated.stderr[-4000:]
     run([
         str(BIN / "lerobot-train"), "--policy.type=jiti", f"--policy.base_policy_path={base}",
         f"--policy.feature_cache_dir={tmp_path / 'cache'}", "--policy.push_to_hub=false", "--policy.device=cpu",

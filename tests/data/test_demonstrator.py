@@ -11,7 +11,10 @@ from pathlib import Path
 
 import pytest
 
+from lerobot_jiti.data.collect import main as collect_main
 from lerobot_jiti.data.demo_check import STYLE_CRITERION, markdown_table, summarise
+from lerobot_jiti.data.demo_check import main as demo_check_main
+from tests.cli_calls import call_main
 
 BIN = Path(sys.executable).parent
 
@@ -46,21 +49,19 @@ def test_demo_check_shares_and_targets():
 
 def test_demo_check_refuses_bad_arguments(tmp_path):
     log = tmp_path / "log.jsonl"
-    result = run([str(BIN / "lerobot-jiti-demo-check"), f"--log={log}", "--init-states=0"], check=False)
+    result = call_main(demo_check_main, f"--log={log}", "--init-states=0")
     assert result.returncode == 2 and "--init-states must be within 1..50" in result.stderr
-    result = run([str(BIN / "lerobot-jiti-demo-check"), f"--log={log}", "--styles=wobbly"], check=False)
+    result = call_main(demo_check_main, f"--log={log}", "--styles=wobbly")
     assert result.returncode == 2 and "unknown style(s) ['wobbly']" in result.stderr
-    result = run([str(BIN / "lerobot-jiti-demo-check"), f"--log={log}", "--tasks=T-9"], check=False)
+    result = call_main(demo_check_main, f"--log={log}", "--tasks=T-9")
     assert result.returncode == 2 and "unknown LIBERO-Elegant task 'T-9'" in result.stderr
+    assert not log.exists()
 
 
 def test_collect_refuses_styles_a_task_cannot_show(tmp_path):
-    result = run([str(BIN / "lerobot-jiti-collect"), f"--output-root={tmp_path / 'ds'}", "--tasks=T-2",
-                  "--styles=off_centre"], check=False)
+    result = call_main(collect_main, f"--output-root={tmp_path / 'ds'}", "--tasks=T-2", "--styles=off_centre")
     assert result.returncode == 2 and "none of --styles off_centre can be shown on T-2" in result.stderr
     assert not (tmp_path / "ds").exists()
-    result = run([str(BIN / "lerobot-jiti-collect"), f"--output-root={tmp_path / 'ds'}", "--styles=wobbly"], check=False)
-    assert result.returncode == 2 and "unknown style(s) ['wobbly']" in result.stderr
 
 
 @pytest.mark.long

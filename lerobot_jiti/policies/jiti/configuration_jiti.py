@@ -114,8 +114,9 @@ class JitiConfig(PreTrainedConfig):
     # (`sampling/noise_streams.py`). None: torch's seed when the policy is built, i.e. `lerobot-eval --seed`.
     seed: int | None = None
     # Folder where per-episode JITI statistics (decisions, interventions, q/dq traces, chosen indices)
-    # are appended as JSON lines (`jiti_episodes.jsonl`) at every reset and at exit; typically the same
-    # folder as lerobot-eval's `--output_dir`. None keeps them in memory only (`policy.episode_statistics`).
+    # are appended as JSON lines (`jiti_episodes.jsonl`) at every reset and when the policy is released (at the
+    # latest at exit); typically the same folder as lerobot-eval's `--output_dir`. None keeps them in memory
+    # only (`policy.episode_statistics`).
     stats_dir: str | None = None
 
     # [Critic training: data and rewards (lerobot-train --policy.type=jiti)]

@@ -18,11 +18,11 @@ like the base would. The base is never part of this module's parameters or state
 
 from __future__ import annotations
 
-import atexit
 import hashlib
 import json
 import logging
 import time
+import weakref
 from collections import deque
 from pathlib import Path
 from typing import Any
@@ -139,9 +139,10 @@ class JitiPolicy(PreTrainedPolicy):
         self._episode_log = EpisodeLog(config.stats_dir)
         self._warned: set[str] = set()
         self.reset()
-        # lerobot-eval never resets after its last rollout: write the episodes still open at exit. The
-        # callback holds only the small log and controller, not the model.
-        atexit.register(self._episode_log.close_batch, self.controller)
+        # lerobot-eval never resets after its last rollout: write the episodes still open when the policy is
+        # released (a script that evaluates in-process) or, at the latest, at exit. The callback holds only the
+        # small log and controller, not the model.
+        weakref.finalize(self, self._episode_log.close_batch, self.controller)
 
     # --- construction helpers ------------------------------------------------------------------------
     @property
