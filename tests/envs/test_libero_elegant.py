@@ -125,6 +125,9 @@ CRITERION_OF_STYLE = {
     [("T-1", s, 0) for s in ("elegant", *CRITERION_OF_STYLE)]
     + [("T-2", s, 0) for s in ("elegant", "premature_release", "collision")]
     + [("T-5", s, 0) for s in ("elegant", "misaligned", "collision")]
+    # let go above the compartment after a fast descent, the book swung into a wall and leant on it (no drop):
+    # lowered as slowly as a placement it drops square onto the floor
+    + [("T-5", "premature_release", 15)]
     + [("T-0", s, 0) for s in ("elegant", "premature_release", "misaligned", "collision")]
     # the plate dragged clear of the cabinet, then pushed by its lip with the front finger holding it down (it
     # shoves the cream cheese off its goal), steered against its veer

@@ -108,6 +108,7 @@ GRASP_DEPTH_M = 0.028  # top grasp: the grip point this far below the object's t
 #: book is still 5-6 cm above the floor.
 EDGE_GRASPED_KINDS = ("black_book",)
 EDGE_GRASP_DEPTH_M = 0.02
+LOWER_SPEED = 0.3  # translation action cap while lowering an object onto its holder
 EDGE_TURN_SPEED = 0.3  # turn action cap while carrying an edge-held object into a narrow compartment (~1 deg/step)
 NARROW_COMPARTMENT_M = 0.08  # a target region narrower than this (T-4's: 5.6 cm) leaves the fingers no room
 GAIN = 12.0  # translation action per metre of error (1 unit ~ 1 cm per step at full scale)
@@ -415,6 +416,10 @@ class PickAndPlace(Skill):
         # An object held by its handle is let go as soon as it rests on the holder: the hand cannot press it down,
         # and lowered on, it tipped T-3's pan (hanging ~20 deg from its handle) back up and dragged it 3 cm off.
         self._open_on_landing = _kind(task.manipulated) in HANDLE_GRASPED_KINDS
+        # premature_release over a compartment goes down as slowly as a placement: at full speed the hanging book
+        # swung into T-5's compartment walls and was let go leaning on one, neither dropped nor placed (7 of 50
+        # init states; lowered slowly it is let go square above the floor and drops: 47 of 50 flag it).
+        self._release_speed = LOWER_SPEED if task.turn_with_target else 1.0
         self._carry_z = 0.0
         self._hang = 0.0  # height of the hand above the held object's lowest point
         self._beside: np.ndarray | None = None  # collision style: where the sweep through the neighbour starts
@@ -577,7 +582,8 @@ class PickAndPlace(Skill):
         elif self.phase == "release_high":  # down to RELEASE_HEIGHT_M above the resting height, then open
             rest_z = self._resting_hand_height()
             goal = np.array([self._point[0], self._point[1], max(rest_z + RELEASE_HEIGHT_M, hand.position()[2] - 0.3)])
-            action = hand.action(goal, 1.0, self._heading_error(), yaw_speed=self._turn_speed)
+            action = hand.action(goal, 1.0, self._heading_error(), speed=self._release_speed,
+                                 yaw_speed=self._turn_speed)
             if hand.distance(goal) < 0.01 or self.counter > 60:
                 self._next("open")
         elif self.phase == "lower":  # slowly down until the object rests on the holder (the hand stalls)
@@ -587,8 +593,8 @@ class PickAndPlace(Skill):
             # compartment on the way in), then stop: turning the hand against the holder wedges the object
             landed = touches(sim, task.manipulated, task.holder, contacts)
             heading_error = 0.0 if landed else self._heading_error()
-            action = hand.action(np.array([point[0], point[1], point[2] - 0.15]), 1.0, heading_error, speed=0.3,
-                                 yaw_speed=self._turn_speed)
+            action = hand.action(np.array([point[0], point[1], point[2] - 0.15]), 1.0, heading_error,
+                                 speed=LOWER_SPEED, yaw_speed=self._turn_speed)
             self._heights.append(hand.position()[2])
             stalled = len(self._heights) > 6 and self._heights[-7] - self._heights[-1] < 0.002
             # Resting: the object sits on the holder; or the hand itself is stopped by the holder with the object
