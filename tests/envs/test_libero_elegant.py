@@ -128,6 +128,9 @@ CRITERION_OF_STYLE = {
     # let go above the compartment after a fast descent, the book swung into a wall and leant on it (no drop):
     # lowered as slowly as a placement it drops square onto the floor
     + [("T-5", "premature_release", 15)]
+    # the pan taken by its rim hangs 22 deg; lowered with only the hand's yaw steered the hand rocked +-2-3 cm and
+    # the pan landed 3.5 cm off the cook region's centre: lowered with the hand's orientation held it lands on it
+    + [("T-3", "elegant", 18)]
     + [("T-0", s, 0) for s in ("elegant", "premature_release", "misaligned", "collision")]
     # the plate dragged clear of the cabinet, then pushed by its lip with the front finger holding it down (it
     # shoves the cream cheese off its goal), steered against its veer

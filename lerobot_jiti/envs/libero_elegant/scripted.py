@@ -339,7 +339,8 @@ def _handle_grasp(sim: Any, name: str, centre: np.ndarray, neighbours: tuple[str
     """Grip the handle (the collision geom farthest from the object's centre) square across it, where along it
     the palm stays clear of the neighbours by `GRIP_CLEARANCE_M` (nearest the handle's middle); None where
     no such point exists. (The palm is 21 cm long across the fingers: over the frying pan's handle it reaches
-    T-3's moka pot in 3 of 8 init states; gripping the handle turned 30-45 deg lets the pan slip out.)"""
+    T-3's moka pot in 44 of LIBERO's 50 init states; gripping the handle turned 10 deg let the pan slip out in 3 of
+    the 7 more it would clear, turned 30-45 deg it slips out at once.)"""
     model, data = sim.sim.model._model, sim.sim.data._data
     geoms = [model.geom(g).id for g in model_of(sim, name).contact_geoms]
     handle = max(geoms, key=lambda g: np.linalg.norm(data.geom_xpos[g][:2] - centre[:2]))
@@ -416,6 +417,9 @@ class PickAndPlace(Skill):
         # An object held by its handle is let go as soon as it rests on the holder: the hand cannot press it down,
         # and lowered on, it tipped T-3's pan (hanging ~20 deg from its handle) back up and dragged it 3 cm off.
         self._open_on_landing = _kind(task.manipulated) in HANDLE_GRASPED_KINDS
+        # ... and is lowered with the hand's orientation held (see `_descent_orientation`)
+        self._hold_orientation_descending = _kind(task.manipulated) in HANDLE_GRASPED_KINDS
+        self._held_orientation: np.ndarray | None = None
         # premature_release over a compartment goes down as slowly as a placement: at full speed the hanging book
         # swung into T-5's compartment walls and was let go leaning on one, neither dropped nor placed (7 of 50
         # init states; lowered slowly it is let go square above the floor and drops: 47 of 50 flag it).
@@ -583,7 +587,7 @@ class PickAndPlace(Skill):
             rest_z = self._resting_hand_height()
             goal = np.array([self._point[0], self._point[1], max(rest_z + RELEASE_HEIGHT_M, hand.position()[2] - 0.3)])
             action = hand.action(goal, 1.0, self._heading_error(), speed=self._release_speed,
-                                 yaw_speed=self._turn_speed)
+                                 yaw_speed=self._turn_speed, orientation=self._descent_orientation())
             if hand.distance(goal) < 0.01 or self.counter > 60:
                 self._next("open")
         elif self.phase == "lower":  # slowly down until the object rests on the holder (the hand stalls)
@@ -594,7 +598,7 @@ class PickAndPlace(Skill):
             landed = touches(sim, task.manipulated, task.holder, contacts)
             heading_error = 0.0 if landed else self._heading_error()
             action = hand.action(np.array([point[0], point[1], point[2] - 0.15]), 1.0, heading_error,
-                                 speed=LOWER_SPEED, yaw_speed=self._turn_speed)
+                                 speed=LOWER_SPEED, yaw_speed=self._turn_speed, orientation=self._descent_orientation())
             self._heights.append(hand.position()[2])
             stalled = len(self._heights) > 6 and self._heights[-7] - self._heights[-1] < 0.002
             # Resting: the object sits on the holder; or the hand itself is stopped by the holder with the object
@@ -622,6 +626,17 @@ class PickAndPlace(Skill):
             if hand.distance(up) < 0.02 or self.counter > 40:
                 self.done = True
         return action
+
+    def _descent_orientation(self) -> np.ndarray | None:
+        """The orientation the hand holds while it goes down to place or let go (None: only its yaw is steered):
+        for an object hanging from a handle or rim grip, the hand's orientation when the descent began. With only
+        its yaw steered, the hand carrying T-3's pan by the rim (hanging 15-23 deg, its weight 9 cm off the grip)
+        rocked +-2-3 cm sideways with a ~9-step period, and the pan landed up to 4.7 cm off the centre."""
+        if not self._hold_orientation_descending:
+            return None
+        if self._held_orientation is None:
+            self._held_orientation = self.hand.orientation()
+        return self._held_orientation
 
     def _resting_hand_height(self) -> float:
         """Hand height at which the carried object's bottom would touch the target's centre height."""
