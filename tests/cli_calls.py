@@ -53,6 +53,10 @@ def call_lerobot_script(main: Callable[[], object], *args: str) -> CliResult:
     LeRobot's `init_logging()` replaces the root logger's handlers; they are restored afterwards so the test
     process's logging (pytest's capture included) is as before.
     """
+    # robosuite's first import keeps its importer's frames alive: first imported inside `lerobot-eval` (to build
+    # a LIBERO env) it would pin eval_main's frame, and with it the jiti policy whose release writes its episodes.
+    import robosuite  # noqa: F401
+
     root = logging.getLogger()
     handlers, level = list(root.handlers), root.level
     argv = sys.argv

@@ -60,10 +60,6 @@ def test_state_only_eval_with_async_workers_and_report(tiny_state_act, tmp_path)
 
 def test_camera_eval_runs_a_libero_shaped_smolvla(tiny_smolvla, tmp_path):
     """In this process (the async test above runs the installed script), synchronous: one env."""
-    # robosuite's first import keeps its importer's frames alive; imported inside eval_main it would pin
-    # eval_main's frame, and with it the policy whose release writes jiti_episodes.jsonl.
-    import robosuite  # noqa: F401
-
     evaluated = call_lerobot_script(
         lerobot_eval_main,
         "--policy.type=jiti",

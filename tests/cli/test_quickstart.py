@@ -34,7 +34,6 @@ def test_shipped_checkpoint_is_small_self_contained_and_calibrated():
 
 def test_shipped_checkpoint_runs_in_lerobot_eval_on_libero_elegant(tmp_path):
     """The quickstart's evaluation, lighter: the shipped checkpoint, JITI on, one shortened T-0 episode."""
-    import robosuite  # noqa: F401  (imported inside eval_main it would pin the policy, see test_libero_elegant_eval)
     from lerobot.scripts.lerobot_eval import main as lerobot_eval_main
 
     from lerobot_jiti.policies.jiti.base_loading import EMBEDDED_BASE_DIR

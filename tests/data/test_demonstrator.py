@@ -62,6 +62,8 @@ def test_collect_refuses_styles_a_task_cannot_show(tmp_path):
     result = call_main(collect_main, f"--output-root={tmp_path / 'ds'}", "--tasks=T-2", "--styles=off_centre")
     assert result.returncode == 2 and "none of --styles off_centre can be shown on T-2" in result.stderr
     assert not (tmp_path / "ds").exists()
+    result = call_main(collect_main, f"--output-root={tmp_path / 'ds'}", "--styles=wobbly")
+    assert result.returncode == 2 and "unknown style(s) ['wobbly']" in result.stderr
 
 
 @pytest.mark.long

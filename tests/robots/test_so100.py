@@ -174,7 +174,7 @@ def test_rtc_inference_is_refused_with_a_clear_message(so100_jiti):
     assert "--inference.type=sync" in result.stderr
 
 
-@pytest.mark.long  # the README's whole example (~4 min); its steps are tested one by one in the default run
+@pytest.mark.long  # the whole SO-100 example (~2.5 min); its steps are tested one by one in the default run
 @pytest.mark.slow
 def test_sim_workflow_example_runs_end_to_end(tmp_path):
     """examples/so100/sim_workflow.sh: demos -> labels -> lerobot-train (critic) -> lerobot-rollout with jiti."""

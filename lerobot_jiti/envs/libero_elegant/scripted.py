@@ -416,9 +416,8 @@ class PickAndPlace(Skill):
         self._turn_speed = EDGE_TURN_SPEED if edge_held and self._narrow_target else 1.0
         # An object held by its handle is let go as soon as it rests on the holder: the hand cannot press it down,
         # and lowered on, it tipped T-3's pan (hanging ~20 deg from its handle) back up and dragged it 3 cm off.
-        self._open_on_landing = _kind(task.manipulated) in HANDLE_GRASPED_KINDS
-        # ... and is lowered with the hand's orientation held (see `_descent_orientation`)
-        self._hold_orientation_descending = _kind(task.manipulated) in HANDLE_GRASPED_KINDS
+        # It is also lowered with the hand's orientation held (see `_descent_orientation`).
+        self._held_by_handle = _kind(task.manipulated) in HANDLE_GRASPED_KINDS
         self._held_orientation: np.ndarray | None = None
         # premature_release over a compartment goes down as slowly as a placement: at full speed the hanging book
         # swung into T-5's compartment walls and was let go leaning on one, neither dropped nor placed (7 of 50
@@ -605,7 +604,7 @@ class PickAndPlace(Skill):
             # still above it (fingers on the wall of T-4's narrow compartment, or on the basket's rim above a
             # short can): then the grip is loosened for the object to slide down between the fingers (on T-4 this
             # turned init states 0 and 12 from a release above the floor into gentle placements).
-            if (landed and (stalled or self._open_on_landing)) or self.counter > 150:
+            if (landed and (stalled or self._held_by_handle)) or self.counter > 150:
                 self._next("open")
             elif stalled and touches_robot(contacts_of(sim, task.holder, contacts)):
                 self._next("loosen")
@@ -632,7 +631,7 @@ class PickAndPlace(Skill):
         for an object hanging from a handle or rim grip, the hand's orientation when the descent began. With only
         its yaw steered, the hand carrying T-3's pan by the rim (hanging 15-23 deg, its weight 9 cm off the grip)
         rocked +-2-3 cm sideways with a ~9-step period, and the pan landed up to 4.7 cm off the centre."""
-        if not self._hold_orientation_descending:
+        if not self._held_by_handle:
             return None
         if self._held_orientation is None:
             self._held_orientation = self.hand.orientation()
