@@ -128,6 +128,12 @@ CRITERION_OF_STYLE = {
     # let go above the compartment after a fast descent, the book swung into a wall and leant on it (no drop):
     # lowered as slowly as a placement it drops square onto the floor
     + [("T-5", "premature_release", 15)]
+    # pressed on the compartment's walls the hand sprang back as it let go, turning the book from 40 to 28 deg
+    # (tolerance 30): it now holds its orientation until open
+    + [("T-5", "misaligned", 15)]
+    # swept through the mug, the book pivoted 26 deg in the fingers and wedged on a wall (no task success): the
+    # empty hand now bumps the mug before taking the book
+    + [("T-5", "collision", 1)]
     # the pan taken by its rim hangs 22 deg; lowered with only the hand's yaw steered the hand rocked +-2-3 cm and
     # the pan landed 3.5 cm off the cook region's centre: lowered with the hand's orientation held it lands on it
     + [("T-3", "elegant", 18)]
@@ -137,9 +143,14 @@ CRITERION_OF_STYLE = {
     + [("T-6", "elegant", 0)]
     # the closed hand comes down beside the hollow bowl and sweeps into it (coming down on its centre missed it)
     + [("T-6", "collision", 2)]
-    # the book tipped, slid in over the yellow books, laid down by a loosened-grip pivot, pushed in; the collision
-    # style carries it standing through the first yellow book first
+    # pushed past the centre toward the far corner the plate ran over the region's edge (no task success): the
+    # off_centre push now stops at the region's near corner
+    + [("T-6", "off_centre", 1)]
+    # the book tipped, slid in over the yellow books, laid down by a loosened-grip pivot, pushed in; in the collision
+    # style the empty hand bumps the first yellow book before taking it
     + [("T-7", "elegant", 0), ("T-7", "collision", 0)]
+    # carried standing through the yellow book, the book hung askew, dropped and was shelved 6 cm off-centre
+    + [pytest.param("T-7", "collision", 5, marks=(pytest.mark.long, pytest.mark.slow))]
     # the shelf 1 cm nearer the books: the back-off before the poke stops where the hand's underside clears them
     + [pytest.param("T-7", "elegant", 13, marks=(pytest.mark.long, pytest.mark.slow))]
     # turned as fast as the push direction swung near the goal, the open hand flung the plate off the region

@@ -15,8 +15,8 @@ mixed-quality datasets collected:
     off_centre         places / pushes it `OFF_CENTRE_M` from the target's centre, still on it (target pose)
     misaligned         sets it down turned `MISALIGN_TURN_DEG` about the vertical, the way round farther from
                        the neighbours (pose alignment)
-    collision          carries it down beside a neighbour and low through it, or (pushing) first sweeps the
-                       hand into one from beside it (collision-free)
+    collision          carries it down beside a neighbour and low through it, or first sweeps the empty hand
+                       into one from beside it (pushing, and taking an edge-held book) (collision-free)
 
 `styles_for` says which styles a task can show (with the physical reason where one is left out).
 """
@@ -65,9 +65,9 @@ UNSHOWABLE_STYLES: dict[str, dict[str, str]] = {
             "misaligned": "the plate looks the same turned (only its tilt counts) and a push does not tip it"},
 }
 OFF_CENTRE_M = 0.045  # placement offset of the off_centre style (tolerance 3 cm)
-PUSH_OFF_CENTRE_M = 0.043  # over-push of the off_centre style, along the region's diagonal (T-6's region allows
-                           # 4 cm along each axis, 5.7 along its diagonals; the tolerance is 3 cm, the push stops
-                           # within 0.8 cm)
+PUSH_OFF_CENTRE_M = 0.04  # short push of the off_centre style: its goal this far from the region's centre along
+                          # the diagonal toward the push's start (T-6's region allows 4 cm along each axis, 5.7
+                          # along its diagonals; the tolerance is 3 cm; the plate stops 0.1-1 cm past the goal)
 PUSH_CLEARANCE_M = 0.025  # a pushed object passes neighbours this far apart (edge to edge)
 PUSH_STEP_M = 0.02  # the push aims the hand this far ahead of where it is (~0.2 cm per step)
 PUSH_LOST_M = 0.02  # the hand this far from the object's centre has lost it (it slipped back): press afresh
@@ -79,6 +79,10 @@ PUSH_STRADDLE_HEIGHT_M = 0.019  # straddling: grip point above the object's bott
 PUSH_LIP_GAP_M = 0.003  # straddling: the rear finger's inner face comes down this far behind the object's rim
 PUSH_STRADDLE_LIFT_M = 0.03  # ... comes down onto it from this far above (the fingertips then 1.2 cm over the lip)
 PUSH_STRADDLE_TURN_SPEED = 0.3  # ... turning at most ~1 deg a step (turned fast, the open fingers fling the plate)
+#: ... taking up the straddle (after the drag, on a new leg, or with the rear finger over the lip) it aims this
+#: many times its error ahead: approached at the plain gain, the plate was left untouched for 14-20 steps and
+#: judged at rest where it stood (the settle window is 10 steps), in the region before the push was done
+PUSH_STRADDLE_BRISK = 2.5
 PUSH_STRADDLE_YAW_RAD = np.radians(8.0)  # ... descending once turned along the push within this (finishing the turn
                                          # on the way down: above the plate the hand has let go of it, and ~20 steps
                                          # let go the env judges the push done)
@@ -419,6 +423,7 @@ class PickAndPlace(Skill):
         # It is also lowered with the hand's orientation held (see `_descent_orientation`).
         self._held_by_handle = _kind(task.manipulated) in HANDLE_GRASPED_KINDS
         self._held_orientation: np.ndarray | None = None
+        self._let_go_orientation: np.ndarray | None = None  # held while a hand pressed on the holder lets go
         # premature_release over a compartment goes down as slowly as a placement: at full speed the hanging book
         # swung into T-5's compartment walls and was let go leaning on one, neither dropped nor placed (7 of 50
         # init states; lowered slowly it is let go square above the floor and drops: 47 of 50 flag it).
@@ -604,17 +609,23 @@ class PickAndPlace(Skill):
             # still above it (fingers on the wall of T-4's narrow compartment, or on the basket's rim above a
             # short can): then the grip is loosened for the object to slide down between the fingers (on T-4 this
             # turned init states 0 and 12 from a release above the floor into gentle placements).
+            # Pressed onto the holder, the arm springs back as the object is let go: with a zero turn action the
+            # hand turned 10-14 deg while T-5's book was let go, and the book with it (a misaligned 40 deg ended
+            # at 28, within the tolerance). So a hand touching the holder holds its orientation until it is open.
+            pressed = touches_robot(contacts_of(sim, task.holder, contacts))
             if (landed and (stalled or self._held_by_handle)) or self.counter > 150:
+                self._let_go_orientation = hand.orientation() if pressed else None
                 self._next("open")
-            elif stalled and touches_robot(contacts_of(sim, task.holder, contacts)):
+            elif stalled and pressed:
+                self._let_go_orientation = hand.orientation()
                 self._next("loosen")
         elif self.phase == "loosen":  # open the fingers slowly until the sliding object touches the holder
             grip = 1.0 - LOOSEN_RATE * self.counter
-            action = hand.action(hand.position(), grip)
+            action = hand.action(hand.position(), grip, orientation=self._let_go_orientation)
             if touches(sim, task.manipulated, task.holder) or grip <= -1.0:
                 self._next("open")
         elif self.phase == "open":
-            action = hand.action(hand.position(), -1.0)
+            action = hand.action(hand.position(), -1.0, orientation=self._let_go_orientation)
             free = not touches_robot(contacts_of(sim, task.manipulated))
             if self.counter >= 12 and (free or (self.counter >= 30 and not is_grasping(sim, task.manipulated))):
                 self._next("retreat")
@@ -666,8 +677,8 @@ class ShelveFlat(PickAndPlace):
     back-off starts as soon as the pushed book slides on ahead of the palm, so the book never rests untouched for
     20 steps before it is in (the episode would be judged there).
 
-    Styles: off_centre slides it in `OFF_CENTRE_M` along the compartment's width; collision first carries the
-    standing book through the first neighbour (as `PickAndPlace` does).
+    Styles: off_centre slides it in `OFF_CENTRE_M` along the compartment's width; collision is the empty hand
+    bumping the first neighbour before taking the book (`_touches_before_taking`).
     """
 
     def __init__(self, hand: Hand, task: ElegantTask, style: str):
@@ -943,6 +954,13 @@ class TurnKnob(Skill):
         return action
 
 
+def _brisk(hand: Hand, goal: np.ndarray) -> np.ndarray:
+    """The target that moves the hand to `goal` at full speed until `PUSH_STRADDLE_BRISK` times nearer than the
+    plain action would (which slows down from 8 cm off)."""
+    position = hand.position()
+    return position + PUSH_STRADDLE_BRISK * (goal - position)
+
+
 class Push(Skill):
     """Push the manipulated object along the table onto its target region, then rise.
 
@@ -974,8 +992,8 @@ class Push(Skill):
         self.top = points[:, 2].max() + 0.10
         self.start = object_centre(sim, task.manipulated)
         goal = target_centre(sim.object_states_dict[task.target])
-        if style == "off_centre":  # over-push: past the centre, along the region's diagonal nearest the push
-            goal = goal + np.append(self._over_push(sim, task.target, goal - self.start), 0.0)
+        if style == "off_centre":  # short push: to the region's corner on the way in
+            goal = goal + np.append(self._short_push(sim, task.target, goal - self.start), 0.0)
         self.path = [*self._detours(self.start, goal), goal]
         self._leg_start = self.start  # where the path's current leg begins
         self._trail: list[np.ndarray] = []  # straddling: the object's centre (2-D) over the last steps
@@ -984,14 +1002,16 @@ class Push(Skill):
         self.obstacles = tuple(name for name in (*sim.objects_dict, *sim.fixtures_dict) if name != task.manipulated)
 
     @staticmethod
-    def _over_push(sim: Any, target: str, push: np.ndarray) -> np.ndarray:
+    def _short_push(sim: Any, target: str, push: np.ndarray) -> np.ndarray:
         """The off_centre style's offset (2-D) from the target's centre: `PUSH_OFF_CENTRE_M` along the diagonal of
-        the (square) region nearest the push direction, where the region reaches farthest from its centre (so the
-        object ends off-centre by more than the tolerance plus the push's stopping error, and still in the region)."""
+        the (square) region that points back toward the push's start, where the region reaches farthest from its
+        centre (so the object ends off-centre by more than the tolerance plus the push's stopping error, and still in
+        the region). The push stops there on its way in: an over-push past the centre to the far corner had to move
+        the plate across its own veer, and it ended outside the region in 25 of 50 init states (T-6)."""
         site = sim.object_sites_dict.get(target)
         axes = np.array(sim.sim.data.get_site_xmat(target))[:2, :2] if site is not None else np.eye(2)
         diagonals = [axes @ np.array([sx, sy]) / np.sqrt(2.0) for sx in (-1.0, 1.0) for sy in (-1.0, 1.0)]
-        diagonal = max(diagonals, key=lambda d: float(np.dot(d, push[:2])))
+        diagonal = min(diagonals, key=lambda d: float(np.dot(d, push[:2])))
         return diagonal / np.linalg.norm(diagonal) * PUSH_OFF_CENTRE_M
 
     def _detours(self, start: np.ndarray, goal: np.ndarray) -> list[np.ndarray]:
@@ -1128,11 +1148,11 @@ class Push(Skill):
         yaw_error = _wrap(hand.closing_yaw() - _heading(push), np.pi)
         if self.phase == "straddle_above":  # open, turned along the push, just above the plate's lip (quick, so
             goal = point + np.array([0.0, 0.0, PUSH_STRADDLE_LIFT_M])  # that the plate is not taken as let go)
-            action = hand.action(goal, -1.0, yaw_error, yaw_speed=PUSH_STRADDLE_TURN_SPEED)
+            action = hand.action(_brisk(hand, goal), -1.0, yaw_error, yaw_speed=PUSH_STRADDLE_TURN_SPEED)
             if (hand.distance(goal) < 0.008 and abs(yaw_error) < PUSH_STRADDLE_YAW_RAD) or self.counter > 80:
                 self._next("straddle_descend")
         elif self.phase == "straddle_descend":
-            action = hand.action(point, -1.0, yaw_error)
+            action = hand.action(_brisk(hand, point), -1.0, yaw_error)
             if hand.distance(point) < 0.005 or self.counter > 60:
                 self._next("straddle")
         else:
@@ -1148,41 +1168,78 @@ class Push(Skill):
         return action
 
 
+def _touches_before_taking(task: ElegantTask) -> bool:
+    """Whether the collision style of a pick-and-place is the empty hand bumping the first neighbour before
+    taking the object (`TouchNeighbour`) instead of the object carried through it: so for an upright object held
+    by its top edge, which pivots in the fingers when it strikes something. Swept through T-5's mug, the book
+    tilted up to 26 deg in the grip and missed its compartment (task success 54 % of 50 init states) or was let
+    go askew and fell (T-4: 11, T-5: 17 of 50 also flagged a drop); carried through T-7's first yellow book it
+    was also dropped and shelved off-centre (11 of 50)."""
+    return _kind(task.manipulated) in EDGE_GRASPED_KINDS
+
+
 class TouchNeighbour(Skill):
-    """The collision style of a push: the closed hand comes down beside the first neighbour (on the pushed
-    object's side, a centimetre clear of it), sweeps sideways into it until it touches, then rises.
-    (Coming down on its centre misses a hollow neighbour: T-6's bowl.)"""
+    """The collision style of a push, and of a pick-and-place of an edge-held book (`_touches_before_taking`):
+    the closed hand comes down beside the first neighbour, a centimetre clear of it (on the pushed object's side;
+    before a pick, on the side nearest the robot that leaves the palm clear of everything else), sweeps sideways
+    into it until it touches, then rises (and before a pick goes back to where it started). Coming down on its
+    centre misses a hollow neighbour: T-6's bowl."""
 
     def __init__(self, hand: Hand, task: ElegantTask):
         self.hand, self.neighbour = hand, task.neighbours[0]
         sim = hand.sim
         points = collision_points(sim, self.neighbour)
         centre = object_centre(sim, self.neighbour)
-        beside = _beside(sim, self.neighbour, task.manipulated, _footprint_radius(points) + PALM_HALF_WIDTH_M + 0.01)
+        reach = _footprint_radius(points) + PALM_HALF_WIDTH_M + 0.01
         height = (points[:, 2].max() + points[:, 2].min()) / 2.0
+        if task.holder is None:
+            beside = _beside(sim, self.neighbour, task.manipulated, reach)
+        else:  # the side nearest the robot (its base is at -x) where the palm comes down `GRIP_CLEARANCE_M` clear
+            # of everything else (the book stands beside T-5's mug; from the far side the stretched arm was slow to
+            # come back), or the clearest
+            closing = np.array([np.cos(hand.closing_yaw()), np.sin(hand.closing_yaw())])
+            others = (task.manipulated, task.holder) + tuple(task.neighbours[1:])
+            sides = sorted((centre[:2] + reach * np.array([np.cos(a), np.sin(a)])
+                            for a in np.radians(np.arange(0, 360, 30))), key=lambda side: side[0])
+            clearance = [_palm_clearance(sim, np.append(side, height), closing, others) for side in sides]
+            clear = [side for side, gap in zip(sides, clearance, strict=True) if gap >= GRIP_CLEARANCE_M]
+            beside = clear[0] if clear else sides[int(np.argmax(clearance))]
         self.beside = np.array([beside[0], beside[1], height])
         self.into = np.array([centre[0], centre[1], height])
         self.top = points[:, 2].max() + 0.03  # (quick: the push after it needs ~240 of T-6's 300 steps)
+        # before a pick the hand goes back where it started: taken from elsewhere (the arm otherwise bent), T-5's
+        # book hung 4 deg tilted in the fingers instead of 2 and wedged on the compartment's wall
+        self.start = hand.position() if task.holder is not None else None
+        # held throughout: struck by the neighbour, the hand turned and tipped a few degrees, and the book taken
+        # after the touch hung askew in the fingers
+        self.orientation = hand.orientation()
 
     def act(self) -> np.ndarray:
         hand, sim = self.hand, self.hand.sim
         self.counter += 1
         above = np.array([self.beside[0], self.beside[1], max(self.top, hand.position()[2])])
         if self.phase == "above":
-            action = hand.action(above, 1.0)
+            action = hand.action(above, 1.0, orientation=self.orientation)
             if hand.distance(above) < 0.02 or self.counter > 100:
                 self._next("down")
         elif self.phase == "down":
-            action = hand.action(self.beside, 1.0)
+            action = hand.action(self.beside, 1.0, orientation=self.orientation)
             if hand.distance(self.beside) < 0.015 or self.counter > 40:
                 self._next("sweep")
         elif self.phase == "sweep":
-            action = hand.action(self.into, 1.0, speed=0.3)
+            action = hand.action(self.into, 1.0, speed=0.3, orientation=self.orientation)
             if touches_robot(contacts_of(sim, self.neighbour)) or self.counter > 40:
                 self._next("up")
-        else:
-            action = hand.action(above, 1.0)
+        elif self.phase == "up":
+            action = hand.action(above, 1.0, orientation=self.orientation)
             if hand.distance(above) < 0.02 or self.counter > 40:
+                if self.start is None:
+                    self.done = True
+                else:
+                    self._next("back")
+        else:  # back: straight from above the neighbour to where the hand started
+            action = hand.action(self.start, 1.0, orientation=self.orientation)
+            if hand.distance(self.start) < 0.01 or self.counter > 80:
                 self.done = True
         return action
 
@@ -1222,6 +1279,9 @@ class ScriptedDemonstrator:
             if self.style == "collision":
                 skills.append(TouchNeighbour(self.hand, task))
             skills.append(Push(self.hand, task, self.style))
+        elif self.style == "collision" and _touches_before_taking(task):
+            skills += [TouchNeighbour(self.hand, task),
+                       (ShelveFlat if task.lies_flat else PickAndPlace)(self.hand, task, "elegant")]
         else:
             skills.append((ShelveFlat if task.lies_flat else PickAndPlace)(self.hand, task, self.style))
         return skills
