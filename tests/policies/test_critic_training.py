@@ -245,3 +245,54 @@ def test_constant_action_dimensions_are_reported_for_the_actor_source(tiny_smolv
     with caplog.at_level(logging.WARNING, logger="lerobot_jiti.policies.jiti.modeling_jiti"):
         policy._warn_on_degenerate_box()
     assert "never vary" not in caplog.text
+
+
+def _binary_table(episode_index: list[int], successful: set[int], discount: float):
+    """A `FrameTable` of the binary scheme over episodes laid out as `episode_index`."""
+    import numpy as np
+
+    from lerobot_jiti.critic.returns import binary_rewards, monte_carlo_returns
+    from lerobot_jiti.policies.jiti.training import FrameTable
+
+    episodes = np.asarray(episode_index)
+    rewards = binary_rewards(episodes, successful)
+    return FrameTable(rewards=torch.from_numpy(rewards), episode_index=torch.from_numpy(episodes),
+                      mc_returns=torch.from_numpy(monte_carlo_returns(rewards, episodes, discount)),
+                      actions=torch.zeros(len(episodes), 2))
+
+
+def test_binary_chunk_reward_counts_the_success_of_the_dataset_last_frame_once():
+    """The dataset's final episode succeeds, so the success reward sits on the very last frame: a chunk reaching
+    past it counts that reward once (it was counted once per row past the end), and R_t + gamma^K V(s_{t+K})
+    (0 where s_{t+K} is past the episode end) equals the Monte-Carlo return V(s_t) on every frame."""
+    from lerobot_jiti.policies.jiti.training import batch_rewards
+
+    k, discount = 10, 0.98
+    table = _binary_table([0] * 12 + [1] * 15, successful={1}, discount=discount)
+    last = table.num_frames - 1
+    index = torch.arange(table.num_frames)
+    batch = {"index": index, "action": torch.zeros(len(index), k, 2)}
+    rewards = batch_rewards(batch, table, "binary", discount, k)
+    assert rewards[last].item() == pytest.approx(1.0)
+    assert rewards[last - 9].item() == pytest.approx(discount**9)
+    assert rewards[:12].abs().max().item() == 0.0  # episode 0 failed
+    following = index + k
+    has_next = (following <= last) & (table.episode_index[following.clamp(max=last)] == table.episode_index)
+    bootstrap = torch.where(has_next, table.mc_returns[following.clamp(max=last)], torch.zeros(()))
+    torch.testing.assert_close(rewards + discount**k * bootstrap, table.mc_returns, atol=1e-5, rtol=1e-5)
+
+
+def test_cached_and_live_training_give_the_same_loss(tiny_smolvla, reward_dataset, tmp_path):
+    """The feature cache and the live base give the same Cal-QL loss on one batch, the chunks that end their
+    episode (no s_{t+K}) included: both use s_t's features in place of the missing next state."""
+    policy = make_policy(tiny_smolvla, reward_dataset, tmp_path / "cache")
+    batch = training_batch(policy, reward_dataset, batch_size=96)
+    assert (~batch["observation.state_is_pad"][:, 1]).any() and batch["observation.state_is_pad"][:, 1].any()
+    torch.manual_seed(0)
+    cached_loss, cached_info = policy.forward(batch)
+    policy._feature_cache = None
+    torch.manual_seed(0)
+    live_loss, live_info = policy.forward(batch)
+    torch.testing.assert_close(live_loss, cached_loss, atol=1e-4, rtol=1e-4)
+    for key in ("td_loss", "cql_diff", "q_policy"):
+        assert live_info[key] == pytest.approx(cached_info[key], rel=1e-4, abs=1e-4), key

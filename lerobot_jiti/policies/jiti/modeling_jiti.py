@@ -59,6 +59,7 @@ from lerobot_jiti.policies.jiti.training import (
     next_state_mask,
     read_frame_table,
     split_time,
+    without_next_state,
 )
 from lerobot_jiti.sampling import CandidateSampler, make_sampler
 from lerobot_jiti.sampling.noise_streams import EpisodeNoiseStreams
@@ -519,9 +520,12 @@ class JitiPolicy(PreTrainedPolicy):
             candidates = next_candidates = None
             if cache.candidates is not None:
                 candidates, next_candidates = cache.candidates[index].to(device), cache.candidates[next_index].to(device)
-        else:
+        else:  # s_{t+K} past the episode's end is LeRobot's padding (its clamped last frame): use s_t, as cached
             features, candidates = self._training_features(split_time(batch, 0), None)
             next_features, next_candidates = self._training_features(split_time(batch, 1), None)
+            next_features = without_next_state(has_next, features, next_features)
+            if candidates is not None and next_candidates is not None:
+                next_candidates = without_next_state(has_next, candidates, next_candidates)
         transitions = ChunkTransitions(
             features=features,
             next_features=next_features,

@@ -158,10 +158,21 @@ def batch_rewards(batch: dict[str, Any], table: FrameTable, reward_scheme: str, 
             rewards = rewards.unsqueeze(1)
         return chunk_rewards(rewards, batch.get(f"{REWARD}_is_pad"), discount)
     index = batch["index"].long().cpu()
-    offsets = torch.arange(k)
-    rows = (index.unsqueeze(1) + offsets).clamp(max=table.num_frames - 1)
-    same_episode = table.episode_index[rows] == table.episode_index[index].unsqueeze(1)
+    rows = index.unsqueeze(1) + torch.arange(k)
+    # rows past the dataset's last frame are masked before they are clamped for the lookup: clamped first, the
+    # final episode's last frame (its success reward) counted once for every row past the end
+    inside = rows < table.num_frames
+    rows = rows.clamp(max=table.num_frames - 1)
+    same_episode = inside & (table.episode_index[rows] == table.episode_index[index].unsqueeze(1))
     return chunk_rewards(table.rewards[rows], ~same_episode, discount).to(batch[ACTION].device)
+
+
+def without_next_state(has_next: Tensor, current: Tensor, following: Tensor) -> Tensor:
+    """`following` (B, ...) where s_{t+K} exists, else `current`: a chunk that ends its episode has no next
+    state, and both training paths (feature cache and live base) then use s_t's own values in its place (the
+    TD target masks them out; the CQL term over next-state actions sees the same thing either way)."""
+    keep = has_next.to(following.device).reshape(-1, *([1] * (following.ndim - 1)))
+    return torch.where(keep, following, current)
 
 
 def batch_frame_index(batch: dict[str, Any], table: FrameTable) -> Tensor:
