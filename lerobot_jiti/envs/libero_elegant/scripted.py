@@ -1279,11 +1279,12 @@ class ScriptedDemonstrator:
             if self.style == "collision":
                 skills.append(TouchNeighbour(self.hand, task))
             skills.append(Push(self.hand, task, self.style))
-        elif self.style == "collision" and _touches_before_taking(task):
-            skills += [TouchNeighbour(self.hand, task),
-                       (ShelveFlat if task.lies_flat else PickAndPlace)(self.hand, task, "elegant")]
         else:
-            skills.append((ShelveFlat if task.lies_flat else PickAndPlace)(self.hand, task, self.style))
+            placement = ShelveFlat if task.lies_flat else PickAndPlace
+            if self.style == "collision" and _touches_before_taking(task):
+                skills += [TouchNeighbour(self.hand, task), placement(self.hand, task, "elegant")]
+            else:
+                skills.append(placement(self.hand, task, self.style))
         return skills
 
     @property
