@@ -3,7 +3,9 @@
 Per episode a quality style is drawn (half `elegant`, the rest split over the flawed styles of
 `envs/libero_elegant/scripted.py` the task can show, plus `jittery`: heavy action noise; `--styles` restricts
 the draw) and a small action noise; the scripted
-demonstrator runs in the `libero_elegant` env, whose monitors give the verdict. Output: a LeRobotDataset v3 with
+demonstrator runs in the `libero_elegant` env, whose monitors give the verdict. The small noise is executed but
+not recorded: each frame's action is the demonstrator's clean action from the state the noise led to
+(DART-style corrective demonstrations; `jittery` records its noise, which is its flaw). Output: a LeRobotDataset v3 with
 LeRobot's LIBERO features (8-D `observation.state`, 7-D `action`, task strings, 20 fps; two cameras
 `observation.images.image/image2` with `--cameras`, else the 51-D `observation.environment_state`), and:
 
@@ -34,6 +36,7 @@ from lerobot_jiti.envs.libero_elegant.tasks import ElegantTask
 logger = logging.getLogger(__name__)
 
 EPISODES_FILE = "meta/elegance_episodes.json"
+RECORDS_EXECUTED_ACTION = ("jittery",)  # styles whose frames record the noisy executed action (`recorded_action`)
 STYLE_WEIGHTS = {
     "elegant": 0.5,
     "premature_release": 0.1,
@@ -118,6 +121,15 @@ def _frame(observation: dict, action: np.ndarray, cameras: bool) -> dict:
     return frame
 
 
+def recorded_action(style: str, executed: np.ndarray, clean: np.ndarray) -> np.ndarray:
+    """The action a frame records. DART-style corrective demonstrations (Laskey et al. 2017,
+    arXiv:1703.09327): the executed action carries the small exploration noise, which takes the episode into
+    states a noise-free demonstrator never visits; the frame records the demonstrator's clean action from there,
+    so a policy imitating the data learns to correct a drift instead of reproducing the noise. The `jittery`
+    style records what was executed: its noise is the flaw the data is meant to show."""
+    return executed if style in RECORDS_EXECUTED_ACTION else clean
+
+
 def run_episode(env, style: str, noise: float, rng: np.random.Generator, cameras: bool) -> tuple[list[dict], dict]:
     """Frames and the monitor's verdict of one scripted episode."""
     from lerobot_jiti.envs.libero_elegant.scripted import ScriptedDemonstrator
@@ -127,7 +139,7 @@ def run_episode(env, style: str, noise: float, rng: np.random.Generator, cameras
     frames, info = [], {}
     while True:
         action = script.act()
-        frames.append(_frame(observation, action, cameras))
+        frames.append(_frame(observation, recorded_action(style, action, script.clean_action), cameras))
         observation, _, terminated, truncated, info = env.step(action)
         if terminated or truncated:
             break
@@ -234,6 +246,7 @@ def _record_episode(
                            "task": TASKS[task_name].instruction})
     dataset.save_episode()
     records.append({"episode": episode_index, "task": task_name, "style": style, "noise": round(noise, 4),
+                    "recorded_action": "executed" if style in RECORDS_EXECUTED_ACTION else "clean",
                     "init_state": init_state, "seed": seed + episode_index, "length": len(frames), **verdict})
 
 

@@ -258,3 +258,34 @@ def test_benchmark_sample_has_one_episode_of_each_demonstrable_task():
         assert (rewards.sum() > 0) == bool(elegant) == episode["elegant_success"], episode
         assert episode["task_success"], episode
         assert np.isin(rewards, (0.0, 1.0)).all()
+
+
+@pytest.mark.parametrize("style", ["elegant", "jittery"])
+def test_collected_frames_record_the_demonstrators_clean_action(task_env, monkeypatch, style):
+    """DART-style corrective demonstrations: the collector executes the noisy action but records the clean one
+    the demonstrator chose from the state the noise led to (a policy imitating the data learns to steer back, not
+    to reproduce the noise); `jittery` records what it executed, its noise being the flaw it shows. Both actions
+    are logged as the collector's episode runs: the frames hold exactly one of them."""
+    import numpy as np
+
+    from lerobot_jiti.data.collect import JITTERY_NOISE, run_episode
+    from lerobot_jiti.envs.libero_elegant.scripted import ScriptedDemonstrator
+
+    executed, clean = [], []
+    act = ScriptedDemonstrator.act
+
+    def logged_act(script: ScriptedDemonstrator) -> np.ndarray:
+        executed.append(act(script))
+        clean.append(script.clean_action.copy())
+        return executed[-1]
+
+    monkeypatch.setattr(ScriptedDemonstrator, "act", logged_act)
+    noise = 0.03 if style == "elegant" else JITTERY_NOISE
+    frames, _ = run_episode(task_env("T-1", 0), style, noise, np.random.default_rng(11), cameras=False)
+    recorded = np.stack([frame["action"] for frame in frames])
+    executed, clean = np.stack(executed), np.stack(clean)
+    np.testing.assert_allclose(recorded, clean if style == "elegant" else executed, atol=1e-6)
+    difference = executed - clean
+    assert np.all(difference[:, 3:] == 0.0)  # only the translation is noisy
+    unclipped = (np.abs(executed[:, :3]) < 1.0) & (np.abs(clean[:, :3]) < 1.0)
+    assert np.std(difference[:, :3][unclipped]) == pytest.approx(noise, rel=0.2)

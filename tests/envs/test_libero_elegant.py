@@ -149,6 +149,9 @@ CRITERION_OF_STYLE = {
     # the book tipped, slid in over the yellow books, laid down by a loosened-grip pivot, pushed in; in the collision
     # style the empty hand bumps the first yellow book before taking it
     + [("T-7", "elegant", 0), ("T-7", "collision", 0)]
+    # slid in 4.5 cm off along the compartment's width, the hand's underside met the turned yellow book in front
+    # while laying it down: the off_centre book is now left short of the centre where the palm pushed it
+    + [("T-7", "off_centre", 23)]
     # carried standing through the yellow book, the book hung askew, dropped and was shelved 6 cm off-centre
     + [pytest.param("T-7", "collision", 5, marks=(pytest.mark.long, pytest.mark.slow))]
     # the shelf 1 cm nearer the books: the back-off before the poke stops where the hand's underside clears them

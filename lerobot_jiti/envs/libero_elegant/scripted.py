@@ -12,7 +12,8 @@ mixed-quality datasets collected:
 
     elegant            every constraint kept
     premature_release  opens high above the holder: the object drops (task sequence)
-    off_centre         places / pushes it `OFF_CENTRE_M` from the target's centre, still on it (target pose)
+    off_centre         places / pushes it `OFF_CENTRE_M` from the target's centre, still on it, or leaves it short of
+                       the centre (T-7: not pushed all the way in) (target pose)
     misaligned         sets it down turned `MISALIGN_TURN_DEG` about the vertical, the way round farther from
                        the neighbours (pose alignment)
     collision          carries it down beside a neighbour and low through it, or first sweeps the empty hand
@@ -219,6 +220,7 @@ class Hand:
 
     def __init__(self, env: Any, noise: float, rng: np.random.Generator):
         self.env, self.noise, self.rng = env, noise, rng
+        self.clean_action = np.zeros(7)  # the last action `action` returned, without its noise
 
     @property
     def sim(self) -> Any:
@@ -246,13 +248,16 @@ class Hand:
         """The OSC action toward `target` (m, world), turning the hand to cancel `yaw_error` (rad), or toward the
         full `orientation` (3, 3) where given; `speed` and `yaw_speed` cap the translation and turn actions."""
         action = np.zeros(7)
-        action[:3] = np.clip(GAIN * (target - self.position()), -speed, speed) + self.rng.normal(0.0, self.noise, 3)
+        action[:3] = np.clip(GAIN * (target - self.position()), -speed, speed)
         if orientation is None:
             action[5] = np.clip(-YAW_GAIN * yaw_error, -yaw_speed, yaw_speed)
         else:  # OSC's rotation input is an axis-angle in the world frame
             action[3:6] = np.clip(ROTATION_GAIN * _rotation_vector(orientation @ self.orientation().T), -1.0, 1.0)
         action[6] = gripper
-        return np.clip(action, -1.0, 1.0)
+        self.clean_action = np.clip(action, -1.0, 1.0)
+        executed = self.clean_action.copy()
+        executed[:3] = np.clip(executed[:3] + self.rng.normal(0.0, self.noise, 3), -1.0, 1.0)
+        return executed
 
     def orientation_error(self, orientation: np.ndarray) -> float:
         """Angle (rad) between the hand's orientation and `orientation` (3, 3)."""
@@ -677,7 +682,9 @@ class ShelveFlat(PickAndPlace):
     back-off starts as soon as the pushed book slides on ahead of the palm, so the book never rests untouched for
     20 steps before it is in (the episode would be judged there).
 
-    Styles: off_centre slides it in `OFF_CENTRE_M` along the compartment's width; collision is the empty hand
+    Styles: off_centre leaves the book where the palm pushed it, its centre short of the compartment's centre
+    along the way in (slid in `OFF_CENTRE_M` along the compartment's width instead, the hand's underside met the
+    turned yellow book in front while laying it down in 16 of LIBERO's 50 init states); collision is the empty hand
     bumping the first neighbour before taking the book (`_touches_before_taking`).
     """
 
@@ -703,7 +710,7 @@ class ShelveFlat(PickAndPlace):
         self.neighbour_top = float(neighbours[:, 2].max())
         self.table_top = float(collision_points(sim, task.manipulated)[:, 2].min())  # the book stands on it
         self.neighbour_far = float((neighbours @ self.inward).max())  # how far toward the shelf they reach
-        self.target_across = float(target @ self.lateral) + (OFF_CENTRE_M if style == "off_centre" else 0.0)
+        self.target_across = float(target @ self.lateral)
         self._tipped: np.ndarray | None = None  # the hand's orientation with the book tipped
         self._hold = np.zeros(3)  # where the hand stays while turning, letting go, pushing
         self._across = self.target_across  # the hand's place across the compartment (the book centred on it)
@@ -853,6 +860,10 @@ class ShelveFlat(PickAndPlace):
             self._pushed = self._pushed or touching
             left = self._pushed and not touching  # the book slid on ahead of the palm: no time to lose
             if hand.distance(self._hold) < 0.005 or (self.counter > 6 and stalled) or left or self.counter > 30:
+                if self.style == "off_centre":  # left where the palm pushed it, short of the compartment's centre
+                    self._hold = self._at(self._along(hand.position()) - SHELF_WITHDRAW_M, hand.position()[2])
+                    self._next("withdraw")
+                    return action
                 near, _, _, _ = self._book_extent()
                 self._tail, self._progress = near, []
                 top = self.floor + float(body_extents(sim, task.manipulated).min())  # the book's top, lying flat
@@ -1296,7 +1307,14 @@ class ScriptedDemonstrator:
         return "done"
 
     def act(self) -> np.ndarray:
+        """The action to execute this step (with the translation noise)."""
         for skill in self.skills:
             if not skill.done:
                 return skill.act()
         return self.hand.action(self.hand.position(), -1.0 if self.env.elegant_task.holder else 1.0)
+
+    @property
+    def clean_action(self) -> np.ndarray:
+        """The last `act()`'s action without its noise: what the demonstrator meant from the state the noise led
+        to, the label of DART-style corrective demonstrations (Laskey et al. 2017, arXiv:1703.09327)."""
+        return self.hand.clean_action
