@@ -3,11 +3,11 @@
 # LIBERO-Elegant suite with the unchanged lerobot-eval, CURVE_EPISODES per task (LIBERO's first init states,
 # one seed), so SR and ESR per task can be read against the number of updates: is the base still improving
 # (more updates), flat below its demonstrator (more or corrective data, a wider model), or competent (go on to
-# the critic)? Resumable: a checkpoint whose folder holds eval_info.json is not evaluated again. The table goes
-# to $WORK/learning_curve.json / .md (lerobot-jiti-report compare, one variant per checkpoint).
+# the critic)? Resumable: a checkpoint whose folder holds eval_info.json is not evaluated again. The curve goes
+# to $WORK/learning_curve.json / .md / .png (lerobot-jiti-report curve), beside the demonstrator's own rates.
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
 CURVE_EPISODES="${CURVE_EPISODES:-10}"
-variants=()
+points=()
 for checkpoint in "$WORK"/base/checkpoints/[0-9]*/pretrained_model; do
     step="$(basename "$(dirname "$checkpoint")")"
     out="$WORK/curve/$step"
@@ -20,7 +20,11 @@ for checkpoint in "$WORK"/base/checkpoints/[0-9]*/pretrained_model; do
         "${command[@]}"
         printf '%q ' "${command[@]}" > "$out/command.txt"
     fi
-    variants+=("--variant=step_$step=$out")
+    points+=("--checkpoint=$((10#$step))=$out")
 done
-[ ${#variants[@]} -gt 0 ] || { echo "no base checkpoint under $WORK/base/checkpoints: run 02_train_base.sh" >&2; exit 1; }
-lerobot-jiti-report compare "${variants[@]}" --output="$WORK/learning_curve.json"
+[ ${#points[@]} -gt 0 ] || { echo "no base checkpoint under $WORK/base/checkpoints: run 02_train_base.sh" >&2; exit 1; }
+demonstrators=()
+for data in seen unseen benchmark; do
+    [ -d "$WORK/data/$data" ] && demonstrators+=("--demonstrator=$WORK/data/$data")
+done
+lerobot-jiti-report curve "${points[@]}" "${demonstrators[@]}" --output="${CURVE:-$WORK/learning_curve.json}"

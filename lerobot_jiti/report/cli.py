@@ -1,7 +1,8 @@
 """`lerobot-jiti-report <lerobot-eval output dir>`: per-task SR / ESR / violation table, and q-trace plots.
 
 `lerobot-jiti-report compare --variant NAME=DIR ... --pair A:B ...` puts several runs on the same episodes
-side by side with confidence intervals and McNemar tests (`report/compare.py`).
+side by side with confidence intervals and McNemar tests (`report/compare.py`); `lerobot-jiti-report curve
+--checkpoint STEP=DIR ...` draws a learning curve from the evaluations of several checkpoints (`report/curve.py`).
 
 Reads what the unchanged `lerobot-eval` wrote (`eval_info.json`: per-episode successes per task) plus the
 per-episode records this plugin adds next to it: `libero_elegant_episodes.jsonl` (written by the env wrapper
@@ -147,10 +148,51 @@ def compare_main(argv: list[str]) -> None:
     print(markdown, end="")
 
 
+def curve_main(argv: list[str]) -> None:
+    from lerobot_jiti.atomic import atomic_write_text
+    from lerobot_jiti.report.curve import learning_curve, plot_curve
+    from lerobot_jiti.report.curve import to_markdown as curve_markdown
+
+    parser = argparse.ArgumentParser(
+        prog="lerobot-jiti-report curve",
+        description="A policy's learning curve: SR / ESR (95%% Wilson intervals) overall and per task for each "
+        "evaluated checkpoint, optionally beside the demonstrator it imitates; writes JSON, Markdown and a plot.",
+    )
+    parser.add_argument("--checkpoint", action="append", required=True, metavar="STEP=DIR",
+                        help="a checkpoint's training step and the lerobot-eval output folder of its evaluation "
+                        "(repeat for each checkpoint)")
+    parser.add_argument("--demonstrator", action="append", default=[], type=Path, metavar="DATASET_ROOT",
+                        help="a dataset written by lerobot-jiti-collect: its demonstrations' SR / ESR on the "
+                        "evaluated tasks go beside the curve (repeatable)")
+    parser.add_argument("--output", type=Path, required=True,
+                        help="the JSON file to write; the Markdown table (.md) and the plot (.png) go beside it")
+    args = parser.parse_args(argv)
+    try:
+        checkpoints = {}
+        for item in args.checkpoint:
+            step, sep, folder = item.partition("=")
+            if not sep or not step.isdigit():
+                raise ValueError(f"--checkpoint must be STEP=DIR with an integer step, e.g. "
+                                 f"--checkpoint 5000=outputs/curve/005000; got {item!r}")
+            checkpoints[int(step)] = Path(folder)
+        result = learning_curve(checkpoints, args.demonstrator)
+    except (FileNotFoundError, ValueError) as err:
+        parser.error(str(err))
+    markdown = curve_markdown(result)
+    atomic_write_text(args.output, json.dumps(result, indent=2) + "\n")
+    atomic_write_text(args.output.with_suffix(".md"), markdown)
+    plot_curve(result, args.output.with_suffix(".png"))
+    print(markdown, end="")
+    print(f"plot: {args.output.with_suffix('.png')}")
+
+
 def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["compare"]:
         compare_main(argv[1:])
+        return
+    if argv[:1] == ["curve"]:
+        curve_main(argv[1:])
         return
     parser = argparse.ArgumentParser(
         prog="lerobot-jiti-report",

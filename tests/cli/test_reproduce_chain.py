@@ -1,5 +1,5 @@
-"""examples/reproduce/: the seven stage scripts rerun end to end at smoke size (the stage README's smoke
-pass, one evaluation episode per variant): collection, base training, critic training, calibration, paired evaluation of all ten variants,
+"""examples/reproduce/: the eight stage scripts rerun end to end at smoke size (the stage README's smoke
+pass, one evaluation episode per variant): collection, base training, the base's learning curve, critic training, calibration, paired evaluation of all ten variants,
 results.json and the shipped checkpoint, every stage through the project's and LeRobot's own CLIs."""
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ STAGES = sorted((REPO / "examples" / "reproduce").glob("0*.sh"))
 VARIANTS = {"base", "random", "full", "jiti", "jiti_binary", "jiti_n16", "jiti_median", "jiti_worst", "base_unseen", "jiti_unseen"}
 SMOKE = {"SEEN_TASKS": "T-0", "UNSEEN_TASKS": "G-bbq_sauce", "EPISODES_PER_TASK": "2", "BASE_STEPS": "20",
          "CRITIC_STEPS": "20", "CALIBRATION_EPISODES": "1", "EVAL_EPISODES": "1", "EVAL_BATCH": "1",
-         "EVAL_TASK_IDS": "[0]"}
+         "EVAL_TASK_IDS": "[0]", "CURVE_EPISODES": "1"}
 
 
 @pytest.mark.slow
@@ -26,10 +26,14 @@ def test_the_stage_scripts_rerun_end_to_end(tmp_path):
     work = tmp_path / "work"
     env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}", WORK=str(work),
                RESULTS=str(work / "results.json"), SHIP_TO=str(tmp_path / "shipped"), **SMOKE)
-    assert [stage.name[:2] for stage in STAGES] == ["01", "02", "03", "04", "05", "06", "07"]
+    assert [stage.stem.split("_")[0] for stage in STAGES] == ["01", "02", "02b", "03", "04", "05", "06", "07"]
     for stage in STAGES:
         result = subprocess.run(["bash", str(stage)], capture_output=True, text=True, env=env, timeout=900)
         assert result.returncode == 0, f"{stage.name} failed:\n{result.stderr[-4000:]}"
+
+    curve = json.loads((work / "learning_curve.json").read_text())  # stage 2b: the base's one checkpoint
+    assert curve["steps"] == [20] and curve["points"]["20"]["overall"]["episodes"] == 1
+    assert set(curve["demonstrator"]["tasks"]) == {"T-0"} and (work / "learning_curve.png").is_file()
 
     results = json.loads((work / "results.json").read_text())
     assert set(results["variants"]) == VARIANTS
