@@ -289,3 +289,22 @@ def test_collected_frames_record_the_demonstrators_clean_action(task_env, monkey
     assert np.all(difference[:, 3:] == 0.0)  # only the translation is noisy
     unclipped = (np.abs(executed[:, :3]) < 1.0) & (np.abs(clean[:, :3]) < 1.0)
     assert np.std(difference[:, :3][unclipped]) == pytest.approx(noise, rel=0.2)
+
+
+def test_a_round_can_is_gripped_with_the_palm_clear_of_its_neighbours(task_env):
+    """A can may be gripped at any heading; the hand's own put its palm (10 cm out along the fingers) onto the
+    orange juice beside G-tomato_sauce's short can in 49 of 50 demonstrations: the grip turns clear of it."""
+    import numpy as np
+
+    from lerobot_jiti.envs.libero_elegant.scripted import GRIP_CLEARANCE_M, _closing_yaw, _palm_clearance, grasp_pose
+
+    env = task_env("G-tomato_sauce", 0)
+    sim, task = env._env.env, env.elegant_task
+    grasp = grasp_pose(sim, task.manipulated, task.neighbours)
+
+    def clearance(heading: float) -> float:
+        return _palm_clearance(sim, grasp.point, np.array([np.cos(heading), np.sin(heading)]), task.neighbours)
+
+    assert clearance(_closing_yaw(sim)) < GRIP_CLEARANCE_M  # the hand's own heading: onto the orange juice
+    assert grasp.closing_yaw is not None and clearance(grasp.closing_yaw) >= GRIP_CLEARANCE_M
+    assert grasp_pose(sim, task.manipulated, ()).closing_yaw is None  # nothing beside it: the hand's own heading

@@ -113,6 +113,7 @@ GRASP_DEPTH_M = 0.028  # top grasp: the grip point this far below the object's t
 #: book is still 5-6 cm above the floor.
 EDGE_GRASPED_KINDS = ("black_book",)
 EDGE_GRASP_DEPTH_M = 0.02
+ROUND_GRIP_STEP_DEG = 15.0  # headings tried for a round object whose palm at the hand's own would meet a neighbour
 LOWER_SPEED = 0.3  # translation action cap while lowering an object onto its holder
 EDGE_TURN_SPEED = 0.3  # turn action cap while carrying an edge-held object into a narrow compartment (~1 deg/step)
 NARROW_COMPARTMENT_M = 0.08  # a target region narrower than this (T-4's: 5.6 cm) leaves the fingers no room
@@ -231,8 +232,7 @@ class Hand:
 
     def closing_yaw(self) -> float:
         """Heading (rad) of the line between the two fingers (the direction they close along)."""
-        data = self.sim.sim.data
-        return _heading(data.get_geom_xpos("gripper0_finger2_collision") - data.get_geom_xpos("gripper0_finger1_collision"))
+        return _closing_yaw(self.sim)
 
     def finger_opening(self) -> float:
         """How far apart the fingers are (m; the Panda's open 8 cm, 0 closed)."""
@@ -368,6 +368,25 @@ def _handle_grasp(sim: Any, name: str, centre: np.ndarray, neighbours: tuple[str
     return GraspPose(best, _heading(closing))
 
 
+def _closing_yaw(sim: Any) -> float:
+    """Heading (rad) of the line between the hand's two fingers."""
+    data = sim.sim.data
+    return _heading(data.get_geom_xpos("gripper0_finger2_collision") - data.get_geom_xpos("gripper0_finger1_collision"))
+
+
+def _round_grasp_heading(sim: Any, point: np.ndarray, neighbours: tuple[str, ...]) -> float | None:
+    """The closing heading for a round object gripped at `point`: None (the hand keeps its own) where the palm
+    stays `GRIP_CLEARANCE_M` clear of the neighbours, else the heading, every `ROUND_GRIP_STEP_DEG` over a half
+    turn, whose palm is clearest. The palm reaches 10 cm out along the fingers: over G-tomato_sauce's short can,
+    gripped 5 cm above the table, it came down on the orange juice beside it in 49 of 50 demonstrations."""
+    def clearance(heading: float) -> float:
+        return _palm_clearance(sim, point, np.array([np.cos(heading), np.sin(heading)]), neighbours)
+
+    if not neighbours or clearance(_closing_yaw(sim)) >= GRIP_CLEARANCE_M:
+        return None
+    return max(np.radians(np.arange(0.0, 180.0, ROUND_GRIP_STEP_DEG)), key=clearance)
+
+
 def grasp_pose(sim: Any, name: str, neighbours: tuple[str, ...] = ()) -> GraspPose:
     """How to take `name`, from its collision geometry: by the rim, by the handle (where along it the palm
     stays clearest of `neighbours`), or from the top across its narrow horizontal side (a book by its top
@@ -385,8 +404,8 @@ def grasp_pose(sim: Any, name: str, neighbours: tuple[str, ...] = ()) -> GraspPo
     narrow, wide = _horizontal_axes_by_size(rotation, size)
     depth = EDGE_GRASP_DEPTH_M if kind in EDGE_GRASPED_KINDS else GRASP_DEPTH_M
     point = np.array([centre[0], centre[1], max(top - depth, bottom + 0.01)])
-    if size[narrow] > 0.8 * size[wide]:  # round (cans): any heading
-        return GraspPose(point, None)
+    if size[narrow] > 0.8 * size[wide]:  # round (cans): any heading whose palm clears the neighbours
+        return GraspPose(point, _round_grasp_heading(sim, point, neighbours))
     return GraspPose(point, _heading(rotation[:, narrow]))
 
 

@@ -1,0 +1,27 @@
+#!/usr/bin/env bash
+# Keep what a long reproduction run has reached in the repository, so a stopped run loses nothing that took
+# hours: the base's newest checkpoint (weights, config and normalizer stats, no optimizer state: <= 10 MB),
+# the learning curve (JSON, table, plot) and every checkpoint's per-episode evaluation log, gzipped. Goes to
+# examples/reproduce/progress/ (PROGRESS= to change); run it after stage 2 or 2b, commit the folder.
+# What is not kept: the datasets (stage 1 re-collects them exactly: seeded, resumable) and the optimizer state
+# (a run continued from the kept weights starts a fresh optimizer; with $WORK kept, stage 2 resumes exactly).
+source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
+progress="${PROGRESS:-$repo/examples/reproduce/progress}"
+mkdir -p "$progress/curve_logs"
+last="$(ls -d "$WORK"/base/checkpoints/[0-9]* 2>/dev/null | sort | tail -1)"
+if [ -n "$last" ]; then
+    rm -rf "$progress/base.partial" && cp -r "$last/pretrained_model" "$progress/base.partial"
+    find "$progress/base.partial" -name train_config.json -delete
+    basename "$last" > "$progress/base.partial/step.txt"
+    rm -rf "$progress/base" && mv "$progress/base.partial" "$progress/base"
+fi
+for log in "$WORK"/curve/*/libero_elegant_episodes.jsonl; do
+    [ -f "$log" ] || continue
+    step="$(basename "$(dirname "$log")")"
+    gzip -9 -n -c "$log" > "$progress/curve_logs/$step.jsonl.gz.partial" && mv "$progress/curve_logs/$step.jsonl.gz.partial" "$progress/curve_logs/$step.jsonl.gz"
+    [ -f "$WORK/curve/$step/command.txt" ] && cp "$WORK/curve/$step/command.txt" "$progress/curve_logs/$step.command.txt"
+done
+for file in learning_curve.json learning_curve.md learning_curve.png; do
+    [ -f "$WORK/$file" ] && cp "$WORK/$file" "$progress/$file"
+done
+du -sh "$progress"/*
