@@ -122,7 +122,7 @@ def compare_main(argv: list[str]) -> None:
     parser = argparse.ArgumentParser(
         prog="lerobot-jiti-report compare",
         description="Compare lerobot-eval runs of several variants on the same (paired) episodes: SR / ESR with "
-        "95%% Wilson intervals, interventions per episode, McNemar exact tests between chosen pairs.",
+        "95 % Wilson intervals, interventions per episode, McNemar exact tests between chosen pairs.",
     )
     parser.add_argument("--variant", action="append", required=True, metavar="NAME=DIR",
                         help="a variant's name and its lerobot-eval output folder (repeat for each variant)")
@@ -155,7 +155,7 @@ def curve_main(argv: list[str]) -> None:
 
     parser = argparse.ArgumentParser(
         prog="lerobot-jiti-report curve",
-        description="A policy's learning curve: SR / ESR (95%% Wilson intervals) overall and per task for each "
+        description="A policy's learning curve: SR / ESR (95 % Wilson intervals) overall and per task for each "
         "evaluated checkpoint, optionally beside the demonstrator it imitates; writes JSON, Markdown and a plot.",
     )
     parser.add_argument("--checkpoint", action="append", required=True, metavar="STEP=DIR",
