@@ -114,8 +114,15 @@ def plot_q_traces(eval_dir: Path, indices: list[int]) -> list[Path]:
     return written
 
 
-def compare_main(argv: list[str]) -> None:
+def _write_result(output: Path, result: dict, markdown: str) -> None:
+    """A sub-command's result as JSON at `output` and its Markdown table beside it (.md), each atomically."""
     from lerobot_jiti.atomic import atomic_write_text
+
+    atomic_write_text(output, json.dumps(result, indent=2) + "\n")
+    atomic_write_text(output.with_suffix(".md"), markdown)
+
+
+def compare_main(argv: list[str]) -> None:
     from lerobot_jiti.report.compare import compare_runs
     from lerobot_jiti.report.compare import to_markdown as compare_markdown
 
@@ -143,13 +150,11 @@ def compare_main(argv: list[str]) -> None:
         parser.error(str(err))
     markdown = compare_markdown(result)
     if args.output is not None:
-        atomic_write_text(args.output, json.dumps(result, indent=2) + "\n")
-        atomic_write_text(args.output.with_suffix(".md"), markdown)
+        _write_result(args.output, result, markdown)
     print(markdown, end="")
 
 
 def curve_main(argv: list[str]) -> None:
-    from lerobot_jiti.atomic import atomic_write_text
     from lerobot_jiti.report.curve import learning_curve, plot_curve
     from lerobot_jiti.report.curve import to_markdown as curve_markdown
 
@@ -179,8 +184,7 @@ def curve_main(argv: list[str]) -> None:
     except (FileNotFoundError, ValueError) as err:
         parser.error(str(err))
     markdown = curve_markdown(result)
-    atomic_write_text(args.output, json.dumps(result, indent=2) + "\n")
-    atomic_write_text(args.output.with_suffix(".md"), markdown)
+    _write_result(args.output, result, markdown)
     plot_curve(result, args.output.with_suffix(".png"))
     print(markdown, end="")
     print(f"plot: {args.output.with_suffix('.png')}")

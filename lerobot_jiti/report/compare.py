@@ -31,6 +31,12 @@ def _rates(records: list[dict]) -> dict:
     return figures
 
 
+def rates_by_task(records: list[dict]) -> dict:
+    """`_rates` over all `records` ("overall") and per task ("tasks", sorted by name)."""
+    return {"overall": _rates(records),
+            "tasks": {t: _rates([r for r in records if r["task"] == t]) for t in sorted({r["task"] for r in records})}}
+
+
 def _load(folder: Path) -> tuple[list[dict], list[dict]]:
     records = _read_jsonl(folder / ENV_EPISODES)
     if not records:
@@ -51,9 +57,7 @@ def compare_runs(variants: dict[str, Path], pairs: list[tuple[str, str]]) -> dic
     result: dict = {"variants": {}, "pairs": [],
                     "provenance": {"collected_on": describe_machine(), "commands": commands}}
     for name, (records, jiti) in loaded.items():
-        tasks = sorted({r["task"] for r in records})
-        entry = {"overall": _rates(records),
-                 "tasks": {t: _rates([r for r in records if r["task"] == t]) for t in tasks}}
+        entry = rates_by_task(records)
         if jiti:
             entry["overall"]["interventions_per_episode"] = round(sum(e["interventions"] for e in jiti) / len(jiti), 3)
             entry["overall"]["decisions_per_episode"] = round(sum(e["decisions"] for e in jiti) / len(jiti), 3)

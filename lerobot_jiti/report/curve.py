@@ -13,14 +13,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from lerobot_jiti.report.compare import _load, _rates
+from lerobot_jiti.report.compare import _load, rates_by_task
 
 DEMONSTRATOR_EPISODES = "meta/elegance_episodes.json"  # collect.EPISODES_FILE (not imported: that loads LeRobot)
-
-
-def _by_task(records: list[dict]) -> dict:
-    return {"overall": _rates(records),
-            "tasks": {t: _rates([r for r in records if r["task"] == t]) for t in sorted({r["task"] for r in records})}}
 
 
 def learning_curve(checkpoints: dict[int, Path], demonstrator: list[Path] | None = None) -> dict:
@@ -28,7 +23,7 @@ def learning_curve(checkpoints: dict[int, Path], demonstrator: list[Path] | None
     with `demonstrator` datasets, the same figures over their demonstrations, for the tasks evaluated."""
     if not checkpoints:
         raise ValueError("no checkpoint given: pass --checkpoint STEP=DIR for each evaluated checkpoint")
-    points = {step: _by_task(_load(Path(folder))[0]) for step, folder in sorted(checkpoints.items())}
+    points = {step: rates_by_task(_load(Path(folder))[0]) for step, folder in sorted(checkpoints.items())}
     result: dict = {"steps": list(points), "points": {str(step): figures for step, figures in points.items()}}
     if demonstrator:
         evaluated = {t for figures in points.values() for t in figures["tasks"]}
@@ -41,7 +36,7 @@ def learning_curve(checkpoints: dict[int, Path], demonstrator: list[Path] | None
             records += [r for r in json.loads(path.read_text()) if r["task"] in evaluated]
         if not records:
             raise ValueError(f"the --demonstrator datasets hold none of the evaluated tasks {sorted(evaluated)}")
-        result["demonstrator"] = _by_task(records)
+        result["demonstrator"] = rates_by_task(records)
     return result
 
 
