@@ -9,6 +9,11 @@
 # updates/s at batch 64 on 2 cores), with it ~10 updates/s; items are identical (tests/data/
 # test_in_memory_columns.py). Checkpoints every BASE_SAVE_FREQ steps; a larger BASE_STEPS extends a finished
 # run (the cosine schedule is rebuilt for the new length); an interrupted run resumes where it stopped.
+# Prediction type: the U-Net predicts the clean chunk (`sample`) instead of LeRobot's default, the noise
+# (`epsilon`), with lr 1e-3 instead of 1e-4. Measured with `lerobot-jiti-report fit` on 512 training frames (the
+# sampled chunk's mean |error| against the recorded one, the data's mean-action floor 0.235): after 3 000 updates
+# epsilon / 1e-4 0.392, sample / 1e-4 0.110, sample / 1e-3 0.099; the epsilon run at 15 000 updates reached only
+# 0.187 (and 1.2 % task success). With epsilon, the high-noise steps that fix the chunk's shape learn slowly.
 # Normalization: LeRobot's diffusion default maps only VISUAL / STATE / ACTION, so the ENV feature
 # (observation.environment_state) would reach the network in raw metres, where the few-millimetre offsets
 # that decide a grasp are ~0.005; ENV is min-max normalized like the robot state.
@@ -24,6 +29,7 @@ rm -rf "$WORK/base"
 lerobot-jiti-train --policy.type=diffusion --policy.device="${DEVICE:-cpu}" --policy.push_to_hub=false \
     "--policy.down_dims=[32,64,128]" --policy.noise_scheduler_type=DDIM --policy.num_inference_steps=10 \
     --policy.n_obs_steps=2 --policy.horizon=16 --policy.n_action_steps=8 \
+    --policy.prediction_type=sample --policy.optimizer_lr=1e-3 \
     '--policy.normalization_mapping={"VISUAL": "MEAN_STD", "STATE": "MIN_MAX", "ENV": "MIN_MAX", "ACTION": "MIN_MAX"}' \
     --dataset.repo_id=local/libero_elegant_all --dataset.root="$WORK/data/all" \
     --steps="$BASE_STEPS" --batch_size=64 --save_freq="${BASE_SAVE_FREQ:-5000}" --log_freq=200 --num_workers=2 \

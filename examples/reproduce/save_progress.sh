@@ -7,7 +7,7 @@
 # (a run continued from the kept weights starts a fresh optimizer; with $WORK kept, stage 2 resumes exactly).
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
 progress="${PROGRESS:-$repo/examples/reproduce/progress}"
-mkdir -p "$progress/curve_logs"
+mkdir -p "$progress"
 last="$(ls -d "$WORK"/base/checkpoints/[0-9]* 2>/dev/null | sort | tail -1)"
 if [ -n "$last" ]; then
     rm -rf "$progress/base.partial" && cp -r "$last/pretrained_model" "$progress/base.partial"
@@ -15,12 +15,15 @@ if [ -n "$last" ]; then
     basename "$last" > "$progress/base.partial/step.txt"
     rm -rf "$progress/base" && mv "$progress/base.partial" "$progress/base"
 fi
+# the curve logs of this run only (rebuilt, then swapped in: logs of an earlier run's steps do not linger)
+rm -rf "$progress/curve_logs.partial" && mkdir -p "$progress/curve_logs.partial"
 for log in "$WORK"/curve/*/libero_elegant_episodes.jsonl; do
     [ -f "$log" ] || continue
     step="$(basename "$(dirname "$log")")"
-    gzip -9 -n -c "$log" > "$progress/curve_logs/$step.jsonl.gz.partial" && mv "$progress/curve_logs/$step.jsonl.gz.partial" "$progress/curve_logs/$step.jsonl.gz"
-    [ -f "$WORK/curve/$step/command.txt" ] && cp "$WORK/curve/$step/command.txt" "$progress/curve_logs/$step.command.txt"
+    gzip -9 -n -c "$log" > "$progress/curve_logs.partial/$step.jsonl.gz"
+    [ -f "$WORK/curve/$step/command.txt" ] && cp "$WORK/curve/$step/command.txt" "$progress/curve_logs.partial/$step.command.txt"
 done
+rm -rf "$progress/curve_logs" && mv "$progress/curve_logs.partial" "$progress/curve_logs"
 for file in learning_curve.json learning_curve.md learning_curve.png; do
     [ -f "$WORK/$file" ] && cp "$WORK/$file" "$progress/$file"
 done

@@ -2,7 +2,9 @@
 
 `lerobot-jiti-report compare --variant NAME=DIR ... --pair A:B ...` puts several runs on the same episodes
 side by side with confidence intervals and McNemar tests (`report/compare.py`); `lerobot-jiti-report curve
---checkpoint STEP=DIR ...` draws a learning curve from the evaluations of several checkpoints (`report/curve.py`).
+--checkpoint STEP=DIR ...` draws a learning curve from the evaluations of several checkpoints (`report/curve.py`);
+`lerobot-jiti-report fit --checkpoint NAME=DIR ... --root DATASET` measures how closely checkpoints' sampled
+chunks match the recorded ones, per task, without simulating (`report/fit.py`).
 
 Reads what the unchanged `lerobot-eval` wrote (`eval_info.json`: per-episode successes per task) plus the
 per-episode records this plugin adds next to it: `libero_elegant_episodes.jsonl` (written by the env wrapper
@@ -190,18 +192,58 @@ def curve_main(argv: list[str]) -> None:
     print(f"plot: {args.output.with_suffix('.png')}")
 
 
+def fit_main(argv: list[str]) -> None:
+    parser = argparse.ArgumentParser(
+        prog="lerobot-jiti-report fit",
+        description="How closely policy checkpoints' sampled action chunks match a dataset's recorded ones, per "
+        "task, in the policy's normalized action space (no simulation: seconds, where a learning-curve point "
+        "takes minutes); beside the error of always predicting the mean action. Writes JSON and Markdown.",
+    )
+    parser.add_argument("--checkpoint", action="append", required=True, metavar="NAME=DIR",
+                        help="a name and a LeRobot policy checkpoint (its pretrained_model folder); repeat to "
+                        "compare several on the same frames")
+    parser.add_argument("--root", type=Path, required=True,
+                        help="a LeRobotDataset root, e.g. the data the policy was trained on or held-out episodes")
+    parser.add_argument("--frames", type=int, default=512,
+                        help="recorded frames drawn (seeded, the same for every checkpoint)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the frame draw and of the sampling noise")
+    parser.add_argument("--output", type=Path, default=None,
+                        help="write the JSON here (and the Markdown table beside it, .md)")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO)
+    try:
+        if args.frames < 1:
+            raise ValueError(f"--frames must be at least 1, got {args.frames}")
+        if any("=" not in item for item in args.checkpoint):
+            raise ValueError("--checkpoint must be NAME=DIR, e.g. --checkpoint 15k=outputs/train/checkpoints/"
+                             "015000/pretrained_model")
+        checkpoints = {name: Path(folder) for name, folder in (item.split("=", 1) for item in args.checkpoint)}
+        from lerobot_jiti.report.fit import chunk_fit
+        from lerobot_jiti.report.fit import to_markdown as fit_markdown
+
+        result = chunk_fit(checkpoints, args.root, frames=args.frames, seed=args.seed)
+    except (FileNotFoundError, ValueError) as err:
+        parser.error(str(err))
+    markdown = fit_markdown(result)
+    if args.output is not None:
+        _write_result(args.output, result, markdown)
+    print(markdown, end="")
+
+
+SUBCOMMANDS = {"compare": compare_main, "curve": curve_main, "fit": fit_main}
+
+
 def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else argv
-    if argv[:1] == ["compare"]:
-        compare_main(argv[1:])
-        return
-    if argv[:1] == ["curve"]:
-        curve_main(argv[1:])
+    if argv[:1] and argv[0] in SUBCOMMANDS:
+        SUBCOMMANDS[argv[0]](argv[1:])
         return
     parser = argparse.ArgumentParser(
         prog="lerobot-jiti-report",
         description="Per-task success (SR), Elegant Success Rate (ESR) and per-criterion violation rates of a "
-        "lerobot-eval run on --env.type=libero_elegant; interventions per episode for the jiti policy.",
+        "lerobot-eval run on --env.type=libero_elegant; interventions per episode for the jiti policy. "
+        "Sub-commands (each with --help): `compare` (variants on paired episodes, McNemar tests), `curve` (a "
+        "learning curve from per-checkpoint evaluations), `fit` (checkpoints' sampled chunks against a dataset).",
     )
     parser.add_argument("eval_dir", type=Path, help="the --output_dir of the lerobot-eval run")
     parser.add_argument(

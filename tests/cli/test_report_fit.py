@@ -1,0 +1,66 @@
+"""`lerobot-jiti-report fit`: sampled chunks against recorded ones, by hand and through the CLI."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lerobot_jiti.envs.libero_elegant.tasks import get_task
+from lerobot_jiti.report.fit import _errors
+
+REPORT = str(Path(sys.executable).with_name("lerobot-jiti-report"))
+REPO = Path(__file__).resolve().parents[2]
+BASE = REPO / "examples" / "checkpoints" / "jiti_libero_elegant" / "base_policy"  # diffusion, trained on T-0 only
+SAMPLE = REPO / "tests" / "fixtures" / "libero_elegant_benchmark_sample"  # one episode of each of T-0..T-7
+
+
+def test_errors_by_hand_skip_padded_steps_and_split_libero_parts():
+    target = np.zeros((2, 2, 7))
+    target[..., 6] = 1.0  # gripper closed everywhere
+    predicted = target.copy()
+    predicted[0, 0, :3] = 0.3  # position off by 0.3 on one step
+    predicted[0, 1, 6] = -0.5  # gripper sign wrong on one step
+    predicted[1, 1] = 9.0  # a padded step: must not count
+    valid = np.array([[True, True], [True, False]])
+    figures = _errors(predicted, target, valid)
+    assert figures["steps"] == 3
+    assert figures["l1_position"] == pytest.approx(0.3 / 3)
+    assert figures["l1_rotation"] == 0.0
+    assert figures["l1_gripper"] == pytest.approx(1.5 / 3)
+    assert figures["gripper_sign_agreement"] == pytest.approx(2 / 3)
+    assert figures["l1"] == pytest.approx((0.9 + 1.5) / (3 * 7))
+
+
+def run_fit(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([REPORT, "fit", *args], capture_output=True, text=True, timeout=300)
+
+
+def test_fit_cli_a_base_fits_the_task_it_was_trained_on_best(tmp_path):
+    output = tmp_path / "fit.json"
+    args = [f"--checkpoint=base={BASE}", f"--root={SAMPLE}", "--frames=400", "--seed=3"]
+    result = run_fit(*args, f"--output={output}")
+    assert result.returncode == 0, result.stderr
+    fit = json.loads(output.read_text())["checkpoints"]["base"]
+    assert len(fit["tasks"]) == 8 and sum(t["steps"] for t in fit["tasks"].values()) == fit["overall"]["steps"]
+    t0 = fit["tasks"][get_task("T-0").instruction]
+    others = [figures["l1"] for task, figures in fit["tasks"].items() if task != get_task("T-0").instruction]
+    assert t0["l1"] < min(others)  # trained on T-0 only: the other tasks' frames are unseen
+    assert t0["l1"] < fit["mean_action_floor"]["l1"]
+    assert 0.0 <= fit["overall"]["gripper_sign_agreement"] <= 1.0
+    assert result.stdout.endswith(output.with_suffix(".md").read_text())
+    again = run_fit(*args)
+    assert again.returncode == 0 and again.stdout == result.stdout  # same frames, same noise
+
+
+def test_fit_cli_refuses_what_is_not_a_dataset_or_a_checkpoint(tmp_path):
+    result = run_fit(f"--checkpoint=base={BASE}", f"--root={tmp_path}")
+    assert result.returncode == 2 and "is not a LeRobotDataset root" in result.stderr
+    result = run_fit(f"--checkpoint=base={tmp_path}", f"--root={SAMPLE}")
+    assert result.returncode == 2 and "pass a checkpoint's pretrained_model folder" in result.stderr
+    result = run_fit(f"--checkpoint={BASE}", f"--root={SAMPLE}")
+    assert result.returncode == 2 and "--checkpoint must be NAME=DIR" in result.stderr
