@@ -4,7 +4,8 @@
 side by side with confidence intervals and McNemar tests (`report/compare.py`); `lerobot-jiti-report curve
 --checkpoint STEP=DIR ...` draws a learning curve from the evaluations of several checkpoints (`report/curve.py`);
 `lerobot-jiti-report fit --checkpoint NAME=DIR ... --root DATASET` measures how closely checkpoints' sampled
-chunks match the recorded ones, per task, without simulating (`report/fit.py`).
+chunks match the recorded ones, per task, without simulating (`report/fit.py`); `lerobot-jiti-report rank
+--policy JITI --root DATASET` checks that a critic ranks elegant chunks above violating ones (`critic/ranking.py`).
 
 Reads what the unchanged `lerobot-eval` wrote (`eval_info.json`: per-episode successes per task) plus the
 per-episode records this plugin adds next to it: `libero_elegant_episodes.jsonl` (written by the env wrapper
@@ -230,7 +231,42 @@ def fit_main(argv: list[str]) -> None:
     print(markdown, end="")
 
 
-SUBCOMMANDS = {"compare": compare_main, "curve": curve_main, "fit": fit_main}
+def rank_main(argv: list[str]) -> None:
+    parser = argparse.ArgumentParser(
+        prog="lerobot-jiti-report rank",
+        description="Does a jiti checkpoint's Elegance Critic rank chunks that continue elegantly above chunks "
+        "that lead into a violation? Scores the recorded chunks in a window before each episode's release "
+        "(elegant episodes) or first violation (violation episodes) of a lerobot-jiti-collect dataset and reports "
+        "the AUC per task, per criterion and overall (1.0: every elegant episode ranked first, 0.5: chance). "
+        "Use episodes the critic was not trained on. Writes JSON and Markdown.",
+    )
+    parser.add_argument("--policy", type=Path, required=True,
+                        help="a jiti checkpoint folder (critic + its base), e.g. outputs/critic/checkpoints/last/"
+                        "pretrained_model")
+    parser.add_argument("--root", type=Path, required=True,
+                        help="a dataset written by lerobot-jiti-collect (its meta/elegance_episodes.json holds the "
+                        "monitors' verdicts)")
+    parser.add_argument("--window", type=int, default=20,
+                        help="frames before each episode's key moment whose chunks are scored (20 = 1 s at 20 fps)")
+    parser.add_argument("--batch-size", type=int, default=64, help="frames scored per forward pass")
+    parser.add_argument("--output", type=Path, default=None,
+                        help="write the JSON here (and the Markdown table beside it, .md)")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO)
+    try:
+        from lerobot_jiti.critic.ranking import ranking_check
+        from lerobot_jiti.critic.ranking import to_markdown as rank_markdown
+
+        result = ranking_check(args.policy, args.root, window=args.window, batch_size=args.batch_size)
+    except (FileNotFoundError, ValueError) as err:
+        parser.error(str(err))
+    markdown = rank_markdown(result)
+    if args.output is not None:
+        _write_result(args.output, result, markdown)
+    print(markdown, end="")
+
+
+SUBCOMMANDS = {"compare": compare_main, "curve": curve_main, "fit": fit_main, "rank": rank_main}
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -243,7 +279,7 @@ def main(argv: list[str] | None = None) -> None:
         description="Per-task success (SR), Elegant Success Rate (ESR) and per-criterion violation rates of a "
         "lerobot-eval run on --env.type=libero_elegant; interventions per episode for the jiti policy. "
         "Sub-commands (each with --help): `compare` (variants on paired episodes, McNemar tests), `curve` (a "
-        "learning curve from per-checkpoint evaluations), `fit` (checkpoints' sampled chunks against a dataset).",
+        "learning curve from per-checkpoint evaluations), `fit` (checkpoints' sampled chunks against a dataset), `rank` (a critic's AUC, elegant vs violating chunks).",
     )
     parser.add_argument("eval_dir", type=Path, help="the --output_dir of the lerobot-eval run")
     parser.add_argument(

@@ -401,7 +401,7 @@ class JitiPolicy(PreTrainedPolicy):
         self._frame_table = table
         base_folder = resolve_checkpoint_folder(config.base_policy_path, config.base_policy_revision)
         preprocessor, _ = load_processors(base_folder, device=str(config.device))
-        normalized = _normalize_actions(preprocessor, table.actions)
+        normalized = normalize_actions(preprocessor, table.actions)
         self.calql.box.set(*chunk_action_box(normalized, config.critic_chunk_length))
         self._warn_on_degenerate_box()
         logger.info(
@@ -476,14 +476,21 @@ class JitiPolicy(PreTrainedPolicy):
         return torch.cat(features), torch.cat(candidates) if candidates else None
 
     @torch.no_grad()
+    def critic_features(self, batch: dict[str, Any], encoding: Any = None) -> Tensor:
+        """The critic's state features (B, F) of a preprocessed one-time-step batch, as training computes them
+        (the frozen base's encoding of the frame, or the observation summary); `encoding` reuses one already made."""
+        self._base.eval()
+        if encoding is None and self._observation_summary is None:
+            encoding = self.sampler.encode_frame(batch)
+        return self._features(encoding, batch).float()
+
+    @torch.no_grad()
     def _training_features(
         self, batch: dict[str, Any], generator: torch.Generator | None
     ) -> tuple[Tensor, Tensor | None]:
         """Frozen features (B, F) of a one-time-step batch, and (B, M, K, D) base candidates if configured."""
-        self._base.eval()
-        needs_encoding = self._observation_summary is None or self._uses_base_candidates
-        encoding = self.sampler.encode_frame(batch) if needs_encoding else None
-        features = self._features(encoding, batch).float()
+        encoding = self.sampler.encode_frame(batch) if self._uses_base_candidates else None
+        features = self.critic_features(batch, encoding)
         if not self._uses_base_candidates:
             return features, None
         noise = self.sampler.draw_noise(
@@ -586,7 +593,7 @@ class JitiPolicy(PreTrainedPolicy):
         return model
 
 
-def _normalize_actions(preprocessor: Any, actions: Tensor) -> Tensor:
+def normalize_actions(preprocessor: Any, actions: Tensor) -> Tensor:
     """Raw dataset actions (T, D) in the base's normalized action space (its preprocessor's normalizer)."""
     from lerobot.processor.normalize_processor import NormalizerProcessorStep
 
