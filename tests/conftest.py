@@ -22,7 +22,7 @@ DESELECTED_BY_DEFAULT = (REPRODUCE_MARKER, LONG_MARKER)
 
 def pytest_configure(config: pytest.Config) -> None:
     config.addinivalue_line(
-        "markers", f"{REPRODUCE_MARKER}: reruns examples/reproduce/ end to end at smoke size (8 min); left out of the "
+        "markers", f"{REPRODUCE_MARKER}: reruns examples/reproduce/ end to end at smoke size (15 min); left out of the "
         "default run, which it would take past CI's 30 minutes; run it with `-m reproduce`"
     )
     config.addinivalue_line(

@@ -1,6 +1,10 @@
 #!/usr/bin/env bash
 # Stage 1: mixed-quality scripted demonstrations on LIBERO-Elegant (state observations), labelled by the
-# constraint monitors (segment rewards); the binary-reward copy for the ablation; the merged set for the base.
+# constraint monitors (segment rewards); the critic's training set (the seen objects and the benchmark tasks,
+# segment rewards and the binary-reward copy for the ablation); the merged set of everything for the base; and
+# held-out episodes of the critic's tasks (other seeds: other styles and noise on the same 50 LIBERO layouts)
+# for its ranking check (stage 3b). Merging drops the plugin's per-episode meta files, so the binary copies are
+# annotated per split before they are merged.
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
 lerobot-jiti-collect --output-root "$WORK/data/seen" --repo-id local/libero_elegant_seen \
     --tasks "$SEEN_TASKS" --episodes-per-task "$EPISODES_PER_TASK" --seed 100
@@ -8,8 +12,19 @@ lerobot-jiti-collect --output-root "$WORK/data/unseen" --repo-id local/libero_el
     --tasks "$UNSEEN_TASKS" --episodes-per-task "$EPISODES_PER_TASK" --seed 5100
 lerobot-jiti-collect --output-root "$WORK/data/benchmark" --repo-id local/libero_elegant_benchmark \
     --tasks "$BENCHMARK_TASKS" --episodes-per-task "$EPISODES_PER_TASK" --seed 9100
-[ -d "$WORK/data/seen_binary" ] || lerobot-jiti-annotate --root "$WORK/data/seen" --reward-scheme binary \
-    --output-root "$WORK/data/seen_binary" --repo-id local/libero_elegant_seen_binary
+lerobot-jiti-collect --output-root "$WORK/data/heldout" --repo-id local/libero_elegant_heldout \
+    --tasks "$SEEN_TASKS,$BENCHMARK_TASKS" --episodes-per-task "$HELDOUT_EPISODES_PER_TASK" --seed 20100
+for split in seen benchmark; do
+    [ -d "$WORK/data/${split}_binary" ] || lerobot-jiti-annotate --root "$WORK/data/$split" --reward-scheme binary \
+        --output-root "$WORK/data/${split}_binary" --repo-id "local/libero_elegant_${split}_binary"
+done
+for scheme in segment binary; do
+    suffix=""; [ "$scheme" = binary ] && suffix="_binary"
+    [ -d "$WORK/data/critic$suffix" ] || lerobot-edit-dataset --new_repo_id "local/libero_elegant_critic$suffix" \
+        --new_root "$WORK/data/critic$suffix" --operation.type merge \
+        --operation.repo_ids "['local/libero_elegant_seen$suffix', 'local/libero_elegant_benchmark$suffix']" \
+        --operation.roots "['$WORK/data/seen$suffix', '$WORK/data/benchmark$suffix']"
+done
 [ -d "$WORK/data/all" ] || lerobot-edit-dataset --new_repo_id local/libero_elegant_all --new_root "$WORK/data/all" \
     --operation.type merge \
     --operation.repo_ids "['local/libero_elegant_seen', 'local/libero_elegant_unseen', 'local/libero_elegant_benchmark']" \
@@ -17,3 +32,4 @@ lerobot-jiti-collect --output-root "$WORK/data/benchmark" --repo-id local/libero
 lerobot-jiti-stats "$WORK/data/seen" | tee "$WORK/data/seen_table.md"
 lerobot-jiti-stats "$WORK/data/unseen" | tee "$WORK/data/unseen_table.md"
 lerobot-jiti-stats "$WORK/data/benchmark" | tee "$WORK/data/benchmark_table.md"
+lerobot-jiti-stats "$WORK/data/heldout" | tee "$WORK/data/heldout_table.md"

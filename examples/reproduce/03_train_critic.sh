@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Stage 3: Elegance Critics (Cal-QL on the frozen base's features) on the SEEN tasks only, with segment
+# Stage 3: Elegance Critics (Cal-QL on the frozen base's features) on the critic's tasks (the seen objects and
+# the 8 benchmark tasks; the unseen objects stay out for the generalization split), with segment
 # rewards (the method) and binary rewards (the ablation), one after the other (side by side they share two
 # cores and each ran ~1.1 updates/s instead of ~5). Critic chunk K = the base's n_action_steps (8).
 # The Q learning rate is CORL's Cal-QL default for MLP critics (3e-4): the config file's 1e-5 is
@@ -11,15 +12,15 @@
 # also exactly what JITI ranks at inference. The feature cache then holds 4 base candidates per frame.
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
 for scheme in $CRITICS; do
-    out="$WORK/critic_$scheme" data="$WORK/data/seen"
+    out="$WORK/critic_$scheme" data="$WORK/data/critic" repo_id="local/libero_elegant_critic"
     [ -f "$out/checkpoints/last/pretrained_model/model.safetensors" ] && continue
-    [ "$scheme" = binary ] && data="$WORK/data/seen_binary"
+    [ "$scheme" = binary ] && { data="$WORK/data/critic_binary"; repo_id="local/libero_elegant_critic_binary"; }
     rm -rf "$out"
     lerobot-train --config_path="$repo/policies/jiti_critic_train.json" \
         --policy.base_policy_path="$BASE" --policy.device="${DEVICE:-cpu}" --policy.critic_chunk_length=8 \
         --policy.reward_scheme="$scheme" --policy.num_candidates="$NUM_CANDIDATES" --policy.policy_samples=base \
         --policy.optimizer_lr=3e-4 \
-        --dataset.repo_id="local/libero_elegant_seen_$scheme" --dataset.root="$data" \
+        --dataset.repo_id="$repo_id" --dataset.root="$data" \
         --steps="$CRITIC_STEPS" --save_freq="$CRITIC_STEPS" --log_freq=200 --num_workers=1 \
         --output_dir="$out" --wandb.enable=false >"$WORK/critic_$scheme.log" 2>&1 \
         || { tail -20 "$WORK/critic_$scheme.log" >&2; exit 1; }

@@ -14,6 +14,7 @@ UNSEEN_TASKS="${UNSEEN_TASKS:-G-salad_dressing,G-bbq_sauce,G-tomato_sauce,G-oran
 # The other LIBERO-Elegant benchmark tasks (T-0 is among the seen tasks).
 BENCHMARK_TASKS="${BENCHMARK_TASKS:-T-1,T-2,T-3,T-4,T-5,T-6,T-7}"
 EPISODES_PER_TASK="${EPISODES_PER_TASK:-50}"   # mixed-quality demonstrations per task
+HELDOUT_EPISODES_PER_TASK="${HELDOUT_EPISODES_PER_TASK:-10}"  # per critic task, never trained on (stage 3b)
 BASE_STEPS="${BASE_STEPS:-20000}"             # diffusion base policy updates (the published run: ~50 min here)
 CRITIC_STEPS="${CRITIC_STEPS:-2000}"           # Cal-QL critic updates
 EVAL_EPISODES="${EVAL_EPISODES:-50}"           # per task: LIBERO's 50 init states, paired across variants

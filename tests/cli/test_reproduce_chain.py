@@ -1,5 +1,6 @@
-"""examples/reproduce/: the eight stage scripts rerun end to end at smoke size (the stage README's smoke
-pass, one evaluation episode per variant): collection, base training, the base's learning curve, critic training, calibration, paired evaluation of all ten variants,
+"""examples/reproduce/: the stage scripts rerun end to end at smoke size (the stage README's smoke pass, one
+evaluation episode per variant): collection, base training, the base's learning curve, critic training, the
+critics' ranking check on held-out episodes, calibration, paired evaluation of all ten variants,
 results.json and the shipped checkpoint, every stage through the project's and LeRobot's own CLIs."""
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ STAGES = sorted((REPO / "examples" / "reproduce").glob("0*.sh"))
 VARIANTS = {"base", "random", "full", "jiti", "jiti_binary", "jiti_n16", "jiti_median", "jiti_worst", "base_unseen", "jiti_unseen"}
 SMOKE = {"SEEN_TASKS": "T-0", "UNSEEN_TASKS": "G-bbq_sauce", "EPISODES_PER_TASK": "2", "BASE_STEPS": "20",
          "CRITIC_STEPS": "20", "CALIBRATION_EPISODES": "1", "EVAL_EPISODES": "1", "EVAL_BATCH": "1",
-         "EVAL_TASK_IDS": "[0]", "CURVE_EPISODES": "1"}
+         "EVAL_TASK_IDS": "[0]", "CURVE_EPISODES": "1", "HELDOUT_EPISODES_PER_TASK": "1"}
 
 
 @pytest.mark.slow
@@ -26,7 +27,8 @@ def test_the_stage_scripts_rerun_end_to_end(tmp_path):
     work = tmp_path / "work"
     env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}", WORK=str(work),
                RESULTS=str(work / "results.json"), SHIP_TO=str(tmp_path / "shipped"), **SMOKE)
-    assert [stage.stem.split("_")[0] for stage in STAGES] == ["01", "02", "02b", "03", "04", "05", "06", "07"]
+    assert [stage.stem.split("_")[0] for stage in STAGES] == ["01", "02", "02b", "03", "03b", "04", "05", "06",
+                                                                 "07"]
     for stage in STAGES:
         result = subprocess.run(["bash", str(stage)], capture_output=True, text=True, env=env, timeout=900)
         assert result.returncode == 0, f"{stage.name} failed:\n{result.stderr[-4000:]}"
@@ -34,6 +36,13 @@ def test_the_stage_scripts_rerun_end_to_end(tmp_path):
     curve = json.loads((work / "learning_curve.json").read_text())  # stage 2b: the base's one checkpoint
     assert curve["steps"] == [20] and curve["points"]["20"]["overall"]["episodes"] == 1
     assert set(curve["demonstrator"]["tasks"]) == {"T-0"} and (work / "learning_curve.png").is_file()
+
+    critic_data = json.loads((work / "data" / "critic" / "meta" / "info.json").read_text())
+    assert critic_data["total_episodes"] == 2 * 8  # the seen T-0 and the 7 other benchmark tasks, 2 each
+    for scheme in ("segment", "binary"):  # stage 3b: each critic ranked on the 8 held-out episodes
+        ranking = json.loads((work / f"rank_{scheme}.json").read_text())
+        assert ranking["dataset"] == str(work / "data" / "heldout") and ranking["episodes"]
+        assert {e["task"] for e in ranking["episodes"]} <= {"T-0", "T-1", "T-2", "T-3", "T-4", "T-5", "T-6", "T-7"}
 
     results = json.loads((work / "results.json").read_text())
     assert set(results["variants"]) == VARIANTS
