@@ -489,6 +489,7 @@ class JitiPolicy(PreTrainedPolicy):
         self, batch: dict[str, Any], generator: torch.Generator | None
     ) -> tuple[Tensor, Tensor | None]:
         """Frozen features (B, F) of a one-time-step batch, and (B, M, K, D) base candidates if configured."""
+        self._base.eval()
         encoding = self.sampler.encode_frame(batch) if self._uses_base_candidates else None
         features = self.critic_features(batch, encoding)
         if not self._uses_base_candidates:
