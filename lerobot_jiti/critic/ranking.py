@@ -114,6 +114,12 @@ def _summary(windows: list[KeyWindow], values: dict[int, float]) -> dict:
     }
 
 
+def _criterion_windows(windows: list[KeyWindow], criterion: str) -> list[KeyWindow]:
+    """The episodes whose first violation is of `criterion`, with the elegant episodes of the same tasks."""
+    tasks = {w.task for w in windows if w.criterion == criterion}
+    return [w for w in windows if w.criterion == criterion or (w.label == "elegant" and w.task in tasks)]
+
+
 def ranking_check(policy_path: Path, dataset_root: Path, window: int = 20, batch_size: int = 64) -> dict:
     """The critic's ranking of elegant vs violating chunks, per task, per criterion and overall (the per-episode
     windows and their mean Q included, so every figure can be recomputed)."""
@@ -148,9 +154,7 @@ def ranking_check(policy_path: Path, dataset_root: Path, window: int = 20, batch
         "chunk_length": config.critic_chunk_length,
         "overall": _summary(windows, values),
         "tasks": {task: _summary([w for w in windows if w.task == task], values) for task in tasks},
-        # each criterion's violation episodes against the elegant episodes of the same tasks
-        "criteria": {c: _summary([w for w in windows if w.criterion == c or (w.label == "elegant" and w.task in
-                                  {v.task for v in windows if v.criterion == c})], values) for c in criteria},
+        "criteria": {c: _summary(_criterion_windows(windows, c), values) for c in criteria},
         "episodes": [{"episode": w.episode, "task": w.task, "label": w.label, "criterion": w.criterion,
                       "frames": len(w.starts), "mean_q": float(np.mean([values[s] for s in w.starts]))}
                      for w in windows],

@@ -58,6 +58,11 @@ def test_rank_cli_on_the_shipped_critic_agrees_with_a_direct_computation(tmp_pat
         assert figures["auc"] == auc(np.array(q["elegant"]), np.array(q["violation"]))
     assert ranking["tasks"]["T-0"]["episodes_elegant"] == 1 and ranking["tasks"]["T-0"]["episodes_violation"] == 2
     assert "| overall | 3 | 3 |" in result.stdout
+    # per criterion: its violation episodes against the elegant episodes of the same tasks
+    assert (ranking["criteria"]["collision_free"]["episodes_violation"],
+            ranking["criteria"]["collision_free"]["episodes_elegant"]) == (1, 1)  # episode 2, T-0's one elegant
+    assert (ranking["criteria"]["task_sequence"]["episodes_violation"],
+            ranking["criteria"]["task_sequence"]["episodes_elegant"]) == (2, 3)  # T-0 and G-milk
 
     # episode 2 (collision at step 122), recomputed one frame at a time without the ranking module
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
