@@ -27,9 +27,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-logger = logging.getLogger(__name__)
+from lerobot_jiti.report.curve import DEMONSTRATOR_EPISODES as EPISODES_FILE  # the monitors' verdicts per episode
 
-EPISODES_FILE = "meta/elegance_episodes.json"  # collect.EPISODES_FILE (not imported: that loads LIBERO)
+logger = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)

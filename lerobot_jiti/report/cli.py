@@ -125,6 +125,20 @@ def _write_result(output: Path, result: dict, markdown: str) -> None:
     atomic_write_text(output.with_suffix(".md"), markdown)
 
 
+def _emit(output: Path | None, result: dict, markdown: str) -> None:
+    """Print a sub-command's Markdown table; with --output, write the JSON and the table there first."""
+    if output is not None:
+        _write_result(output, result, markdown)
+    print(markdown, end="")
+
+
+def _named_paths(items: list[str], error: str) -> dict[str, Path]:
+    """NAME=PATH option values as {name: path}; ValueError(`error`) if one lacks the `=`."""
+    if any("=" not in item for item in items):
+        raise ValueError(error)
+    return {name: Path(path) for name, path in (item.split("=", 1) for item in items)}
+
+
 def compare_main(argv: list[str]) -> None:
     from lerobot_jiti.report.compare import compare_runs
     from lerobot_jiti.report.compare import to_markdown as compare_markdown
@@ -142,19 +156,14 @@ def compare_main(argv: list[str]) -> None:
                         help="write the JSON here (and the Markdown table beside it, .md)")
     args = parser.parse_args(argv)
     try:
-        if any("=" not in item for item in args.variant):
-            raise ValueError("--variant must be NAME=DIR, e.g. --variant jiti=outputs/eval/jiti")
+        variants = _named_paths(args.variant, "--variant must be NAME=DIR, e.g. --variant jiti=outputs/eval/jiti")
         if any(":" not in item for item in args.pair):
             raise ValueError("--pair must be FIRST:SECOND, e.g. --pair jiti:base")
-        variants = dict(item.split("=", 1) for item in args.variant)
         pairs = [tuple(item.split(":", 1)) for item in args.pair]
-        result = compare_runs({k: Path(v) for k, v in variants.items()}, pairs)
+        result = compare_runs(variants, pairs)
     except (FileNotFoundError, ValueError) as err:
         parser.error(str(err))
-    markdown = compare_markdown(result)
-    if args.output is not None:
-        _write_result(args.output, result, markdown)
-    print(markdown, end="")
+    _emit(args.output, result, compare_markdown(result))
 
 
 def curve_main(argv: list[str]) -> None:
@@ -197,7 +206,7 @@ def fit_main(argv: list[str]) -> None:
     parser = argparse.ArgumentParser(
         prog="lerobot-jiti-report fit",
         description="How closely policy checkpoints' sampled action chunks match a dataset's recorded ones, per "
-        "task, in the policy's normalized action space (no simulation: seconds, where a learning-curve point "
+        "task, in the dataset's action units (no simulation: seconds, where a learning-curve point "
         "takes minutes); beside the error of always predicting the mean action. Writes JSON and Markdown.",
     )
     parser.add_argument("--checkpoint", action="append", required=True, metavar="NAME=DIR",
@@ -215,20 +224,15 @@ def fit_main(argv: list[str]) -> None:
     try:
         if args.frames < 1:
             raise ValueError(f"--frames must be at least 1, got {args.frames}")
-        if any("=" not in item for item in args.checkpoint):
-            raise ValueError("--checkpoint must be NAME=DIR, e.g. --checkpoint 15k=outputs/train/checkpoints/"
-                             "015000/pretrained_model")
-        checkpoints = {name: Path(folder) for name, folder in (item.split("=", 1) for item in args.checkpoint)}
+        checkpoints = _named_paths(args.checkpoint, "--checkpoint must be NAME=DIR, e.g. --checkpoint "
+                                   "15k=outputs/train/checkpoints/015000/pretrained_model")
         from lerobot_jiti.report.fit import chunk_fit
         from lerobot_jiti.report.fit import to_markdown as fit_markdown
 
         result = chunk_fit(checkpoints, args.root, frames=args.frames, seed=args.seed)
     except (FileNotFoundError, ValueError) as err:
         parser.error(str(err))
-    markdown = fit_markdown(result)
-    if args.output is not None:
-        _write_result(args.output, result, markdown)
-    print(markdown, end="")
+    _emit(args.output, result, fit_markdown(result))
 
 
 def rank_main(argv: list[str]) -> None:
@@ -260,10 +264,7 @@ def rank_main(argv: list[str]) -> None:
         result = ranking_check(args.policy, args.root, window=args.window, batch_size=args.batch_size)
     except (FileNotFoundError, ValueError) as err:
         parser.error(str(err))
-    markdown = rank_markdown(result)
-    if args.output is not None:
-        _write_result(args.output, result, markdown)
-    print(markdown, end="")
+    _emit(args.output, result, rank_markdown(result))
 
 
 SUBCOMMANDS = {"compare": compare_main, "curve": curve_main, "fit": fit_main, "rank": rank_main}

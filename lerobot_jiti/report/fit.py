@@ -15,6 +15,7 @@ under-trained to mis-wired; this tells them apart, and ranks training variants c
 
 from __future__ import annotations
 
+import json
 import logging
 from pathlib import Path
 
@@ -41,15 +42,13 @@ def load_policy(path: Path):
     return policy, preprocessor, postprocessor
 
 
-def _frames(dataset_root: Path, config, frames: int, seed: int) -> tuple[dict, np.ndarray]:
+def _frames(dataset_root: Path, delta_timestamps: dict | None, frames: int, seed: int) -> tuple[dict, np.ndarray]:
     """`frames` recorded samples drawn without replacement (seeded), with the observation history and action
-    chunk `config` asks for, batched; and each sample's task string."""
+    chunk of `delta_timestamps`, batched; and each sample's task string."""
     import torch
-    from lerobot.datasets.factory import resolve_delta_timestamps
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset, LeRobotDatasetMetadata
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    meta = LeRobotDatasetMetadata("local/fit", root=dataset_root)
-    dataset = LeRobotDataset("local/fit", root=dataset_root, delta_timestamps=resolve_delta_timestamps(config, meta))
+    dataset = LeRobotDataset("local/fit", root=dataset_root, delta_timestamps=delta_timestamps)
     chosen = np.random.default_rng(seed).choice(len(dataset), size=min(frames, len(dataset)), replace=False)
     items = [dataset[int(i)] for i in np.sort(chosen)]
     batch = {key: torch.stack([item[key] for item in items]) for key, value in items[0].items()
@@ -80,10 +79,19 @@ def chunk_fit(checkpoints: dict[str, Path], dataset_root: Path, frames: int = 51
     if not (Path(dataset_root) / "meta" / "info.json").is_file():
         raise FileNotFoundError(f"{dataset_root} is not a LeRobotDataset root (no meta/info.json): pass the "
                                 "--root the data was collected to")
+    from lerobot.datasets.factory import resolve_delta_timestamps
+    from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
+
+    meta = LeRobotDatasetMetadata("local/fit", root=dataset_root)
+    drawn: dict[str, tuple[dict, np.ndarray]] = {}  # the frames, read once per observation/chunk layout
     result: dict = {"dataset": str(dataset_root), "frames": frames, "seed": seed, "checkpoints": {}}
     for name, path in checkpoints.items():
         policy, preprocessor, postprocessor = load_policy(Path(path))
-        batch, tasks = _frames(Path(dataset_root), policy.config, frames, seed)
+        delta_timestamps = resolve_delta_timestamps(policy.config, meta)
+        layout = json.dumps(delta_timestamps, sort_keys=True)
+        if layout not in drawn:
+            drawn[layout] = _frames(Path(dataset_root), delta_timestamps, frames, seed)
+        batch, tasks = drawn[layout]
         recorded, pad = batch["action"], batch.get("action_is_pad")
         observation = {key: value for key, value in preprocessor(batch).items() if key.startswith("observation.")}
         torch.manual_seed(seed)
