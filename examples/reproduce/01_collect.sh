@@ -18,17 +18,13 @@ for split in seen benchmark; do
     [ -d "$WORK/data/${split}_binary" ] || lerobot-jiti-annotate --root "$WORK/data/$split" --reward-scheme binary \
         --output-root "$WORK/data/${split}_binary" --repo-id "local/libero_elegant_${split}_binary"
 done
-for scheme in segment binary; do
-    suffix=""; [ "$scheme" = binary ] && suffix="_binary"
-    [ -d "$WORK/data/critic$suffix" ] || lerobot-edit-dataset --new_repo_id "local/libero_elegant_critic$suffix" \
-        --new_root "$WORK/data/critic$suffix" --operation.type merge \
-        --operation.repo_ids "['local/libero_elegant_seen$suffix', 'local/libero_elegant_benchmark$suffix']" \
-        --operation.roots "['$WORK/data/seen$suffix', '$WORK/data/benchmark$suffix']"
+for suffix in "" _binary; do  # the critic's set, segment and binary rewards
+    merge_datasets "local/libero_elegant_critic$suffix" "$WORK/data/critic$suffix" \
+        "local/libero_elegant_seen$suffix:$WORK/data/seen$suffix" \
+        "local/libero_elegant_benchmark$suffix:$WORK/data/benchmark$suffix"
 done
-[ -d "$WORK/data/all" ] || lerobot-edit-dataset --new_repo_id local/libero_elegant_all --new_root "$WORK/data/all" \
-    --operation.type merge \
-    --operation.repo_ids "['local/libero_elegant_seen', 'local/libero_elegant_unseen', 'local/libero_elegant_benchmark']" \
-    --operation.roots "['$WORK/data/seen', '$WORK/data/unseen', '$WORK/data/benchmark']"
+merge_datasets local/libero_elegant_all "$WORK/data/all" "local/libero_elegant_seen:$WORK/data/seen" \
+    "local/libero_elegant_unseen:$WORK/data/unseen" "local/libero_elegant_benchmark:$WORK/data/benchmark"
 lerobot-jiti-stats "$WORK/data/seen" | tee "$WORK/data/seen_table.md"
 lerobot-jiti-stats "$WORK/data/unseen" | tee "$WORK/data/unseen_table.md"
 lerobot-jiti-stats "$WORK/data/benchmark" | tee "$WORK/data/benchmark_table.md"

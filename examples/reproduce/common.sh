@@ -31,6 +31,19 @@ EVAL_TASK_IDS="${EVAL_TASK_IDS:-}"              # e.g. [0] to evaluate only the 
 TASK_FLAG=()
 if [ -n "$EVAL_TASK_IDS" ]; then TASK_FLAG=(--env.task_ids="$EVAL_TASK_IDS"); fi
 
+# merge_datasets NEW_REPO_ID NEW_ROOT REPO_ID:ROOT...: LeRobot's merge into NEW_ROOT, unless it exists. Written to
+# a partial folder and renamed when complete, so a merge stopped halfway is redone, not taken as finished.
+merge_datasets() {
+    local repo_id="$1" root="$2" repo_ids="" roots="" source
+    shift 2
+    [ -d "$root" ] && return 0
+    for source in "$@"; do repo_ids+="'${source%%:*}', "; roots+="'${source#*:}', "; done
+    rm -rf "$root.partial"
+    lerobot-edit-dataset --new_repo_id "$repo_id" --new_root "$root.partial" --operation.type merge \
+        --operation.repo_ids "[${repo_ids%, }]" --operation.roots "[${roots%, }]"
+    mv "$root.partial" "$root"
+}
+
 BASE="$WORK/base/checkpoints/last/pretrained_model"
 CRITIC_SEGMENT="$WORK/critic_segment/checkpoints/last/pretrained_model"
 CRITIC_BINARY="$WORK/critic_binary/checkpoints/last/pretrained_model"
