@@ -2,7 +2,8 @@
 
 Per episode a quality style is drawn (half `elegant`, the rest split over the flawed styles of
 `envs/libero_elegant/scripted.py` the task can show, plus `jittery`: heavy action noise; `--styles` restricts
-the draw) and a small action noise; the scripted
+the draw) and a small action noise (standard deviation drawn from U(0, `--noise-max`), each draw held for
+`--noise-hold` steps); the scripted
 demonstrator runs in the `libero_elegant` env, whose monitors give the verdict. The small noise is executed but
 not recorded: each frame's action is the demonstrator's clean action from the state the noise led to
 (DART-style corrective demonstrations; `jittery` records its noise, which is its flaw). Output: a LeRobotDataset v3 with
@@ -12,7 +13,9 @@ LeRobot's LIBERO features (8-D `observation.state`, 7-D `action`, task strings, 
 - `next.reward`: 1 on a 25-frame window around the release of each elegant episode, 0 elsewhere;
 - `meta/elegance_segments.json`: those windows, plus one `violation` segment per violation (the source of
   truth; `lerobot-jiti-annotate` regenerates `next.reward` from it);
-- `meta/elegance_episodes.json`: per episode the drawn style, noise, init state and the monitor's verdict.
+- `meta/elegance_episodes.json`: per episode the drawn style, noise, init state and the monitor's verdict;
+- `meta/elegance_collection.json`: the settings the episodes were drawn with (seed, noise, styles, cameras),
+  which a resumed run must repeat (written when the dataset is created).
 
 Seeded (episode e uses seed + e), resumable (re-running with the same output continues after the last saved
 episode), with a progress bar.
@@ -36,6 +39,7 @@ from lerobot_jiti.envs.libero_elegant.tasks import ElegantTask
 logger = logging.getLogger(__name__)
 
 EPISODES_FILE = "meta/elegance_episodes.json"
+SETTINGS_FILE = "meta/elegance_collection.json"
 RECORDS_EXECUTED_ACTION = ("jittery",)  # styles whose frames record the noisy executed action (`recorded_action`)
 STYLE_WEIGHTS = {
     "elegant": 0.5,
@@ -46,6 +50,11 @@ STYLE_WEIGHTS = {
     "jittery": 0.1,
 }
 JITTERY_NOISE = 0.35
+#: Corrective (DART) noise: an episode's translation-noise standard deviation is drawn from U(0, NOISE_MAX), in
+#: action units (1 = a full OSC step); each draw is held for NOISE_HOLD steps. These defaults are the published
+#: datasets': small, independent per step.
+NOISE_MAX = 0.03
+NOISE_HOLD = 1
 WINDOW_FRAMES = 25
 FPS = 20
 #: Tasks the scripted demonstrator is verified on (README "The scripted demonstrator, task by task": how often each
@@ -81,16 +90,18 @@ def collectable_styles(task: ElegantTask) -> tuple[str, ...]:
     return (*styles_for(task), "jittery")
 
 
-def draw_style(rng: np.random.Generator, task: ElegantTask, allowed: tuple[str, ...] | None = None) -> tuple[str, float]:
+def draw_style(rng: np.random.Generator, task: ElegantTask, allowed: tuple[str, ...] | None = None,
+               noise_max: float = NOISE_MAX) -> tuple[str, float]:
     """A quality style (among those collectable on `task`, restricted to `allowed` if given) and the action noise
-    of one episode. The mixed-quality weights of `STYLE_WEIGHTS` are renormalised over what is left."""
+    of one episode (`jittery`'s own, else drawn from U(0, `noise_max`)). The mixed-quality weights of
+    `STYLE_WEIGHTS` are renormalised over what is left."""
     shown = [style for style in collectable_styles(task) if allowed is None or style in allowed]
     if not shown:
         raise ValueError(f"none of the styles {', '.join(allowed or ())} can be shown on {task.name}; "
                          f"its styles: {', '.join(collectable_styles(task))}")
     styles, weights = zip(*((style, weight) for style, weight in STYLE_WEIGHTS.items() if style in shown), strict=True)
     style = str(rng.choice(styles, p=np.array(weights) / sum(weights)))
-    noise = JITTERY_NOISE if style == "jittery" else float(rng.uniform(0.0, 0.03))
+    noise = JITTERY_NOISE if style == "jittery" else float(rng.uniform(0.0, noise_max))
     return style, noise
 
 
@@ -130,12 +141,16 @@ def recorded_action(style: str, executed: np.ndarray, clean: np.ndarray) -> np.n
     return executed if style in RECORDS_EXECUTED_ACTION else clean
 
 
-def run_episode(env, style: str, noise: float, rng: np.random.Generator, cameras: bool) -> tuple[list[dict], dict]:
-    """Frames and the monitor's verdict of one scripted episode."""
+def run_episode(env, style: str, noise: float, rng: np.random.Generator, cameras: bool,
+                noise_hold: int = NOISE_HOLD) -> tuple[list[dict], dict]:
+    """Frames and the monitor's verdict of one scripted episode. `jittery`'s noise is drawn afresh every step
+    (jitter is its flaw); the others' is held `noise_hold` steps."""
     from lerobot_jiti.envs.libero_elegant.scripted import ScriptedDemonstrator
 
     observation, _ = env.reset()
-    script = ScriptedDemonstrator(env, "elegant" if style == "jittery" else style, noise=noise, rng=rng)
+    jittery = style == "jittery"
+    script = ScriptedDemonstrator(env, "elegant" if jittery else style, noise=noise, rng=rng,
+                                  noise_hold=1 if jittery else noise_hold)
     frames, info = [], {}
     while True:
         action = script.act()
@@ -162,9 +177,12 @@ def collect(
     cameras: bool = False,
     image_size: int = 128,
     styles: tuple[str, ...] | None = None,
+    noise_max: float = NOISE_MAX,
+    noise_hold: int = NOISE_HOLD,
 ) -> Path:
     """Collect (or continue collecting) the dataset; returns its root. `styles` restricts the styles drawn
-    (None: the mixed-quality distribution of `STYLE_WEIGHTS`)."""
+    (None: the mixed-quality distribution of `STYLE_WEIGHTS`); `noise_max` / `noise_hold` set the corrective
+    noise (module docstring). A resumed dataset must be continued with the settings it was started with."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     from lerobot_jiti.envs.libero_elegant.env import LiberoElegantEnv
@@ -182,7 +200,14 @@ def collect(
             if not set(styles) & set(collectable_styles(TASKS[name])):
                 raise ValueError(f"none of --styles {','.join(styles)} can be shown on {name}; its styles: "
                                  f"{', '.join(collectable_styles(TASKS[name]))}")
+    if not 0.0 <= noise_max <= 1.0:
+        raise ValueError(f"--noise-max must be within [0, 1] action units (got {noise_max})")
+    if noise_hold < 1:
+        raise ValueError(f"--noise-hold must be >= 1 step (got {noise_hold})")
     output_root = Path(output_root)
+    settings = {"seed": seed, "cameras": cameras, "image_size": image_size,
+                "styles": None if styles is None else list(styles), "noise_max": noise_max, "noise_hold": noise_hold}
+    _check_resumed_settings(output_root, settings)
     if (output_root / "meta" / "info.json").is_file():
         dataset = LeRobotDataset.resume(repo_id, root=output_root)
         records = json.loads((output_root / EPISODES_FILE).read_text()) if (output_root / EPISODES_FILE).is_file() else []
@@ -194,8 +219,15 @@ def collect(
             robot_type="panda", use_videos=cameras,
         )
         records, segments = [], []
+        atomic_write_text(output_root / SETTINGS_FILE, json.dumps(settings, indent=2) + "\n")
     done = dataset.meta.total_episodes
     plan = [(task, k) for task in tasks for k in range(episodes_per_task)]
+    collected = [record["task"] for record in records]
+    if collected != [task for task, _ in plan[:len(collected)]]:
+        raise ValueError(f"{output_root} holds episodes of {', '.join(dict.fromkeys(collected))} in an order this "
+                         f"--tasks / --episodes-per-task plan does not start with: resume with the tasks and episodes "
+                         "per task it was started with (more episodes per task extend a single-task dataset only), "
+                         "or pass a new --output-root")
     progress = tqdm(plan, desc="lerobot-jiti-collect", unit="episode", initial=min(done, len(plan)))
     envs: dict[str, LiberoElegantEnv] = {}
     try:
@@ -208,7 +240,7 @@ def collect(
                     observation_height=image_size, observation_width=image_size,
                 )
             _record_episode(dataset, envs[task_name], task_name, episode_index, k % 50, seed, cameras, records, segments,
-                            styles)
+                            styles, noise_max, noise_hold)
             atomic_write_text(output_root / EPISODES_FILE, json.dumps(records, indent=2) + "\n")
             seg.dump(segments, output_root / seg.SEGMENTS_FILE)
             progress.update(1)
@@ -221,17 +253,32 @@ def collect(
     return output_root
 
 
+def _check_resumed_settings(output_root: Path, settings: dict) -> None:
+    """Refuse to continue a dataset with settings other than those its episodes were drawn with: the new episodes
+    would silently be drawn otherwise (episode e's style and noise come from them)."""
+    path = output_root / SETTINGS_FILE
+    if not path.is_file():
+        return
+    started = json.loads(path.read_text())
+    changed = {key: (started[key], value) for key, value in settings.items() if key in started and started[key] != value}
+    if changed:
+        listed = "; ".join(f"{key}: started with {was!r}, now {now!r}" for key, (was, now) in changed.items())
+        raise ValueError(f"{output_root} was started with other collection settings ({listed}): re-run with the "
+                         "settings of its meta/elegance_collection.json to resume it, or pass a new --output-root")
+
+
 def _record_episode(
     dataset, env, task_name: str, episode_index: int, init_state: int, seed: int, cameras: bool,
     records: list[dict], segments: list[seg.Segment], styles: tuple[str, ...] | None = None,
+    noise_max: float = NOISE_MAX, noise_hold: int = NOISE_HOLD,
 ) -> None:
     """Run one seeded episode, add its frames (with rewards) to the dataset and its record/segments."""
     from lerobot_jiti.envs.libero_elegant.tasks import TASKS
 
     rng = np.random.default_rng(seed + episode_index)
-    style, noise = draw_style(rng, TASKS[task_name], styles)
+    style, noise = draw_style(rng, TASKS[task_name], styles, noise_max)
     env.init_state_id = init_state
-    frames, verdict = run_episode(env, style, noise, rng, cameras)
+    frames, verdict = run_episode(env, style, noise, rng, cameras, noise_hold)
     rewards = np.zeros(len(frames), dtype=np.float32)
     if verdict["elegant_success"]:
         start, end = elegant_window(verdict["release_step"], len(frames))
@@ -246,6 +293,7 @@ def _record_episode(
                            "task": TASKS[task_name].instruction})
     dataset.save_episode()
     records.append({"episode": episode_index, "task": task_name, "style": style, "noise": round(noise, 4),
+                    "noise_hold": 1 if style == "jittery" else noise_hold,
                     "recorded_action": "executed" if style in RECORDS_EXECUTED_ACTION else "clean",
                     "init_state": init_state, "seed": seed + episode_index, "length": len(frames), **verdict})
 
@@ -269,6 +317,13 @@ def main(argv: list[str] | None = None) -> None:
                         help=f"comma-separated quality styles to draw from, among {', '.join(STYLE_WEIGHTS)} (each "
                         "task draws those it can show, weights renormalised); default: the mixed-quality "
                         "distribution (half elegant)")
+    parser.add_argument("--noise-max", type=float, default=NOISE_MAX,
+                        help="corrective (DART) noise: each episode's translation-noise standard deviation is drawn "
+                        "from U(0, this), in action units (1 = a full OSC step); executed, not recorded "
+                        "(default %(default)s)")
+    parser.add_argument("--noise-hold", type=int, default=NOISE_HOLD,
+                        help="steps each corrective noise draw is held: 1 = independent per step; the base's chunk "
+                        "length gives a drift like a learned policy's (default %(default)s)")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO)
     if args.episodes_per_task < 1:
@@ -276,7 +331,8 @@ def main(argv: list[str] | None = None) -> None:
     try:
         styles = None if args.styles is None else tuple(style for style in args.styles.split(",") if style)
         root = collect(args.output_root, args.repo_id, [t for t in args.tasks.split(",") if t],
-                       args.episodes_per_task, args.seed, args.cameras, args.image_size, styles)
+                       args.episodes_per_task, args.seed, args.cameras, args.image_size, styles, args.noise_max,
+                       args.noise_hold)
     except (ValueError, LiberoSetupError) as err:  # bad task names; LIBERO not installed or misconfigured
         parser.error(str(err))
     from lerobot_jiti.data.stats import dataset_table

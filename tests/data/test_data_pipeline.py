@@ -150,6 +150,13 @@ def test_collect_is_seeded_resumable_and_styles_match_verdicts(tmp_path):
     agree = [verdict_agrees(r) for r in records + sample if r["style"] != "jittery"]
     assert sum(agree) / len(agree) >= 0.8, records
 
+    # continuing with other draw settings, or another task plan, would silently mix two collections: refused
+    other_noise = call_main(collect_main, *args, "--episodes-per-task=4", "--noise-hold=8")
+    assert other_noise.returncode == 2 and "noise_hold: started with 1, now 8" in other_noise.stderr
+    other_plan = call_main(collect_main, *args[:2], "--tasks=T-1,T-0", "--seed=7", "--episodes-per-task=3")
+    assert other_plan.returncode == 2 and "holds episodes of T-0" in other_plan.stderr
+    assert json.loads((root / "meta" / "elegance_episodes.json").read_text()) == records  # nothing added
+
 
 def verdict_agrees(record: dict) -> bool:
     violated = {c for c, ok in record["criteria"].items() if not ok}

@@ -260,12 +260,13 @@ def test_benchmark_sample_has_one_episode_of_each_demonstrable_task():
         assert np.isin(rewards, (0.0, 1.0)).all()
 
 
-@pytest.mark.parametrize("style", ["elegant", "jittery"])
-def test_collected_frames_record_the_demonstrators_clean_action(task_env, monkeypatch, style):
+@pytest.mark.parametrize(("style", "noise_hold"), [("elegant", 1), ("jittery", 8), ("elegant", 8)])
+def test_collected_frames_record_the_demonstrators_clean_action(task_env, monkeypatch, style, noise_hold):
     """DART-style corrective demonstrations: the collector executes the noisy action but records the clean one
     the demonstrator chose from the state the noise led to (a policy imitating the data learns to steer back, not
     to reproduce the noise); `jittery` records what it executed, its noise being the flaw it shows. Both actions
-    are logged as the collector's episode runs: the frames hold exactly one of them."""
+    are logged as the collector's episode runs: the frames hold exactly one of them. With `noise_hold` the
+    corrective noise is one draw per block of that many steps (a drift), `jittery`'s stays fresh every step."""
     import numpy as np
 
     from lerobot_jiti.data.collect import JITTERY_NOISE, run_episode
@@ -281,14 +282,22 @@ def test_collected_frames_record_the_demonstrators_clean_action(task_env, monkey
 
     monkeypatch.setattr(ScriptedDemonstrator, "act", logged_act)
     noise = 0.03 if style == "elegant" else JITTERY_NOISE
-    frames, _ = run_episode(task_env("T-1", 0), style, noise, np.random.default_rng(11), cameras=False)
+    frames, _ = run_episode(task_env("T-1", 0), style, noise, np.random.default_rng(11), cameras=False,
+                            noise_hold=noise_hold)
     recorded = np.stack([frame["action"] for frame in frames])
     executed, clean = np.stack(executed), np.stack(clean)
     np.testing.assert_allclose(recorded, clean if style == "elegant" else executed, atol=1e-6)
     difference = executed - clean
     assert np.all(difference[:, 3:] == 0.0)  # only the translation is noisy
     unclipped = (np.abs(executed[:, :3]) < 1.0) & (np.abs(clean[:, :3]) < 1.0)
-    assert np.std(difference[:, :3][unclipped]) == pytest.approx(noise, rel=0.2)
+    held = 1 if style == "jittery" else noise_hold
+    block_start = difference[np.arange(len(difference)) // held * held, :3]
+    both = unclipped & unclipped[np.arange(len(difference)) // held * held]
+    np.testing.assert_allclose(difference[:, :3][both], block_start[both], atol=1e-9)  # one draw per block
+    changes = np.any(np.abs(np.diff(difference[:, :3], axis=0)) > 1e-9, axis=1)
+    assert changes.mean() > (0.9 if held == 1 else 0.0) and (held == 1 or changes.mean() < 2.0 / held)
+    draws = block_start[::held][both[::held]]  # the first step of each block: one value per draw
+    assert np.std(draws) == pytest.approx(noise, rel=0.2 if held == 1 else 0.35)
 
 
 def test_a_round_can_is_gripped_with_the_palm_clear_of_its_neighbours(task_env):

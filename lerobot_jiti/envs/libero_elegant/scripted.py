@@ -219,9 +219,13 @@ def _rotation_vector(rotation: np.ndarray) -> np.ndarray:
 class Hand:
     """The robot's end effector: where it is, where its fingers close, and the action that moves it."""
 
-    def __init__(self, env: Any, noise: float, rng: np.random.Generator):
-        self.env, self.noise, self.rng = env, noise, rng
+    def __init__(self, env: Any, noise: float, rng: np.random.Generator, noise_hold: int = 1):
+        if noise_hold < 1:
+            raise ValueError(f"noise_hold must be >= 1 step (got {noise_hold})")
+        self.env, self.noise, self.rng, self.noise_hold = env, noise, rng, noise_hold
         self.clean_action = np.zeros(7)  # the last action `action` returned, without its noise
+        self._noise_offset = np.zeros(3)  # the translation noise being held, redrawn every `noise_hold` actions
+        self._actions_taken = 0
 
     @property
     def sim(self) -> Any:
@@ -255,8 +259,11 @@ class Hand:
             action[3:6] = np.clip(ROTATION_GAIN * _rotation_vector(orientation @ self.orientation().T), -1.0, 1.0)
         action[6] = gripper
         self.clean_action = np.clip(action, -1.0, 1.0)
+        if self._actions_taken % self.noise_hold == 0:
+            self._noise_offset = self.rng.normal(0.0, self.noise, 3)
+        self._actions_taken += 1
         executed = self.clean_action.copy()
-        executed[:3] = np.clip(executed[:3] + self.rng.normal(0.0, self.noise, 3), -1.0, 1.0)
+        executed[:3] = np.clip(executed[:3] + self._noise_offset, -1.0, 1.0)
         return executed
 
     def orientation_error(self, orientation: np.ndarray) -> float:
@@ -1283,12 +1290,15 @@ class ScriptedDemonstrator:
         style: one of `styles_for(env.elegant_task)`.
         noise: standard deviation of Gaussian noise added to the translation actions.
         rng: random generator for the noise.
+        noise_hold: steps each noise draw is held (1: independent per step; the base's chunk length: a drift
+            like a learned policy's, whose errors persist over the chunk it executes).
     """
 
     env: Any
     style: str = "elegant"
     noise: float = 0.0
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
+    noise_hold: int = 1
 
     def __post_init__(self) -> None:
         task = self.env.elegant_task
@@ -1297,7 +1307,7 @@ class ScriptedDemonstrator:
             reason = UNSHOWABLE_STYLES.get(task.name, {}).get(self.style, "")
             raise ValueError(f"style {self.style!r} is not one the demonstrator shows on {task.name}"
                              f"{f' ({reason})' if reason else ''}; valid: {', '.join(valid)}")
-        self.hand = Hand(self.env, self.noise, self.rng)
+        self.hand = Hand(self.env, self.noise, self.rng, self.noise_hold)
         self.skills = self._plan(task)
 
     def _plan(self, task: ElegantTask) -> list[Skill]:
