@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Stage 1: mixed-quality scripted demonstrations on LIBERO-Elegant (state observations), labelled by the
 # constraint monitors (segment rewards); the critic's training set (the seen objects and the benchmark tasks,
-# segment rewards and the binary-reward copy for the ablation); the merged set of everything for the base; and
+# segment rewards and the binary-reward copy for the ablation); corrective demonstrations for the base only
+# (a larger noise held over the base's chunk, see common.sh); the merged set of everything for the base; and
 # held-out episodes of the critic's tasks (other seeds: other styles and noise on the same 50 LIBERO layouts)
 # for its ranking check (stage 3b). Merging drops the plugin's per-episode meta files, so the binary copies are
 # annotated per split before they are merged.
@@ -14,6 +15,14 @@ lerobot-jiti-collect --output-root "$WORK/data/benchmark" --repo-id local/libero
     --tasks "$BENCHMARK_TASKS" --episodes-per-task "$EPISODES_PER_TASK" --seed 9100
 lerobot-jiti-collect --output-root "$WORK/data/heldout" --repo-id local/libero_elegant_heldout \
     --tasks "$SEEN_TASKS,$BENCHMARK_TASKS" --episodes-per-task "$HELDOUT_EPISODES_PER_TASK" --seed 20100
+base_sets=("local/libero_elegant_seen:$WORK/data/seen" "local/libero_elegant_unseen:$WORK/data/unseen"
+    "local/libero_elegant_benchmark:$WORK/data/benchmark")
+if [ "$CORRECTIVE_EPISODES_PER_TASK" -gt 0 ]; then
+    lerobot-jiti-collect --output-root "$WORK/data/corrective" --repo-id local/libero_elegant_corrective \
+        --tasks "$CORRECTIVE_TASKS" --episodes-per-task "$CORRECTIVE_EPISODES_PER_TASK" --seed 40100 \
+        --noise-max "$CORRECTIVE_NOISE_MAX" --noise-hold 8
+    base_sets+=("local/libero_elegant_corrective:$WORK/data/corrective")
+fi
 for split in seen benchmark; do
     [ -d "$WORK/data/${split}_binary" ] || lerobot-jiti-annotate --root "$WORK/data/$split" --reward-scheme binary \
         --output-root "$WORK/data/${split}_binary" --repo-id "local/libero_elegant_${split}_binary"
@@ -23,9 +32,11 @@ for suffix in "" _binary; do  # the critic's set, segment and binary rewards
         "local/libero_elegant_seen$suffix:$WORK/data/seen$suffix" \
         "local/libero_elegant_benchmark$suffix:$WORK/data/benchmark$suffix"
 done
-merge_datasets local/libero_elegant_all "$WORK/data/all" "local/libero_elegant_seen:$WORK/data/seen" \
-    "local/libero_elegant_unseen:$WORK/data/unseen" "local/libero_elegant_benchmark:$WORK/data/benchmark"
+merge_datasets local/libero_elegant_all "$WORK/data/all" "${base_sets[@]}"
 lerobot-jiti-stats "$WORK/data/seen" | tee "$WORK/data/seen_table.md"
 lerobot-jiti-stats "$WORK/data/unseen" | tee "$WORK/data/unseen_table.md"
 lerobot-jiti-stats "$WORK/data/benchmark" | tee "$WORK/data/benchmark_table.md"
 lerobot-jiti-stats "$WORK/data/heldout" | tee "$WORK/data/heldout_table.md"
+if [ -d "$WORK/data/corrective" ]; then
+    lerobot-jiti-stats "$WORK/data/corrective" | tee "$WORK/data/corrective_table.md"
+fi

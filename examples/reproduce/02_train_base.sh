@@ -22,7 +22,7 @@ final="$WORK/base/checkpoints/$(printf %06d "$BASE_STEPS")/pretrained_model"
 [ -f "$final/model.safetensors" ] && { echo "base exists: $final"; exit 0; }
 if [ -f "$WORK/base/checkpoints/last/pretrained_model/train_config.json" ]; then
     lerobot-jiti-train --config_path="$WORK/base/checkpoints/last/pretrained_model/train_config.json" --resume=true \
-        --steps="$BASE_STEPS"
+        --steps="$BASE_STEPS" --save_freq="${BASE_SAVE_FREQ:-5000}"
     exit 0
 fi
 rm -rf "$WORK/base"

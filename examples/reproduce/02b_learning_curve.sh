@@ -5,10 +5,12 @@
 # (more updates), flat below its demonstrator (more or corrective data, a wider model), or competent (go on to
 # the critic)? Resumable: a checkpoint whose folder holds eval_info.json is not evaluated again. The curve goes
 # to $WORK/learning_curve.json / .md / .png (lerobot-jiti-report curve), beside the demonstrator's own rates.
+# Newest checkpoint first: it is the point that decides the next step, so a run stopped early still has it.
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
 CURVE_EPISODES="${CURVE_EPISODES:-10}"
 points=()
-for checkpoint in "$WORK"/base/checkpoints/[0-9]*/pretrained_model; do
+mapfile -t checkpoints < <(ls -d "$WORK"/base/checkpoints/[0-9]*/pretrained_model 2>/dev/null | sort -r)
+for checkpoint in "${checkpoints[@]}"; do
     step="$(basename "$(dirname "$checkpoint")")"
     out="$WORK/curve/$step"
     if [ ! -f "$out/eval_info.json" ]; then

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Stage 4: tau and k from TRAINING-task rollouts, never the evaluation episodes: the seen tasks with randomly
-# sampled initial layouts (--env.init_states=false, another seed), each critic watching and never intervening
+# Stage 4: tau and k from training-layout rollouts, never the evaluation episodes: the 8 benchmark tasks with
+# randomly sampled initial layouts (--env.init_states=false, another seed; CALIBRATION_EPISODES per task, one
+# lerobot-eval per task, resumable), each critic watching and never intervening
 # (--policy.threshold=inf); lerobot-jiti-calibrate picks tau per k for a target intervention rate and writes a
 # self-contained copy of the critic's checkpoint (base embedded) that runs JITI with k = HISTORY_WINDOW and its
 # tau. Each critic is calibrated on its own q values (the segment and binary critics' q scales differ).
@@ -9,12 +10,9 @@ for scheme in $CRITICS; do
     critic="$CRITIC_SEGMENT"; calibrated="$JITI_SEGMENT"
     [ "$scheme" = binary ] && { critic="$CRITIC_BINARY"; calibrated="$JITI_BINARY"; }
     out="$WORK/calibration/$scheme"
-    [ -f "$out/jiti_episodes.jsonl" ] || lerobot-eval --policy.path="$critic" --policy.device="${DEVICE:-cpu}" \
-        --policy.mode=jiti --policy.threshold=inf --policy.num_candidates="$NUM_CANDIDATES" --policy.stats_dir="$out" \
-        --env.type=libero_elegant --env.task=libero_elegant_seen --env.obs_type=state "${TASK_FLAG[@]}" \
-        --env.init_states=false --env.hard_reset=true --env.stats_dir="$out" \
-        --eval.n_episodes="${CALIBRATION_EPISODES:-20}" --eval.batch_size="$EVAL_BATCH" \
-        --eval.use_async_envs="$ASYNC_ENVS" --seed=77 --output_dir="$out"
+    eval_jiti_per_task "$out" libero_elegant "${CALIBRATION_EPISODES:-10}" --policy.path="$critic" \
+        --policy.device="${DEVICE:-cpu}" --policy.mode=jiti --policy.threshold=inf \
+        --policy.num_candidates="$NUM_CANDIDATES" --env.init_states=false --env.hard_reset=true --seed=77
     rm -rf "$calibrated"
     lerobot-jiti-calibrate "$out" --target-rate "${TARGET_RATE:-0.3}" --history-windows 3,5,8 \
         --window "${HISTORY_WINDOW:-5}" --checkpoint "$critic" --save "$calibrated" --embed-base --output "$out/tau.json"

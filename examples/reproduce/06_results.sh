@@ -5,7 +5,7 @@
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
 variants=()
 for name in base random full jiti jiti_binary jiti_n16 jiti_median jiti_worst base_unseen jiti_unseen; do
-    [ -f "$WORK/eval/$name/eval_info.json" ] && variants+=("--variant=$name=$WORK/eval/$name")
+    [ -f "$WORK/eval/$name/complete" ] && variants+=("--variant=$name=$WORK/eval/$name")
 done
 lerobot-jiti-report compare "${variants[@]}" --pair=jiti:base --pair=jiti:full --pair=jiti:jiti_binary \
     --pair=jiti:random --pair=jiti_n16:jiti --pair=jiti:jiti_median --pair=jiti:jiti_worst \

@@ -15,10 +15,19 @@ UNSEEN_TASKS="${UNSEEN_TASKS:-G-salad_dressing,G-bbq_sauce,G-tomato_sauce,G-oran
 BENCHMARK_TASKS="${BENCHMARK_TASKS:-T-1,T-2,T-3,T-4,T-5,T-6,T-7}"
 EPISODES_PER_TASK="${EPISODES_PER_TASK:-50}"   # mixed-quality demonstrations per task
 HELDOUT_EPISODES_PER_TASK="${HELDOUT_EPISODES_PER_TASK:-10}"  # per critic task, never trained on (stage 3b)
+# Corrective demonstrations for the base only (DART, Laskey et al. 2017): the 8 benchmark tasks again, other seeds,
+# with a corrective noise as large as the base's own action error (its sampled chunks miss the recorded ones by
+# ~0.095 action units in position, `lerobot-jiti-report fit`) and held over its 8-step chunk: the states a learned
+# policy drifts into, labelled with the demonstrator's clean action from there. Off by default (0) until measured:
+# 25 per task (200 episodes) fine-tuned into the 40 000-update base for 5 000 updates gave 53.8 % SR against its
+# 57.5 % (progress/base_levers/); a base trained from scratch with them is the measurement still to make.
+CORRECTIVE_TASKS="${CORRECTIVE_TASKS:-T-0,$BENCHMARK_TASKS}"
+CORRECTIVE_EPISODES_PER_TASK="${CORRECTIVE_EPISODES_PER_TASK:-0}"
+CORRECTIVE_NOISE_MAX="${CORRECTIVE_NOISE_MAX:-0.15}"
 BASE_STEPS="${BASE_STEPS:-20000}"             # diffusion base policy updates (the published run: ~50 min here)
 CRITIC_STEPS="${CRITIC_STEPS:-2000}"           # Cal-QL critic updates
 EVAL_EPISODES="${EVAL_EPISODES:-50}"           # per task: LIBERO's 50 init states, paired across variants
-ABLATION_EPISODES="${ABLATION_EPISODES:-$EVAL_EPISODES}"  # the same first init states, for the ablations
+ABLATION_EPISODES="${ABLATION_EPISODES:-$((EVAL_EPISODES < 20 ? EVAL_EPISODES : 20))}"  # per task, the first init states
 EVAL_BATCH="${EVAL_BATCH:-10}"                 # parallel envs per lerobot-eval
 # Step the batch's envs in subprocesses? On the 2-core CPU one process is twice as fast (10 episodes of one
 # task: 64 s vs 129 s; the 10 subprocesses spend the difference importing and building LIBERO); with many cores
@@ -31,17 +40,62 @@ EVAL_TASK_IDS="${EVAL_TASK_IDS:-}"              # e.g. [0] to evaluate only the 
 TASK_FLAG=()
 if [ -n "$EVAL_TASK_IDS" ]; then TASK_FLAG=(--env.task_ids="$EVAL_TASK_IDS"); fi
 
-# merge_datasets NEW_REPO_ID NEW_ROOT REPO_ID:ROOT...: LeRobot's merge into NEW_ROOT, unless it exists. Written to
-# a partial folder and renamed when complete, so a merge stopped halfway is redone, not taken as finished.
+# merge_datasets NEW_REPO_ID NEW_ROOT REPO_ID:ROOT...: LeRobot's merge into NEW_ROOT, unless it exists with as
+# many episodes as its sources (one more source, or a source collected further, redoes it). Written to a partial
+# folder and renamed when complete, so a merge stopped halfway is redone, not taken as finished.
 merge_datasets() {
     local repo_id="$1" root="$2" repo_ids="" roots="" source
     shift 2
-    [ -d "$root" ] && return 0
+    local sources=("${@#*:}")
+    if [ -d "$root" ]; then
+        [ "$(dataset_episodes "$root")" = "$(dataset_episodes "${sources[@]}")" ] && return 0
+        echo "$root does not hold its sources' episodes: merging again" >&2
+        rm -rf "$root"
+    fi
     for source in "$@"; do repo_ids+="'${source%%:*}', "; roots+="'${source#*:}', "; done
     rm -rf "$root.partial"
     lerobot-edit-dataset --new_repo_id "$repo_id" --new_root "$root.partial" --operation.type merge \
         --operation.repo_ids "[${repo_ids%, }]" --operation.roots "[${roots%, }]"
     mv "$root.partial" "$root"
+}
+
+# dataset_episodes ROOT...: the total number of episodes of the LeRobotDatasets at ROOT...
+dataset_episodes() {
+    python -c 'import json, sys; print(sum(json.load(open(f"{root}/meta/info.json"))["total_episodes"] for root in sys.argv[1:]))' "$@"
+}
+
+# eval_jiti_per_task OUT SUITE EPISODES LEROBOT_EVAL_FLAGS...: the unchanged lerobot-eval on each task of SUITE
+# (those of EVAL_TASK_IDS, or all) in a folder of its own, OUT/tasks/<id>, with the env's and jiti's per-episode
+# statistics there; then those logs concatenated into OUT (what lerobot-jiti-report and -calibrate read) and
+# every task's command line into OUT/command.txt. Resumable per task: a task whose folder holds eval_info.json is
+# not run again, so a stopped run loses at most one task's episodes; OUT/complete marks the whole run done.
+# Splitting changes no episode: lerobot-eval seeds every task from --seed, and jiti's noise streams are keyed
+# on the task and its episode number (sampling/noise_streams.py).
+eval_jiti_per_task() {
+    local out="$1" suite="$2" episodes="$3" ids id part log
+    shift 3
+    [ -f "$out/complete" ] && return 0
+    ids="${EVAL_TASK_IDS:-}"
+    [ -n "$ids" ] || ids="$(python -c "from lerobot_jiti.envs.libero_elegant.tasks import SUITES
+print(','.join(str(i) for i in range(len(SUITES['$suite']))))")"
+    ids="${ids//[][ ]/}"
+    for id in ${ids//,/ }; do
+        part="$out/tasks/$id"
+        [ -f "$part/eval_info.json" ] && continue
+        rm -rf "$part"
+        local command=(lerobot-eval "$@" --policy.stats_dir="$part" --env.type=libero_elegant --env.task="$suite"
+            --env.task_ids="[$id]" --env.obs_type=state --env.stats_dir="$part" --eval.n_episodes="$episodes"
+            --eval.batch_size="$EVAL_BATCH" --eval.use_async_envs="$ASYNC_ENVS" --output_dir="$part")
+        "${command[@]}"
+        printf '%q ' "${command[@]}" > "$part/command.txt"
+    done
+    for log in libero_elegant_episodes.jsonl jiti_episodes.jsonl command.txt; do
+        for id in ${ids//,/ }; do
+            cat "$out/tasks/$id/$log"
+            if [ "$log" = command.txt ]; then echo; fi
+        done > "$out/$log"
+    done
+    touch "$out/complete"
 }
 
 BASE="$WORK/base/checkpoints/last/pretrained_model"

@@ -12,6 +12,9 @@ last="$(ls -d "$WORK"/base/checkpoints/[0-9]* 2>/dev/null | sort | tail -1)"
 if [ -n "$last" ]; then
     rm -rf "$progress/base.partial" && cp -r "$last/pretrained_model" "$progress/base.partial"
     find "$progress/base.partial" -name train_config.json -delete
+    # a resumed run's config names the machine's own checkpoint folder as its pretrained_path: not kept
+    python -c 'import json, sys; c = json.load(open(sys.argv[1])); c["pretrained_path"] = None
+json.dump(c, open(sys.argv[1], "w"), indent=4)' "$progress/base.partial/config.json"
     basename "$last" > "$progress/base.partial/step.txt"
     rm -rf "$progress/base" && mv "$progress/base.partial" "$progress/base"
 fi

@@ -18,7 +18,8 @@ STAGES = sorted((REPO / "examples" / "reproduce").glob("0*.sh"))
 VARIANTS = {"base", "random", "full", "jiti", "jiti_binary", "jiti_n16", "jiti_median", "jiti_worst", "base_unseen", "jiti_unseen"}
 SMOKE = {"SEEN_TASKS": "T-0", "UNSEEN_TASKS": "G-bbq_sauce", "EPISODES_PER_TASK": "2", "BASE_STEPS": "20",
          "CRITIC_STEPS": "20", "CALIBRATION_EPISODES": "1", "EVAL_EPISODES": "1", "EVAL_BATCH": "1",
-         "EVAL_TASK_IDS": "[0]", "CURVE_EPISODES": "1", "HELDOUT_EPISODES_PER_TASK": "1"}
+         "EVAL_TASK_IDS": "[0]", "CURVE_EPISODES": "1", "HELDOUT_EPISODES_PER_TASK": "1",
+         "CORRECTIVE_EPISODES_PER_TASK": "1"}
 
 
 @pytest.mark.slow
@@ -39,6 +40,10 @@ def test_the_stage_scripts_rerun_end_to_end(tmp_path):
 
     critic_data = json.loads((work / "data" / "critic" / "meta" / "info.json").read_text())
     assert critic_data["total_episodes"] == 2 * 8  # the seen T-0 and the 7 other benchmark tasks, 2 each
+    base_data = json.loads((work / "data" / "all" / "meta" / "info.json").read_text())
+    assert base_data["total_episodes"] == 2 * 9 + 8  # T-0, BBQ and T-1..T-7, 2 each, + 1 corrective per 8 tasks
+    settings = json.loads((work / "data" / "corrective" / "meta" / "elegance_collection.json").read_text())
+    assert settings["noise_hold"] == 8 and settings["noise_max"] == 0.15
     for scheme in ("segment", "binary"):  # stage 3b: each critic ranked on the 8 held-out episodes
         ranking = json.loads((work / f"rank_{scheme}.json").read_text())
         assert ranking["dataset"] == str(work / "data" / "heldout") and ranking["episodes"]
@@ -58,6 +63,19 @@ def test_the_stage_scripts_rerun_end_to_end(tmp_path):
     assert set(commands) == VARIANTS and all(c.startswith("lerobot-eval ") for c in commands.values())
     assert "--policy.num_candidates=16" in commands["jiti_n16"]
     assert "--policy.mode=full" in commands["full"] and "libero_elegant_unseen" in commands["jiti_unseen"]
+    assert all("--env.task_ids=[0]" in c.replace("\\", "") for c in commands.values())  # one lerobot-eval per task
+
+    # a stage-5 run stopped after its tasks' evaluations resumes by joining them, not by evaluating again
+    evaluated = work / "eval" / "jiti" / "tasks" / "0" / "eval_info.json"
+    evaluated_at = evaluated.stat().st_mtime_ns
+    (work / "eval" / "jiti" / "complete").unlink()
+    (work / "eval" / "jiti" / "libero_elegant_episodes.jsonl").unlink()
+    rerun = subprocess.run(["bash", str(REPO / "examples" / "reproduce" / "05_evaluate.sh")], capture_output=True,
+                           text=True, env=env, timeout=300)
+    assert rerun.returncode == 0, rerun.stderr[-4000:]
+    assert evaluated.stat().st_mtime_ns == evaluated_at and (work / "eval" / "jiti" / "complete").is_file()
+    assert (work / "eval" / "jiti" / "libero_elegant_episodes.jsonl").read_text() == (
+        work / "eval" / "jiti" / "tasks" / "0" / "libero_elegant_episodes.jsonl").read_text()
     shipped = json.loads((tmp_path / "shipped" / "config.json").read_text())
     assert shipped["type"] == "jiti" and shipped["mode"] == "jiti" and shipped["threshold"] > 0
     assert not list((tmp_path / "shipped").rglob("train_config.json"))
