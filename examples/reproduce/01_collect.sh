@@ -37,6 +37,6 @@ lerobot-jiti-stats "$WORK/data/seen" | tee "$WORK/data/seen_table.md"
 lerobot-jiti-stats "$WORK/data/unseen" | tee "$WORK/data/unseen_table.md"
 lerobot-jiti-stats "$WORK/data/benchmark" | tee "$WORK/data/benchmark_table.md"
 lerobot-jiti-stats "$WORK/data/heldout" | tee "$WORK/data/heldout_table.md"
-if [ -d "$WORK/data/corrective" ]; then
+if [ "$CORRECTIVE_EPISODES_PER_TASK" -gt 0 ]; then  # only when it is part of the base's data
     lerobot-jiti-stats "$WORK/data/corrective" | tee "$WORK/data/corrective_table.md"
 fi
