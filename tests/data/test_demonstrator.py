@@ -236,6 +236,25 @@ def test_t7_book_is_tipped_slid_in_laid_down_and_pushed_in(task_env):
     assert np.linalg.norm(offset[:2]) < 0.025 and info["elegant_success"], info["violations"]
 
 
+def test_convex_chain_is_the_hulls_lower_or_upper_boundary():
+    """T-7's back-off limit compares the hand's and the yellow books' outlines seen from above, place by place
+    across the way in: the least `along` of a convex outline at each place is its hull's lower chain (interior
+    and collinear points dropped), the most its upper chain."""
+    import numpy as np
+
+    from lerobot_jiti.envs.libero_elegant.scripted import _convex_chain
+
+    # a diamond (0, -1), (1, 0), (0, 1), (-1, 0) with interior points and a point on an edge
+    across = np.array([0.0, 1.0, 0.0, -1.0, 0.1, -0.2, 0.5])
+    along = np.array([-1.0, 0.0, 1.0, 0.0, 0.2, -0.1, -0.5])
+    lower, upper = _convex_chain(across, along, upper=False), _convex_chain(across, along, upper=True)
+    assert lower.tolist() == [[-1.0, 0.0], [0.0, -1.0], [1.0, 0.0]]
+    assert upper.tolist() == [[-1.0, 0.0], [0.0, 1.0], [1.0, 0.0]]
+    places = np.array([-0.5, 0.25, 0.75])
+    assert np.interp(places, lower[:, 0], lower[:, 1]) == pytest.approx([-0.5, -0.75, -0.25])
+    assert np.interp(places, upper[:, 0], upper[:, 1]) == pytest.approx([0.5, 0.75, 0.25])
+
+
 def test_benchmark_sample_has_one_episode_of_each_demonstrable_task():
     """The committed `tests/fixtures/libero_elegant_benchmark_sample/` (rebuilt by build_benchmark_sample.py)
     loads as a LeRobot dataset with one episode per benchmark task the demonstrator performs, each with its

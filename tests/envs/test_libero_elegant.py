@@ -155,6 +155,10 @@ CRITERION_OF_STYLE = {
     # carried standing through the yellow book, the book hung askew, dropped and was shelved 6 cm off-centre
     + [pytest.param("T-7", "collision", 5, marks=(pytest.mark.long, pytest.mark.slow))]
     # the shelf 1 cm nearer the books: the back-off before the poke stops where the hand's underside clears them
+    # (init 1: backing off at ~8 mm a step it overran that limit and, closing, settled on a yellow book; init 23:
+    # the limit taken from the yellow books' farthest corner, beside the hand, left the fingertips over the book's
+    # end, and the closing fingers pinched it: the limit is now measured per place across the way in)
+    + [pytest.param("T-7", "elegant", init, marks=(pytest.mark.long, pytest.mark.slow)) for init in (1, 23)]
     + [pytest.param("T-7", "elegant", 13, marks=(pytest.mark.long, pytest.mark.slow))]
     # turned as fast as the push direction swung near the goal, the open hand flung the plate off the region
     + [pytest.param("T-6", "elegant", 6, marks=(pytest.mark.long, pytest.mark.slow))]

@@ -151,7 +151,8 @@ SHELF_PALM_REACH_M = 0.04  # ... pushes with the palm toward this far past the f
 SHELF_TABLE_CLEARANCE_M = 0.006  # ... the hand's underside and its open upper finger this far off table and book
 SHELF_BACK_OFF_M = 0.012  # ... backs off until its fingertips are behind the book's near end
 SHELF_POKE_BELOW_TOP_M = 0.009  # ... the hand this far below the book's top when poking it with the fingertips
-SHELF_BACK_CLEARANCE_M = 0.0  # ... keeping the hand's underside clear of the neighbours (it comes within ~1 cm)
+SHELF_BACK_CLEARANCE_M = 0.004  # ... keeping the hand's underside this far in front of the neighbours (the limit
+                                # is from the meshes' vertices; the hand touched a yellow book ~1.5 mm past it)
 SHELF_CLOSED_M = 0.004  # ... pokes once its fingers are this close (3 cm apart, the book's edge slid in between
                         # them and was pinched)
 SHELF_CLOSE_STEPS = 10  # ... or after this many steps of closing behind it (the book untouched for < 20 steps)
@@ -687,6 +688,22 @@ class PickAndPlace(Skill):
         floor = collision_points(sim, self.task.holder)[:, 2].min() if self.task.holder else target[2]
         return max(floor, target[2] - 0.06) + hang
 
+def _convex_chain(across: np.ndarray, along: np.ndarray, upper: bool) -> np.ndarray:
+    """The lower (or upper) boundary (M, 2) of the convex hull of 2-D points (`across`, `along`), sorted by
+    `across`: the least (or most) `along` the hull reaches at each place across, by linear interpolation."""
+    chain: list[tuple[float, float]] = []
+    for point in sorted(set(zip(np.round(across, 6).tolist(), np.round(along, 6).tolist(), strict=True))):
+        while len(chain) >= 2:
+            (x1, y1), (x2, y2) = chain[-2], chain[-1]
+            turn = (x2 - x1) * (point[1] - y1) - (y2 - y1) * (point[0] - x1)
+            if (turn >= 0) if upper else (turn <= 0):
+                chain.pop()
+            else:
+                break
+        chain.append(point)
+    return np.array(chain)
+
+
 class ShelveFlat(PickAndPlace):
     """Lay a standing book flat into a shelf compartment that is open at the front (T-7).
 
@@ -701,8 +718,8 @@ class ShelveFlat(PickAndPlace):
     near end, which overhangs the floor's front edge, it slides in on its floor with the hand (~2 cm) until the
     lower finger, under the overhang, nears that edge. Let go, the open hand, as low as the table allows (its top
     then passes under the ceiling), pushes it in with its palm, backs off over its near end (no nearer the
-    neighbours than its underside and wrist clear them: the hand reaches 13-15 cm back) closing its fingers on the
-    way, and once they are shut (3 cm apart, the book's edge slipped in between and was pinched) pokes it on with
+    neighbours than its underside and wrist clear them: the hand reaches 13-15 cm back; it stops a step early
+    where its speed would carry it past that limit, and closes no nearer), closing its fingers on the way, and once they are shut (3 cm apart, the book's edge slipped in between and was pinched) pokes it on with
     the fingertips until the hand's top meets the ceiling's front edge (the book's centre ends ~1.5 cm short of the
     compartment's centre), then withdraws. The push and the poke follow the release within a few steps, and the
     back-off starts as soon as the pushed book slides on ahead of the palm, so the book never rests untouched for
@@ -808,13 +825,28 @@ class ShelveFlat(PickAndPlace):
         return self.floor_front - SHELF_SLIDE_IN_GAP_M - float((low @ self.inward).max())
 
     def _nearest_behind(self, height: float) -> float:
-        """The nearest the hand may come back toward the neighbours (along the way in) with its grip point at
-        `height`: every part of the hand and wrist lower than the clearance above their tops stays that
-        far in front of them (the hand's underside reaches 13 cm back); `SHELF_BACK_CLEARANCE_M` both ways."""
-        low = self._arm[height + self._arm[:, 2] < self.neighbour_top + SHELF_BACK_CLEARANCE_M]
-        if not len(low):
-            return -np.inf
-        return self.neighbour_far + SHELF_BACK_CLEARANCE_M - float((low @ self.inward).min())
+        """The nearest the grip point may come back toward the neighbours (along the way in) with it at `height`:
+        seen from above, the hand and wrist's parts lower than a neighbour's top stay `SHELF_BACK_CLEARANCE_M` in
+        front of that neighbour wherever the two overlap across the way in (the hand's underside reaches 13 cm
+        back). Measured per lateral place, not from the neighbours' farthest corner: a turned yellow book reaches
+        nearest the shelf beside the hand, and counting that corner left no room behind the book on 1 in 5 init
+        states."""
+        sim, nearest = self.hand.sim, -np.inf
+        for name in self.task.neighbours:
+            points = collision_points(sim, name)
+            low = self._arm[height + self._arm[:, 2] < points[:, 2].max()]
+            if not len(low):
+                continue
+            arm = _convex_chain(low @ self.lateral + self._across, low @ self.inward, upper=False)
+            neighbour = _convex_chain(points @ self.lateral, points @ self.inward, upper=True)
+            start, stop = max(arm[0, 0], neighbour[0, 0]), min(arm[-1, 0], neighbour[-1, 0])
+            if start > stop:
+                continue
+            across = np.linspace(start, stop, 200)
+            needed = (np.interp(across, neighbour[:, 0], neighbour[:, 1])
+                      - np.interp(across, arm[:, 0], arm[:, 1]))
+            nearest = max(nearest, float(needed.max()) + SHELF_BACK_CLEARANCE_M)
+        return nearest
 
     def act(self) -> np.ndarray:
         if self.phase == "carry":  # the way-points of PickAndPlace end here: tip the book instead of carrying it
@@ -898,12 +930,17 @@ class ShelveFlat(PickAndPlace):
                 self._next("back_off")
         elif self.phase == "back_off":  # fast back and up at once behind the book's near end, closing the fingers
             # on the way (the lower finger leaves from under it backward, the upper one passes over it), then finish
-            # closing there: the book is left untouched for ~15 steps
+            # closing there: the book is left untouched for ~15 steps. Fast, the hand moves ~8 mm a step, so the
+            # back-off ends where the next step would pass its mark, and the hand then holds no nearer than the
+            # back limit (aimed at the limit instead, it slowed down and the book lay untouched too long)
             action = hand.action(self._hold, 1.0, orientation=tipped)
             position = hand.position()
-            behind = self._along(position) < max(self._tail - SHELF_BACK_OFF_M, self._back_limit)
+            self._progress.append(self._along(position))
+            coming = self._progress[-1] + (self._progress[-1] - self._progress[-2] if len(self._progress) > 1 else 0.0)
+            behind = coming < max(self._tail - SHELF_BACK_OFF_M, self._back_limit)
             if (behind and position[2] > self._hold[2] - 0.008) or self.counter > 15:
-                self._hold = self._at(self._along(position), self._hold[2])
+                self._hold = self._at(max(self._along(position), self._back_limit), self._hold[2])
+                self._progress = []
                 self._next("close_behind")
         elif self.phase == "close_behind":
             action = hand.action(self._hold, 1.0, orientation=tipped)
