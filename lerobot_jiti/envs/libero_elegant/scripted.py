@@ -688,6 +688,7 @@ class PickAndPlace(Skill):
         floor = collision_points(sim, self.task.holder)[:, 2].min() if self.task.holder else target[2]
         return max(floor, target[2] - 0.06) + hang
 
+
 def _convex_chain(across: np.ndarray, along: np.ndarray, upper: bool) -> np.ndarray:
     """The lower (or upper) boundary (M, 2) of the convex hull of 2-D points (`across`, `along`), sorted by
     `across`: the least (or most) `along` the hull reaches at each place across, by linear interpolation."""
@@ -719,7 +720,8 @@ class ShelveFlat(PickAndPlace):
     lower finger, under the overhang, nears that edge. Let go, the open hand, as low as the table allows (its top
     then passes under the ceiling), pushes it in with its palm, backs off over its near end (no nearer the
     neighbours than its underside and wrist clear them: the hand reaches 13-15 cm back; it stops a step early
-    where its speed would carry it past that limit, and closes no nearer), closing its fingers on the way, and once they are shut (3 cm apart, the book's edge slipped in between and was pinched) pokes it on with
+    where its speed would carry it past that limit, and closes no nearer), closing its fingers on the way, and
+    once they are shut (3 cm apart, the book's edge slipped in between and was pinched) pokes it on with
     the fingertips until the hand's top meets the ceiling's front edge (the book's centre ends ~1.5 cm short of the
     compartment's centre), then withdraws. The push and the poke follow the release within a few steps, and the
     back-off starts as soon as the pushed book slides on ahead of the palm, so the book never rests untouched for
@@ -936,8 +938,8 @@ class ShelveFlat(PickAndPlace):
             action = hand.action(self._hold, 1.0, orientation=tipped)
             position = hand.position()
             self._progress.append(self._along(position))
-            coming = self._progress[-1] + (self._progress[-1] - self._progress[-2] if len(self._progress) > 1 else 0.0)
-            behind = coming < max(self._tail - SHELF_BACK_OFF_M, self._back_limit)
+            step = self._progress[-1] - self._progress[-2] if len(self._progress) > 1 else 0.0
+            behind = self._progress[-1] + step < max(self._tail - SHELF_BACK_OFF_M, self._back_limit)  # next step
             if (behind and position[2] > self._hold[2] - 0.008) or self.counter > 15:
                 self._hold = self._at(max(self._along(position), self._back_limit), self._hold[2])
                 self._progress = []
