@@ -24,10 +24,12 @@ from collections import defaultdict
 from pathlib import Path
 
 from lerobot_jiti.envs.libero_elegant.constraints import CRITERIA
+from lerobot_jiti.envs.libero_elegant.outcome import FAILURE_MODES
 
 logger = logging.getLogger(__name__)
 ENV_EPISODES = "libero_elegant_episodes.jsonl"  # the env's EPISODES_FILE (not imported: that loads LIBERO)
 JITI_EPISODES = "jiti_episodes.jsonl"
+STILL_AT_END_STEPS = 40  # a failure whose hand was still this many final steps (2 s) is counted as frozen
 
 
 def _read_jsonl(path: Path) -> list[dict]:
@@ -68,7 +70,19 @@ def _figures(rows: list[dict]) -> dict:
     }
     for criterion in CRITERIA:
         figures[f"violation_rate_{criterion}"] = 100.0 * sum(not r[f"itc_{criterion}"] for r in rows) / n
+    figures["task_failures"] = _failure_modes(rows)
     return figures
+
+
+def _failure_modes(rows: list[dict]) -> dict:
+    """Counts of the task failures' modes (`outcome.py`) and of those frozen at the end; records written before
+    the env recorded outcomes have none and are counted as `unrecorded`."""
+    failures = [r for r in rows if not r["task_success"]]
+    outcomes = [r["outcome"] for r in failures if "outcome" in r]
+    counts = {mode: sum(o["failure_mode"] == mode for o in outcomes) for mode in FAILURE_MODES}
+    counts["still_at_end"] = sum(o["still_steps_at_end"] >= STILL_AT_END_STEPS for o in outcomes)
+    counts["unrecorded"] = len(failures) - len(outcomes)
+    return {"count": len(failures), **counts}
 
 
 def to_markdown(report: dict) -> str:
@@ -78,6 +92,16 @@ def to_markdown(report: dict) -> str:
     for name, figures in [*report["tasks"].items(), ("overall", report["overall"])]:
         cells = [f"{figures[c]:.0f}" if c == "episodes" else f"{figures[c]:.1f}" for c in columns]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    failure_columns = [*FAILURE_MODES, "still_at_end"]
+    caption = (f"Task failures (all time-outs) by what happened to the object; `still_at_end`: the hand still for "
+               f"the last {STILL_AT_END_STEPS}+ steps (any mode).")
+    lines += ["", caption, "", "| task | failures | " + " | ".join(failure_columns) + " |",
+              "|" + "---|" * (len(failure_columns) + 2)]
+    for name, figures in [*report["tasks"].items(), ("overall", report["overall"])]:
+        failures = figures["task_failures"]
+        unrecorded = f" ({failures['unrecorded']} unrecorded)" if failures["unrecorded"] else ""
+        lines.append(f"| {name} | {failures['count']}{unrecorded} | "
+                     + " | ".join(str(failures[c]) for c in failure_columns) + " |")
     if "interventions_per_episode" in report["overall"]:
         lines.append(
             f"\nJITI: {report['overall']['interventions_per_episode']:.2f} interventions per episode "

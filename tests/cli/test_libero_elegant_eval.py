@@ -56,6 +56,11 @@ def test_state_only_eval_with_async_workers_and_report(tiny_state_act, tmp_path)
     assert report["overall"]["episodes"] == 4
     assert report["overall"]["esr"] == report["lerobot_eval_pc_success"]
     assert "| T-2 |" in result.stdout and (tmp_path / "report.md").is_file()
+    failures = report["overall"]["task_failures"]  # every truncated episode classified, none unrecorded
+    modes = ("missed_grasp", "not_taken", "held_at_time_limit", "left_off_goal")
+    assert failures["count"] == 4 and failures["unrecorded"] == 0 and sum(failures[m] for m in modes) == 4
+    assert [e["outcome"]["failure_mode"] in modes for e in episodes] == [True] * 4
+    assert "| overall | 4 |" in result.stdout
 
 
 def test_camera_eval_runs_a_libero_shaped_smolvla(tiny_smolvla, tmp_path):

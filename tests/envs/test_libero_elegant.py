@@ -289,3 +289,38 @@ def test_config_of_another_install_rewritten_when_ours_refused_when_the_users(tm
     with pytest.raises(setup.LiberoSetupError, match=r"(?s)benchmark_root: /gone/venv/libero/libero.*Delete that file"):
         setup.ensure_config(theirs)
     assert theirs.read_text() == stale
+
+
+def test_a_timed_out_episode_records_what_happened_to_the_object(tmp_path):
+    """The per-episode record the report counts failure modes from, for four ways to run out of time on T-0."""
+    import json
+
+    from lerobot_jiti.envs.libero_elegant.env import LiberoElegantEnv
+    from lerobot_jiti.envs.libero_elegant.scripted import ScriptedDemonstrator
+
+    close = np.array([0, 0, 0, 0, 0, 0, 1.0])
+    # the action per step, given the demonstrator and whether it has reached its carry phase (ketchup lifted)
+    cases = {
+        "not_taken": lambda script, carrying: NOOP,  # the open hand stays where it starts
+        "missed_grasp": lambda script, carrying: close,  # fingers closed where the hand starts, far from the ketchup
+        "held_at_time_limit": lambda script, carrying: close if carrying else script.act(),  # frozen holding it
+        "left_off_goal": lambda script, carrying: NOOP if carrying else script.act(),  # let go: it falls on the table
+    }
+    env = LiberoElegantEnv("T-0", obs_type="state", episode_length=150, stats_dir=str(tmp_path))
+    try:
+        for action_for in cases.values():
+            env.init_state_id = 0
+            env.reset(seed=0)
+            script, carrying, truncated = ScriptedDemonstrator(env, "elegant"), False, False
+            while not truncated:
+                carrying = carrying or script.phase == "PickAndPlace.carry"
+                _, _, terminated, truncated, info = env.step(action_for(script, carrying))
+                assert not terminated
+    finally:
+        env.close()
+    records = [json.loads(line) for line in (tmp_path / "libero_elegant_episodes.jsonl").read_text().splitlines()]
+    outcomes = [r["outcome"] for r in records]
+    assert [o["failure_mode"] for o in outcomes] == list(cases)
+    assert outcomes[0]["still_steps_at_end"] > 100 and outcomes[1]["closed_empty_steps"] > 100
+    assert outcomes[2]["grasped_at_end"] and outcomes[2]["still_steps_at_end"] > 20
+    assert outcomes[3]["object_lift_max_m"] > 0.02 and not outcomes[3]["grasped_at_end"]

@@ -13,6 +13,10 @@ The episode terminates at task success; `info` then carries
     itc_<criterion>   one flag per criterion (task_sequence, target_pose, pose_alignment, collision_free)
     violations        [{criterion, check, step, value, tolerance, detail}, ...] in the order they happened
 
+and the per-episode line written to `stats_dir` adds `outcome` (`outcome.py`): for a task failure (always a time-out)
+what happened to the object (missed grasp, not taken, held at the time limit, left off the goal) and how long the
+hand had been still.
+
 Observation types: "pixels_agent_pos" (LeRobot's LIBERO layout: two cameras + robot state, turned into the
 8-D `observation.state` by LeRobot's LIBERO processor, so LIBERO checkpoints of SmolVLA / pi0.5 run as is) and
 "state" (no rendering at all): `agent_pos` = the same 8-D state, `environment_state` = the manipulated
@@ -52,7 +56,8 @@ from lerobot_jiti.envs.libero_elegant.constraints import (  # noqa: E402
     Violation,
     register_predicates,
 )
-from lerobot_jiti.envs.libero_elegant.scene import body_position  # noqa: E402
+from lerobot_jiti.envs.libero_elegant.outcome import EpisodeOutcome  # noqa: E402
+from lerobot_jiti.envs.libero_elegant.scene import body_position, is_grasping  # noqa: E402
 from lerobot_jiti.envs.libero_elegant.tasks import (  # noqa: E402
     ENV_STATE_DIM,
     HAND_TO_OBJECT_SLICE,
@@ -117,6 +122,7 @@ class LiberoElegantEnv(LiberoEnv):
         self.success_metric = success_metric
         self.constraint_monitors = constraint_monitors
         self.monitor = ElegancyMonitor(task)
+        self.outcome = EpisodeOutcome(pushed=task.holder is None)  # why a task failure failed, for the report
         self._goal_states: list[list[str]] = []
         self._itc_states: list[list[str]] = []
         self._judged = False
@@ -217,6 +223,7 @@ class LiberoElegantEnv(LiberoEnv):
         if seed is not None:
             gym.Env.reset(self, seed=seed)
         self.monitor.reset(self._env.env, constraints=self.constraint_monitors)
+        self.outcome.reset(body_position(self._env.env, self.elegant_task.manipulated))
         self._judged = False
         self._hold = None
         self._steps = 0
@@ -265,6 +272,9 @@ class LiberoElegantEnv(LiberoEnv):
         raw_obs, reward, goal_met, _ = self._env.step(action)  # LIBERO's "done" is its goal check
         inner = self._env.env
         self.monitor.update(inner, constraints=self.constraint_monitors)
+        gripper = raw_obs["robot0_gripper_qpos"]
+        self.outcome.update(raw_obs["robot0_eef_pos"], float(gripper[0] - gripper[1]),
+                            body_position(inner, self.elegant_task.manipulated))
         task_success = self._judge(inner, bool(goal_met and self.monitor.settled))
         elegant = task_success and all(self.monitor.criteria().values())
         info = self._info(task_success, elegant)
@@ -301,6 +311,8 @@ class LiberoElegantEnv(LiberoEnv):
             return
         record = {key: value for key, value in info.items() if key != "task_id"}
         record.update({"suite_task_index": self.task_id, "steps": self._steps, "init_state": self._episode_init_state})
+        grasped = is_grasping(self._env.env, self.elegant_task.manipulated)
+        record["outcome"] = self.outcome.summary(bool(info["task_success"]), grasped_at_end=grasped)
         path = Path(self.stats_dir)
         path.mkdir(parents=True, exist_ok=True)
         with open(path / EPISODES_FILE, "a") as f:  # one short write per line: safe across worker processes
