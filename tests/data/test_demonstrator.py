@@ -336,3 +336,34 @@ def test_a_round_can_is_gripped_with_the_palm_clear_of_its_neighbours(task_env):
     assert clearance(_closing_yaw(sim)) < GRIP_CLEARANCE_M  # the hand's own heading: onto the orange juice
     assert grasp.closing_yaw is not None and clearance(grasp.closing_yaw) >= GRIP_CLEARANCE_M
     assert grasp_pose(sim, task.manipulated, ()).closing_yaw is None  # nothing beside it: the hand's own heading
+
+
+def test_a_missed_grasp_is_taken_again_from_above():
+    """T-0: the grasp point moved 5 cm beside the ketchup, the fingers close on nothing; the demonstrator opens,
+    takes its grasp pose anew and places the ketchup (the recovery a noisy hand's demonstrations then show; the
+    learned base's most common time-out on T-0 and T-3 is such a miss, without one)."""
+    import dataclasses
+
+    import numpy as np
+
+    from lerobot_jiti.envs.libero_elegant.scripted import ScriptedDemonstrator
+
+    from lerobot_jiti.envs.libero_elegant.env import LiberoElegantEnv
+
+    env = LiberoElegantEnv("T-0", obs_type="state", episode_length=400)  # the retry takes ~60 steps more
+    env.init_state_id = 0
+    env.reset(seed=0)
+    script = ScriptedDemonstrator(env, "elegant")
+    (skill,) = script.skills
+    skill.grasp = dataclasses.replace(skill.grasp, point=skill.grasp.point + np.array([0.0, 0.05, 0.0]))
+    phases, terminated, truncated = [], False, False
+    try:
+        while not (terminated or truncated):
+            phases.append(script.phase)
+            _, _, terminated, truncated, info = env.step(script.act())
+    finally:
+        env.close()
+    assert skill.regrasps == 1 and "PickAndPlace.reopen" in phases
+    assert phases.index("PickAndPlace.reopen") < phases.index("PickAndPlace.lift")
+    assert info["task_success"], info["violations"]
+

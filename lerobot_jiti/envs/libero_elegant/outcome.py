@@ -7,7 +7,8 @@ fingers beside it, froze holding it, or let it go short of the goal. `EpisodeOut
 quantities per step (hand position, finger opening, the manipulated object's position) and classifies:
 
 - `missed_grasp`: the object was never taken and the fingers closed on nothing at least once (closer than
-  `CLOSED_EMPTY_M`: every object the tasks grasp, the stove knob's fin included, is wider);
+  `CLOSED_EMPTY_M`: closed on nothing they stop ~1 mm apart, and every grip the tasks need is wider, the bowl's
+  rim the thinnest at ~3.7 mm);
 - `not_taken`: never taken, the fingers never closed on nothing (the hand hovered, wandered or pushed elsewhere);
 - `held_at_time_limit`: taken and still grasped when time ran out (stuck carrying or placing it);
 - `left_off_goal`: taken, then let go (or pushed) somewhere that does not meet the goal.
@@ -25,7 +26,7 @@ import numpy as np
 
 TAKEN_LIFT_M = 0.02  # a grasped object counts as taken once lifted this far above where it started
 TAKEN_MOVE_M = 0.02  # a pushed object counts as taken once moved this far across the table
-CLOSED_EMPTY_M = 0.003  # fingers closer than this hold nothing (the Panda's are 8 cm apart open)
+CLOSED_EMPTY_M = 0.002  # fingers closer than this hold nothing (Panda: 8 cm apart open, ~1 mm closed on nothing)
 STILL_STEP_M = 0.0005  # the hand moved less than this in a step: still (the demonstrator's slowest motion is ~0.5 mm)
 FAILURE_MODES = ("missed_grasp", "not_taken", "held_at_time_limit", "left_off_goal")
 

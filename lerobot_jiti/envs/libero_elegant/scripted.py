@@ -103,6 +103,8 @@ SWEEP_DISPLACEMENT_M = 0.04  # collision style: the sweep stops once the neighbo
 DETOUR_DEPTH_M = 0.02  # collision style: the carried object's bottom passes this far below the neighbour's top
 CLEARANCE_M = 0.06  # carried object's lowest point above the highest thing of the scene it passes
 LOOSEN_RATE = 0.04  # gripper command drop per step while loosening the grip (closed 1 to open -1 in 50 steps)
+REGRASP_LIMIT = 2  # a grasp whose fingers do not both touch the object once closed is taken again, this many times
+REOPEN_STEPS = 10  # ... after opening the hand where it missed for this many steps (fully open in ~8)
 WALL_SHIFT_M = 0.015  # most a placement moves along the closing line to keep the fingers off the holder's walls
 FINGER_WALL_CLEARANCE_M = 0.01  # ... and how far they keep from those walls (the hand sways a few mm as it lowers)
 RELEASE_HEIGHT_M = 0.10  # premature_release: the object's bottom this far above where it would rest
@@ -466,6 +468,7 @@ class PickAndPlace(Skill):
         self._approach_z: float | None = None
         self._heights: list[float] = []
         self._point: np.ndarray | None = None
+        self.regrasps = 0  # missed grasps taken again (a noisy hand's; the noise-free one does not miss)
 
     # --- what the object should become ----------------------------------------------------------------
     def _object_heading(self) -> float:
@@ -583,10 +586,19 @@ class PickAndPlace(Skill):
                 self._next("close")
         elif self.phase == "close":
             action = hand.action(hand.position(), 1.0)
-            if self.counter >= 15:
+            if self.counter >= 15 and not is_grasping(sim, task.manipulated) and self.regrasps < REGRASP_LIMIT:
+                self.regrasps += 1  # the fingers closed beside it: open, and take it again from above
+                self._next("reopen")
+            elif self.counter >= 15:
                 self._hang = hand.position()[2] - collision_points(sim, task.manipulated)[:, 2].min()
                 self._carry_z = self._scene_top() + self._hang + CLEARANCE_M
                 self._next("lift")
+        elif self.phase == "reopen":  # where the grasp missed; then its pose anew (the fingers may have nudged it)
+            action = hand.action(hand.position(), -1.0)
+            if self.counter >= REOPEN_STEPS:
+                self.grasp = grasp_pose(sim, task.manipulated, task.neighbours)
+                self._approach_z = None
+                self._next("above")
         elif self.phase == "lift":
             lift = hand.position().copy()
             lift[2] = self._carry_z
