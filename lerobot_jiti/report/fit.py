@@ -9,7 +9,9 @@ different normalizations compare on one scale, and frames outside a checkpoint's
 was not trained on) do not blow up. Padded steps past an episode's end are left out. Reported per task and overall: the mean absolute error per action dimension, for LIBERO's 7-D layout
 its position / rotation / gripper parts and how often the gripper command has the recorded sign (open / close),
 and the same error of always predicting the data's mean action, the floor a policy that ignores its
-observation reaches. Why it exists: a base that fails every simulated episode can be anything from
+observation reaches. Also the share of jerky chunks, sampled and recorded: chunks whose position actions change
+by more than `JERKY_STEP_CHANGE` per step on average (the recorded noise of the collector's `jittery` style does,
+in 99.9 % of its chunks; the other styles' do in 0-2 %): a policy that imitated recorded noise executes it. Why it exists: a base that fails every simulated episode can be anything from
 under-trained to mis-wired; this tells them apart, and ranks training variants cheaply before the curve.
 """
 
@@ -24,6 +26,7 @@ import numpy as np
 logger = logging.getLogger(__name__)
 
 LIBERO_PARTS = {"position": slice(0, 3), "rotation": slice(3, 6), "gripper": slice(6, 7)}  # 7-D LIBERO actions
+JERKY_STEP_CHANGE = 0.15  # mean |a_t+1 - a_t| of a chunk's position actions above which it counts as jerky
 
 
 def load_policy(path: Path):
@@ -69,6 +72,18 @@ def _errors(predicted: np.ndarray, target: np.ndarray, valid: np.ndarray) -> dic
     return figures
 
 
+def jerky_share(chunks: np.ndarray, valid: np.ndarray) -> float:
+    """Share of chunks whose position actions (the first 3 dimensions of LIBERO's 7-D layout, else all) change by
+    more than `JERKY_STEP_CHANGE` per step on average over their valid consecutive steps.
+    chunks: (B, H, D); valid: (B, H)."""
+    dims = LIBERO_PARTS["position"] if chunks.shape[-1] == 7 else slice(None)
+    change = np.abs(np.diff(chunks[..., dims], axis=1)).mean(axis=-1)  # (B, H - 1)
+    pairs = valid[:, 1:] & valid[:, :-1]
+    counted = pairs.sum(axis=1) > 0
+    mean_change = (change * pairs).sum(axis=1)[counted] / pairs.sum(axis=1)[counted]
+    return float((mean_change > JERKY_STEP_CHANGE).mean()) if counted.any() else float("nan")
+
+
 def chunk_fit(checkpoints: dict[str, Path], dataset_root: Path, frames: int = 512, seed: int = 0) -> dict:
     """Per checkpoint name: the sampled chunks' error against the recorded ones, overall and per task, plus the
     mean-action floor (see the module docstring). The same frames and noise seed for every checkpoint."""
@@ -103,7 +118,9 @@ def chunk_fit(checkpoints: dict[str, Path], dataset_root: Path, frames: int = 51
         valid = ~pad[:, start : start + horizon].numpy() if pad is not None else np.ones(target.shape[:2], bool)
         mean_action = target[valid].mean(axis=0)
         entry = {"overall": _errors(predicted, target, valid),
-                 "mean_action_floor": _errors(np.broadcast_to(mean_action, target.shape), target, valid), "tasks": {}}
+                 "mean_action_floor": _errors(np.broadcast_to(mean_action, target.shape), target, valid),
+                 "jerky_chunk_share": {"sampled": jerky_share(predicted, valid), "recorded": jerky_share(target, valid)},
+                 "tasks": {}}
         for task in sorted(set(tasks)):
             rows = tasks == task
             entry["tasks"][task] = _errors(predicted[rows], target[rows], valid[rows])
@@ -116,13 +133,15 @@ def chunk_fit(checkpoints: dict[str, Path], dataset_root: Path, frames: int = 51
 def to_markdown(result: dict) -> str:
     """One row per checkpoint: overall error (LIBERO parts when 7-D) and the mean-action floor; then one row per
     task (its language instruction), one column per checkpoint."""
-    lines = ["| checkpoint | L1 | position | rotation | gripper | gripper sign % | mean-action floor L1 |",
-             "|---|---|---|---|---|---|---|"]
+    lines = ["| checkpoint | L1 | position | rotation | gripper | gripper sign % | mean-action floor L1 | jerky chunks % "
+             "(recorded) |", "|---|---|---|---|---|---|---|---|"]
     for name, entry in result["checkpoints"].items():
         o, floor = entry["overall"], entry["mean_action_floor"]
         parts = [f"{o[f'l1_{p}']:.3f}" if f"l1_{p}" in o else "-" for p in LIBERO_PARTS]
         sign = f"{100 * o['gripper_sign_agreement']:.1f}" if "gripper_sign_agreement" in o else "-"
-        lines.append(f"| {name} | {o['l1']:.3f} | " + " | ".join(parts) + f" | {sign} | {floor['l1']:.3f} |")
+        jerky = entry["jerky_chunk_share"]
+        lines.append(f"| {name} | {o['l1']:.3f} | " + " | ".join(parts) + f" | {sign} | {floor['l1']:.3f} | "
+                     f"{100 * jerky['sampled']:.1f} ({100 * jerky['recorded']:.1f}) |")
     names = list(result["checkpoints"])
     tasks = sorted({t for entry in result["checkpoints"].values() for t in entry["tasks"]})
     lines += ["", "| task | " + " | ".join(f"{name} L1" for name in names) + " |", "|---|" + "---|" * len(names)]

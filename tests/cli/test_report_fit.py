@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from lerobot_jiti.envs.libero_elegant.tasks import get_task
-from lerobot_jiti.report.fit import _errors
+from lerobot_jiti.report.fit import JERKY_STEP_CHANGE, _errors, jerky_share
 
 REPORT = str(Path(sys.executable).with_name("lerobot-jiti-report"))
 REPO = Path(__file__).resolve().parents[2]
@@ -36,6 +36,21 @@ def test_errors_by_hand_skip_padded_steps_and_split_libero_parts():
     assert figures["l1"] == pytest.approx((0.9 + 1.5) / (3 * 7))
 
 
+def test_jerky_share_by_hand_counts_chunks_whose_position_changes_fast_on_average():
+    smooth = np.zeros((1, 4, 7))
+    smooth[0, :, 0] = [0.0, 0.05, 0.10, 0.15]  # a steady ramp: 0.05 a step in x, 0.05 / 3 per position dimension
+    jerky = np.zeros((1, 4, 7))
+    jerky[0, :, :3] = [[0.0] * 3, [0.6] * 3, [0.0] * 3, [0.6] * 3]  # 0.6 a step in every position dimension
+    jerky[0, :, 3:6] = 5.0  # rotation and gripper are not position: they must not count
+    chunks = np.concatenate([smooth, jerky, jerky])
+    valid = np.ones((3, 4), bool)
+    valid[2, 1:] = False  # a chunk with one valid step has no step change: not counted
+    assert jerky_share(chunks, valid) == pytest.approx(1 / 2)
+    barely = np.zeros((1, 2, 7))
+    barely[0, 1, :3] = JERKY_STEP_CHANGE * 1.01
+    assert jerky_share(barely, np.ones((1, 2), bool)) == 1.0
+
+
 def run_fit(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([REPORT, "fit", *args], capture_output=True, text=True, timeout=300)
 
@@ -52,6 +67,7 @@ def test_fit_cli_a_base_fits_the_task_it_was_trained_on_best(tmp_path):
     assert t0["l1"] < min(others)  # trained on T-0 only: the other tasks' frames are unseen
     assert t0["l1"] < fit["mean_action_floor"]["l1"]
     assert 0.0 <= fit["overall"]["gripper_sign_agreement"] <= 1.0
+    assert 0.0 <= fit["jerky_chunk_share"]["sampled"] <= 1.0 and 0.0 <= fit["jerky_chunk_share"]["recorded"] <= 1.0
     assert result.stdout.endswith(output.with_suffix(".md").read_text())
     again = run_fit(*args)
     assert again.returncode == 0 and again.stdout == result.stdout  # same frames, same noise

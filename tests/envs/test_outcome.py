@@ -57,8 +57,9 @@ def test_a_pushed_object_counts_as_taken_once_moved_across_the_table():
     summary = run(EpisodeOutcome(pushed=True), [(h, OPEN, pushed) for h in moving_hand(5)]).summary(
         task_success=False, grasped_at_end=False)
     assert summary["failure_mode"] == "left_off_goal" and summary["object_move_max_m"] == pytest.approx(0.05)
-    never = run(EpisodeOutcome(pushed=True), [(h, OPEN, START) for h in moving_hand(5)]).summary(False, False)
-    assert never["failure_mode"] == "not_taken"
+    closed = CLOSED_EMPTY_M / 3  # a push's hand pushes with its fingers closed: not a missed grasp
+    never = run(EpisodeOutcome(pushed=True), [(h, closed, START) for h in moving_hand(5)]).summary(False, False)
+    assert never["failure_mode"] == "not_taken" and never["closed_empty_steps"] == 0
 
 
 def test_a_success_has_no_failure_mode_and_update_before_reset_is_refused():

@@ -9,7 +9,8 @@ quantities per step (hand position, finger opening, the manipulated object's pos
 - `missed_grasp`: the object was never taken and the fingers closed on nothing at least once (closer than
   `CLOSED_EMPTY_M`: closed on nothing they stop ~1 mm apart, and every grip the tasks need is wider, the bowl's
   rim the thinnest at ~3.7 mm);
-- `not_taken`: never taken, the fingers never closed on nothing (the hand hovered, wandered or pushed elsewhere);
+- `not_taken`: never taken, the fingers never closed on nothing (the hand hovered or wandered; for a push task,
+  whose hand pushes with its fingers closed, every failure to move the object);
 - `held_at_time_limit`: taken and still grasped when time ran out (stuck carrying or placing it);
 - `left_off_goal`: taken, then let go (or pushed) somewhere that does not meet the goal.
 
@@ -70,7 +71,7 @@ class EpisodeOutcome:
         self._previous_hand = hand
         self._finger_opening = float(finger_opening)
         taken = self._taken()
-        if not taken and finger_opening < CLOSED_EMPTY_M:
+        if not taken and not self.pushed and finger_opening < CLOSED_EMPTY_M:  # a push closes the fingers anyway
             self._closed_empty_steps += 1
 
     def _taken(self) -> bool:
