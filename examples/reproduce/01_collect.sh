@@ -2,7 +2,8 @@
 # Stage 1: mixed-quality scripted demonstrations on LIBERO-Elegant (state observations), labelled by the
 # constraint monitors (segment rewards); the critic's training set (the seen objects and the benchmark tasks,
 # segment rewards and the binary-reward copy for the ablation); corrective demonstrations for the base only
-# (a larger noise held over the base's chunk, see common.sh); the merged set of everything for the base; and
+# (a larger noise held over the base's chunk, see common.sh); the merged set of every episode that records the
+# demonstrator's clean action for the base (the jittery style's recorded noise is left out, see common.sh); and
 # held-out episodes of the critic's tasks (other seeds: other styles and noise on the same 50 LIBERO layouts)
 # for its ranking check (stage 3b). Merging drops the plugin's per-episode meta files, so the binary copies are
 # annotated per split before they are merged.
@@ -15,14 +16,18 @@ lerobot-jiti-collect --output-root "$WORK/data/benchmark" --repo-id local/libero
     --tasks "$BENCHMARK_TASKS" --episodes-per-task "$EPISODES_PER_TASK" --seed 9100
 lerobot-jiti-collect --output-root "$WORK/data/heldout" --repo-id local/libero_elegant_heldout \
     --tasks "$SEEN_TASKS,$BENCHMARK_TASKS" --episodes-per-task "$HELDOUT_EPISODES_PER_TASK" --seed 20100
-base_sets=("local/libero_elegant_seen:$WORK/data/seen" "local/libero_elegant_unseen:$WORK/data/unseen"
-    "local/libero_elegant_benchmark:$WORK/data/benchmark")
+base_splits=(seen unseen benchmark)
 if [ "$CORRECTIVE_EPISODES_PER_TASK" -gt 0 ]; then
     lerobot-jiti-collect --output-root "$WORK/data/corrective" --repo-id local/libero_elegant_corrective \
         --tasks "$CORRECTIVE_TASKS" --episodes-per-task "$CORRECTIVE_EPISODES_PER_TASK" --seed 40100 \
         --noise-max "$CORRECTIVE_NOISE_MAX" --noise-hold 8
-    base_sets+=("local/libero_elegant_corrective:$WORK/data/corrective")
+    base_splits+=(corrective)
 fi
+base_sets=()
+for split in "${base_splits[@]}"; do  # the base imitates clean actions only (common.sh: without_recorded_noise)
+    without_recorded_noise "$split"
+    base_sets+=("local/libero_elegant_${split}_base:$WORK/data/${split}_base")
+done
 for split in seen benchmark; do
     [ -d "$WORK/data/${split}_binary" ] || lerobot-jiti-annotate --root "$WORK/data/$split" --reward-scheme binary \
         --output-root "$WORK/data/${split}_binary" --repo-id "local/libero_elegant_${split}_binary"

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Stage 2: the base policy, a LeRobot diffusion policy on the state observation (8-D robot state + 51-D object
-# poses), trained on all tasks' mixed-quality demonstrations. Why diffusion: it is a real LeRobot policy small
+# poses), trained on all tasks' mixed-quality demonstrations (data/all: every style but the jittery one, whose
+# frames record the executed noise; stage 1 leaves those to the critic). Why diffusion: it is a real LeRobot policy small
 # enough to train on a CPU and to ship (1.5 M parameters with down_dims 32/64/128, 6 MB), and it samples
 # chunks stochastically, so its N candidates genuinely differ (jiti's diffusion sampler draws them with
 # explicit noise); DDIM with 10 steps keeps N = 8 decisions cheap.

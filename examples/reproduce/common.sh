@@ -59,6 +59,34 @@ merge_datasets() {
     mv "$root.partial" "$root"
 }
 
+# without_recorded_noise SPLIT: $WORK/data/SPLIT_base, a copy of $WORK/data/SPLIT without the episodes whose frames
+# record the executed noisy action instead of the demonstrator's clean one (`recorded_action` in the collector's
+# meta/elegance_episodes.json: the `jittery` style, ~12 % of episodes). They stay in the critic's data, where they
+# are what a jerky chunk looks like; the base, imitating them, executed one chunk in seven with that noise (std 0.35
+# action units a step: 14 % of the 40 000-update base's chunks changed by > 0.15 a step, as 99.9 % of jittery and
+# 0-2 % of the other styles' chunks do; progress/base_levers/). Written to a partial folder and renamed when
+# complete; an existing copy with as many episodes as the source's clean ones is kept.
+without_recorded_noise() {
+    local split="$1" root="$WORK/data/$1" out="$WORK/data/$1_base" drop kept
+    drop="$(python -c 'import json, sys
+print([e["episode"] for e in json.load(open(sys.argv[1])) if e["recorded_action"] != "clean"])' \
+        "$root/meta/elegance_episodes.json")"
+    kept=$(( $(dataset_episodes "$root") - $(python -c 'import sys; print(len(eval(sys.argv[1])))' "$drop") ))
+    if [ -d "$out" ]; then
+        [ "$(dataset_episodes "$out")" = "$kept" ] && return 0
+        rm -rf "$out"
+    fi
+    rm -rf "$out.partial"
+    if [ "$drop" = "[]" ]; then
+        cp -r "$root" "$out.partial"
+    else
+        lerobot-edit-dataset --repo_id "local/libero_elegant_$split" --root "$root" \
+            --new_repo_id "local/libero_elegant_${split}_base" --new_root "$out.partial" \
+            --operation.type delete_episodes --operation.episode_indices "$drop"
+    fi
+    mv "$out.partial" "$out"
+}
+
 # dataset_episodes ROOT...: the total number of episodes of the LeRobotDatasets at ROOT...
 dataset_episodes() {
     python -c 'import json, sys; print(sum(json.load(open(f"{root}/meta/info.json"))["total_episodes"] for root in sys.argv[1:]))' "$@"

@@ -41,7 +41,11 @@ def test_the_stage_scripts_rerun_end_to_end(tmp_path):
     critic_data = json.loads((work / "data" / "critic" / "meta" / "info.json").read_text())
     assert critic_data["total_episodes"] == 2 * 8  # the seen T-0 and the 7 other benchmark tasks, 2 each
     base_data = json.loads((work / "data" / "all" / "meta" / "info.json").read_text())
-    assert base_data["total_episodes"] == 2 * 9 + 8  # T-0, BBQ and T-1..T-7, 2 each, + 1 corrective per 8 tasks
+    collected = [e for split in ("seen", "unseen", "benchmark", "corrective")
+                 for e in json.loads((work / "data" / split / "meta" / "elegance_episodes.json").read_text())]
+    assert len(collected) == 2 * 9 + 8  # T-0, BBQ and T-1..T-7, 2 each, + 1 corrective per 8 tasks
+    clean = [e for e in collected if e["recorded_action"] == "clean"]  # the base never sees recorded noise
+    assert base_data["total_episodes"] == len(clean) and base_data["total_frames"] == sum(e["length"] for e in clean)
     settings = json.loads((work / "data" / "corrective" / "meta" / "elegance_collection.json").read_text())
     assert settings["noise_hold"] == 8 and settings["noise_max"] == 0.15
     for scheme in ("segment", "binary"):  # stage 3b: each critic ranked on the 8 held-out episodes
