@@ -71,7 +71,7 @@ without_recorded_noise() {
     drop="$(python -c 'import json, sys
 print([e["episode"] for e in json.load(open(sys.argv[1])) if e["recorded_action"] != "clean"])' \
         "$root/meta/elegance_episodes.json")"
-    kept=$(( $(dataset_episodes "$root") - $(python -c 'import sys; print(len(eval(sys.argv[1])))' "$drop") ))
+    kept=$(( $(dataset_episodes "$root") - $(python -c 'import json, sys; print(len(json.loads(sys.argv[1])))' "$drop") ))
     if [ -d "$out" ]; then
         [ "$(dataset_episodes "$out")" = "$kept" ] && return 0
         rm -rf "$out"

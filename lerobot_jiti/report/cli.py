@@ -89,7 +89,8 @@ def to_markdown(report: dict) -> str:
     columns = ["episodes", "sr", "esr", *(f"violation_rate_{c}" for c in CRITERIA)]
     header = "| task | episodes | SR % | ESR % | " + " | ".join(f"{c} viol. %" for c in CRITERIA) + " |"
     lines = [header, "|" + "---|" * (len(columns) + 1)]
-    for name, figures in [*report["tasks"].items(), ("overall", report["overall"])]:
+    rows = [*report["tasks"].items(), ("overall", report["overall"])]
+    for name, figures in rows:
         cells = [f"{figures[c]:.0f}" if c == "episodes" else f"{figures[c]:.1f}" for c in columns]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     failure_columns = [*FAILURE_MODES, "still_at_end"]
@@ -97,7 +98,7 @@ def to_markdown(report: dict) -> str:
                f"the last {STILL_AT_END_STEPS}+ steps (any mode).")
     lines += ["", caption, "", "| task | failures | " + " | ".join(failure_columns) + " |",
               "|" + "---|" * (len(failure_columns) + 2)]
-    for name, figures in [*report["tasks"].items(), ("overall", report["overall"])]:
+    for name, figures in rows:
         failures = figures["task_failures"]
         unrecorded = f" ({failures['unrecorded']} unrecorded)" if failures["unrecorded"] else ""
         lines.append(f"| {name} | {failures['count']}{unrecorded} | "

@@ -79,8 +79,9 @@ def jerky_share(chunks: np.ndarray, valid: np.ndarray) -> float:
     dims = LIBERO_PARTS["position"] if chunks.shape[-1] == 7 else slice(None)
     change = np.abs(np.diff(chunks[..., dims], axis=1)).mean(axis=-1)  # (B, H - 1)
     pairs = valid[:, 1:] & valid[:, :-1]
-    counted = pairs.sum(axis=1) > 0
-    mean_change = (change * pairs).sum(axis=1)[counted] / pairs.sum(axis=1)[counted]
+    pair_counts = pairs.sum(axis=1)
+    counted = pair_counts > 0
+    mean_change = (change * pairs).sum(axis=1)[counted] / pair_counts[counted]
     return float((mean_change > JERKY_STEP_CHANGE).mean()) if counted.any() else float("nan")
 
 

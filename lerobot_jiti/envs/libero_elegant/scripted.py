@@ -586,13 +586,14 @@ class PickAndPlace(Skill):
                 self._next("close")
         elif self.phase == "close":
             action = hand.action(hand.position(), 1.0)
-            if self.counter >= 15 and not is_grasping(sim, task.manipulated) and self.regrasps < REGRASP_LIMIT:
-                self.regrasps += 1  # the fingers closed beside it: open, and take it again from above
-                self._next("reopen")
-            elif self.counter >= 15:
-                self._hang = hand.position()[2] - collision_points(sim, task.manipulated)[:, 2].min()
-                self._carry_z = self._scene_top() + self._hang + CLEARANCE_M
-                self._next("lift")
+            if self.counter >= 15:
+                if not is_grasping(sim, task.manipulated) and self.regrasps < REGRASP_LIMIT:
+                    self.regrasps += 1  # the fingers closed beside it: open, and take it again from above
+                    self._next("reopen")
+                else:
+                    self._hang = hand.position()[2] - collision_points(sim, task.manipulated)[:, 2].min()
+                    self._carry_z = self._scene_top() + self._hang + CLEARANCE_M
+                    self._next("lift")
         elif self.phase == "reopen":  # where the grasp missed; then its pose anew (the fingers may have nudged it)
             action = hand.action(hand.position(), -1.0)
             if self.counter >= REOPEN_STEPS:
