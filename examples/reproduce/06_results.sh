@@ -2,11 +2,16 @@
 # Stage 6: every figure into examples/reproduce/results.json (+ .md): per variant and task SR / ESR with 95 %
 # Wilson intervals, interventions and decision latency; McNemar tests JITI vs base, Full-Guidance,
 # the binary-reward critic, random choice and median / worst Q, JITI with N = 16 vs N = 8, and JITI vs base on the unseen objects.
+# Reads the variants stage 5 completed in EVAL_DIR; a pair is tested when both of its variants are there (a
+# subset run with VARIANTS, e.g. base, jiti and full, gets the pairs among them).
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
-variants=()
+variants=() names=" "
 for name in base random full jiti jiti_binary jiti_n16 jiti_median jiti_worst base_unseen jiti_unseen; do
-    [ -f "$WORK/eval/$name/complete" ] && variants+=("--variant=$name=$WORK/eval/$name")
+    [ -f "$EVAL_DIR/$name/complete" ] && { variants+=("--variant=$name=$EVAL_DIR/$name"); names+="$name "; }
 done
-lerobot-jiti-report compare "${variants[@]}" --pair=jiti:base --pair=jiti:full --pair=jiti:jiti_binary \
-    --pair=jiti:random --pair=jiti_n16:jiti --pair=jiti:jiti_median --pair=jiti:jiti_worst \
-    --pair=jiti_unseen:base_unseen --output="${RESULTS:-$repo/examples/reproduce/results.json}"
+pairs=()
+for pair in jiti:base jiti:full jiti:jiti_binary jiti:random jiti_n16:jiti jiti:jiti_median jiti:jiti_worst \
+    jiti_unseen:base_unseen; do
+    [[ "$names" == *" ${pair%%:*} "* && "$names" == *" ${pair#*:} "* ]] && pairs+=("--pair=$pair")
+done
+lerobot-jiti-report compare "${variants[@]}" "${pairs[@]}" --output="${RESULTS:-$repo/examples/reproduce/results.json}"

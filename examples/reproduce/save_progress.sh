@@ -1,8 +1,12 @@
 #!/usr/bin/env bash
 # Keep what a long reproduction run has reached in the repository, so a stopped run loses nothing that took
 # hours: the base's newest checkpoint (weights, config and normalizer stats, no optimizer state: <= 10 MB),
-# the learning curve (JSON, table, plot) and every checkpoint's per-episode evaluation log, gzipped. Goes to
-# examples/reproduce/progress/ (PROGRESS= to change); run it after stage 2 or 2b, commit the folder.
+# the learning curve (JSON, table, plot) and every checkpoint's per-episode evaluation log, gzipped; after
+# stages 3-4, per critic: its training diagnostics (the logged lines), its ranking check (stage 3b) and the
+# calibrated, self-contained JITI checkpoint (critic + embedded base, ~9 MB; the base is the same file as
+# base/ when both are the newest, one blob in git) with its tau.json, which is all
+# stage 5 needs. Goes to examples/reproduce/progress/ (PROGRESS= to change); run it after any stage from 2 on,
+# commit the folder.
 # What is not kept: the datasets (stage 1 re-collects them exactly: seeded, resumable) and the optimizer state
 # (a run continued from the kept weights starts a fresh optimizer; with $WORK kept, stage 2 resumes exactly).
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
@@ -29,5 +33,24 @@ done
 rm -rf "$progress/curve_logs" && mv "$progress/curve_logs.partial" "$progress/curve_logs"
 for file in learning_curve.json learning_curve.md learning_curve.png; do
     [ -f "$WORK/$file" ] && cp "$WORK/$file" "$progress/$file"
+done
+for scheme in $CRITICS; do
+    kept="$progress/critic_$scheme"
+    rm -rf "$kept.partial" && mkdir -p "$kept.partial"
+    [ -f "$WORK/critic_$scheme.log" ] && tr '\r' '\n' < "$WORK/critic_$scheme.log" | grep -oE 'INFO .*( step:|Critic training data).*' \
+        > "$kept.partial/training_log.txt" || true
+    for file in "$WORK/rank_$scheme.json" "$WORK/rank_$scheme.md" "$WORK/calibration/$scheme/tau.json"; do
+        [ -f "$file" ] && cp "$file" "$kept.partial/"
+    done
+    jiti="$WORK/jiti_$scheme"
+    if [ -f "$jiti/model.safetensors" ]; then
+        cp -r "$jiti" "$kept.partial/jiti"
+        find "$kept.partial/jiti" -name train_config.json -delete
+    fi
+    if [ -n "$(ls -A "$kept.partial")" ]; then  # a $WORK without this critic keeps what was saved before
+        rm -rf "$kept" && mv "$kept.partial" "$kept"
+    else
+        rmdir "$kept.partial"
+    fi
 done
 du -sh "$progress"/*
