@@ -5,13 +5,14 @@
 # Reads the variants stage 5 completed in EVAL_DIR; a pair is tested when both of its variants are there (a
 # subset run with VARIANTS, e.g. base, jiti and full, gets the pairs among them).
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
-variants=() names=" "
+completed() { [ -f "$EVAL_DIR/$1/complete" ]; }
+variants=()
 for name in base random full jiti jiti_binary jiti_n16 jiti_median jiti_worst base_unseen jiti_unseen; do
-    [ -f "$EVAL_DIR/$name/complete" ] && { variants+=("--variant=$name=$EVAL_DIR/$name"); names+="$name "; }
+    completed "$name" && variants+=("--variant=$name=$EVAL_DIR/$name")
 done
 pairs=()
 for pair in jiti:base jiti:full jiti:jiti_binary jiti:random jiti_n16:jiti jiti:jiti_median jiti:jiti_worst \
     jiti_unseen:base_unseen; do
-    [[ "$names" == *" ${pair%%:*} "* && "$names" == *" ${pair#*:} "* ]] && pairs+=("--pair=$pair")
+    completed "${pair%%:*}" && completed "${pair#*:}" && pairs+=("--pair=$pair")
 done
 lerobot-jiti-report compare "${variants[@]}" "${pairs[@]}" --output="${RESULTS:-$repo/examples/reproduce/results.json}"
