@@ -8,11 +8,15 @@
 # with median / worst Q (case study), and base / JITI on the unseen objects. The ablations run on the first
 # ABLATION_EPISODES init states of each task (by default 20, a subset of the main episodes, still paired). Each
 # task of a variant is its own lerobot-eval run (eval_jiti_per_task in common.sh), so a stopped stage resumes
-# at the task it was on. VARIANTS (comma-separated names, default all) runs some of them; a quick first look goes
-# to a folder of its own, e.g. `EVAL_DIR=$WORK/eval_quick10 EVAL_EPISODES=10 VARIANTS=base,jiti,full`, so it
-# is never taken for the full run's tasks (06_results.sh reads the same EVAL_DIR).
+# at the task it was on. VARIANTS (comma-separated names of ALL_VARIANTS, default all; another name is refused
+# before anything runs) runs some of them; a quick first look goes to a folder of its own, e.g.
+# `EVAL_DIR=$WORK/eval_quick10 EVAL_EPISODES=10 VARIANTS=base,jiti,full`, so it is never taken for the full
+# run's tasks (06_results.sh reads the same EVAL_DIR).
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
 VARIANTS="${VARIANTS:-}"
+for name in ${VARIANTS//,/ }; do
+    [[ " $ALL_VARIANTS " == *" $name "* ]] || { echo "VARIANTS names '$name', which is not a stage-5 variant; use some of: ${ALL_VARIANTS// /,}" >&2; exit 2; }
+done
 evaluate() {  # name, suite, episodes per task, checkpoint, extra policy flags...
     local name="$1" suite="$2" episodes="$3" checkpoint="$4"; shift 4
     [ -z "$VARIANTS" ] || [[ ",$VARIANTS," == *",$name,"* ]] || return 0

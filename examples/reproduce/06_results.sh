@@ -7,7 +7,7 @@
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
 completed() { [ -f "$EVAL_DIR/$1/complete" ]; }
 variants=()
-for name in base random full jiti jiti_binary jiti_n16 jiti_median jiti_worst base_unseen jiti_unseen; do
+for name in $ALL_VARIANTS; do
     completed "$name" && variants+=("--variant=$name=$EVAL_DIR/$name")
 done
 pairs=()
