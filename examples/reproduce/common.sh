@@ -99,17 +99,22 @@ dataset_episodes() {
 # (those of EVAL_TASK_IDS, or all) in a folder of its own, OUT/tasks/<id>, with the env's and jiti's per-episode
 # statistics there; then those logs concatenated into OUT (what lerobot-jiti-report and -calibrate read) and
 # every task's command line into OUT/command.txt. Resumable per task: a task whose folder holds eval_info.json is
-# not run again, so a stopped run loses at most one task's episodes; OUT/complete marks the whole run done.
-# Splitting changes no episode: lerobot-eval seeds every task from --seed, and jiti's noise streams are keyed
-# on the task and its episode number (sampling/noise_streams.py).
+# not run again, so a stopped run loses at most one task's episodes; OUT/complete names the tasks whose logs OUT
+# joins, so a run over other tasks (EVAL_TASK_IDS=[0], then all of them) joins them again, never stops at the
+# first run's marker. Splitting changes no episode: lerobot-eval seeds every task from --seed, and jiti's noise
+# streams are keyed on the task and its episode number (sampling/noise_streams.py).
 eval_jiti_per_task() {
     local out="$1" suite="$2" episodes="$3" ids id part log
     shift 3
-    [ -f "$out/complete" ] && return 0
     ids="${EVAL_TASK_IDS:-}"
-    [ -n "$ids" ] || ids="$(python -c "from lerobot_jiti.envs.libero_elegant.tasks import SUITES
-print(','.join(str(i) for i in range(len(SUITES['$suite']))))")"
+    # the suite's task ids from tasks.py alone (stdlib only; importing the package takes ~20 s)
+    [ -n "$ids" ] || ids="$(python -c 'import importlib.util, sys
+spec = importlib.util.spec_from_file_location("libero_elegant_tasks", sys.argv[1])
+tasks = sys.modules[spec.name] = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(tasks)
+print(",".join(str(i) for i in range(len(tasks.SUITES[sys.argv[2]]))))' "$repo/lerobot_jiti/envs/libero_elegant/tasks.py" "$suite")"
     ids="${ids//[][ ]/}"
+    [ -f "$out/complete" ] && [ "$(cat "$out/complete")" = "$ids" ] && return 0
     for id in ${ids//,/ }; do
         part="$out/tasks/$id"
         [ -f "$part/eval_info.json" ] && continue
@@ -126,7 +131,7 @@ print(','.join(str(i) for i in range(len(SUITES['$suite']))))")"
             if [ "$log" = command.txt ]; then echo; fi
         done > "$out/$log"
     done
-    touch "$out/complete"
+    echo "$ids" > "$out/complete"
 }
 
 BASE="$WORK/base/checkpoints/last/pretrained_model"

@@ -5,14 +5,15 @@
 # stages 3-4, per critic: its training diagnostics (the logged lines), its ranking check (stage 3b) and the
 # calibrated, self-contained JITI checkpoint (critic + embedded base, ~9 MB; the base is the same file as
 # base/ when both are the newest, one blob in git) with its tau.json, which is all
-# stage 5 needs. Goes to examples/reproduce/progress/ (PROGRESS= to change); run it after any stage from 2 on,
+# stage 5 needs; after stage 5, every finished task of every variant (logs gzipped). restore_progress.sh puts
+# it back into a fresh $WORK. Goes to examples/reproduce/progress/ (PROGRESS= to change); run it after any stage from 2 on,
 # commit the folder.
 # What is not kept: the datasets (stage 1 re-collects them exactly: seeded, resumable) and the optimizer state
 # (a run continued from the kept weights starts a fresh optimizer; with $WORK kept, stage 2 resumes exactly).
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
 progress="${PROGRESS:-$repo/examples/reproduce/progress}"
 mkdir -p "$progress"
-last="$(ls -d "$WORK"/base/checkpoints/[0-9]* 2>/dev/null | sort | tail -1)"
+last="$(ls -d "$WORK"/base/checkpoints/[0-9]* 2>/dev/null | sort | tail -1 || true)"
 if [ -n "$last" ]; then
     rm -rf "$progress/base.partial" && cp -r "$last/pretrained_model" "$progress/base.partial"
     find "$progress/base.partial" -name train_config.json -delete
@@ -22,21 +23,33 @@ json.dump(c, open(sys.argv[1], "w"), indent=4)' "$progress/base.partial/config.j
     basename "$last" > "$progress/base.partial/step.txt"
     rm -rf "$progress/base" && mv "$progress/base.partial" "$progress/base"
 fi
-# the curve logs of this run only (rebuilt, then swapped in: logs of an earlier run's steps do not linger)
+# the curve logs of this run only (rebuilt, then swapped in: logs of an earlier run's steps do not linger; a
+# $WORK without any curve point keeps what was saved before)
 rm -rf "$progress/curve_logs.partial" && mkdir -p "$progress/curve_logs.partial"
 for log in "$WORK"/curve/*/libero_elegant_episodes.jsonl; do
     [ -f "$log" ] || continue
     step="$(basename "$(dirname "$log")")"
     gzip -9 -n -c "$log" > "$progress/curve_logs.partial/$step.jsonl.gz"
-    [ -f "$WORK/curve/$step/command.txt" ] && cp "$WORK/curve/$step/command.txt" "$progress/curve_logs.partial/$step.command.txt"
+    for file in command.txt eval_info.json; do
+        [ -f "$WORK/curve/$step/$file" ] && cp "$WORK/curve/$step/$file" "$progress/curve_logs.partial/$step.$file"
+    done
 done
-rm -rf "$progress/curve_logs" && mv "$progress/curve_logs.partial" "$progress/curve_logs"
+if [ -n "$(ls -A "$progress/curve_logs.partial")" ]; then
+    rm -rf "$progress/curve_logs" && mv "$progress/curve_logs.partial" "$progress/curve_logs"
+else
+    rmdir "$progress/curve_logs.partial"
+fi
 for file in learning_curve.json learning_curve.md learning_curve.png; do
     [ -f "$WORK/$file" ] && cp "$WORK/$file" "$progress/$file"
 done
 for scheme in $CRITICS; do
     kept="$progress/critic_$scheme"
     rm -rf "$kept.partial" && mkdir -p "$kept.partial"
+    # a critic trained in this $WORK is kept afresh (nothing of an earlier critic lingers); in a $WORK that
+    # restore_progress.sh rebuilt (no training log) what is kept stays, and what $WORK has replaces it
+    if [ ! -f "$WORK/critic_$scheme.log" ] && [ -d "$kept" ]; then
+        rmdir "$kept.partial" && cp -r "$kept" "$kept.partial"
+    fi
     [ -f "$WORK/critic_$scheme.log" ] && tr '\r' '\n' < "$WORK/critic_$scheme.log" | grep -oE 'INFO .*( step:|Critic training data).*' \
         > "$kept.partial/training_log.txt" || true
     for file in "$WORK/rank_$scheme.json" "$WORK/rank_$scheme.md" "$WORK/calibration/$scheme/tau.json"; do
@@ -44,7 +57,7 @@ for scheme in $CRITICS; do
     done
     jiti="$WORK/jiti_$scheme"
     if [ -f "$jiti/model.safetensors" ]; then
-        cp -r "$jiti" "$kept.partial/jiti"
+        rm -rf "$kept.partial/jiti" && cp -r "$jiti" "$kept.partial/jiti"
         find "$kept.partial/jiti" -name train_config.json -delete
     fi
     if [ -n "$(ls -A "$kept.partial")" ]; then  # a $WORK without this critic keeps what was saved before
@@ -52,5 +65,20 @@ for scheme in $CRITICS; do
     else
         rmdir "$kept.partial"
     fi
+done
+# stage 5 (and any EVAL_DIR under $WORK named eval*): every task a variant has finished, its eval_info.json,
+# command line and gzipped per-episode logs, added to what is kept (a task saved before and missing from $WORK
+# stays), so restore_progress.sh lets stage 5 go on at the next task
+for task in "$WORK"/eval*/*/tasks/*/; do
+    [ -f "$task/eval_info.json" ] || continue
+    relative="${task#"$WORK"/}"
+    kept="$progress/${relative%/}"
+    rm -rf "$kept.partial" && mkdir -p "$kept.partial"
+    cp "$task/eval_info.json" "$kept.partial/"
+    [ -f "$task/command.txt" ] && cp "$task/command.txt" "$kept.partial/"
+    for log in "$task"*.jsonl; do
+        [ -f "$log" ] && gzip -9 -n -c "$log" > "$kept.partial/$(basename "$log").gz"
+    done
+    rm -rf "$kept" && mv "$kept.partial" "$kept"
 done
 du -sh "$progress"/*

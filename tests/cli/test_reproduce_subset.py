@@ -1,5 +1,6 @@
-"""examples/reproduce/ stages 5 and 6 on a subset of the variants (VARIANTS, EVAL_DIR): the quick first look of
-the stage README, on the committed per-episode logs of its 10-episode run (progress/eval_quick10/)."""
+"""examples/reproduce/ stages 5 and 6 on a subset of the variants (VARIANTS, EVAL_DIR) and of the tasks
+(EVAL_TASK_IDS), and save_progress.sh / restore_progress.sh carrying a stopped run to a fresh $WORK: on the
+committed per-episode logs of the quick first look's 10-episode run (progress/eval_quick10/)."""
 
 from __future__ import annotations
 
@@ -14,11 +15,14 @@ REPO = Path(__file__).resolve().parents[2]
 STAGES = REPO / "examples" / "reproduce"
 QUICK_LOGS = STAGES / "progress" / "eval_quick10"
 SUBSET = ("base", "jiti", "full")
+ALL_TASKS = "0,1,2,3,4,5,6,7"  # the libero_elegant suite's task ids, as stage 5's `complete` marker names them
+LOGS = ("libero_elegant_episodes", "jiti_episodes")
 
 
 def _stage(name: str, tmp_path: Path, **settings: str) -> subprocess.CompletedProcess:
     env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}",
-               WORK=str(tmp_path / "work"), **settings)
+               WORK=str(tmp_path / "work"))
+    env.update(settings)
     return subprocess.run(["bash", str(STAGES / name)], capture_output=True, text=True, env=env, timeout=300)
 
 
@@ -28,10 +32,31 @@ def _completed_eval_dir(tmp_path: Path) -> Path:
     for variant in SUBSET:
         folder = eval_dir / variant
         folder.mkdir(parents=True)
-        for log in ("libero_elegant_episodes", "jiti_episodes"):
-            (folder / f"{log}.jsonl").write_bytes(gzip.decompress((QUICK_LOGS / f"{variant}.{log}.jsonl.gz").read_bytes()))
-        (folder / "complete").touch()
+        for log in LOGS:
+            (folder / f"{log}.jsonl").write_bytes(_quick_log(variant, log))
+        (folder / "complete").write_text(ALL_TASKS + "\n")
     return eval_dir
+
+
+def _quick_log(variant: str, log: str) -> bytes:
+    return gzip.decompress((QUICK_LOGS / f"{variant}.{log}.jsonl.gz").read_bytes())
+
+
+def _evaluated_tasks(variant_dir: Path) -> dict[int, bytes]:
+    """`variant_dir/tasks/<id>/` for the 8 tasks as lerobot-eval leaves them (eval_info.json, per-episode logs):
+    each task gets its own lines of the quick look's log. Returns each task's episode log."""
+    lines = _quick_log(variant_dir.name, "libero_elegant_episodes").splitlines(keepends=True)
+    jiti_lines = _quick_log(variant_dir.name, "jiti_episodes").splitlines(keepends=True)
+    per_task = {}
+    for task in range(8):
+        folder = variant_dir / "tasks" / str(task)
+        folder.mkdir(parents=True)
+        per_task[task] = b"".join(lines[task::8])
+        (folder / "libero_elegant_episodes.jsonl").write_bytes(per_task[task])
+        (folder / "jiti_episodes.jsonl").write_bytes(b"".join(jiti_lines[task::8]))
+        (folder / "command.txt").write_text(f"lerobot-eval --env.task_ids=[{task}]")
+        (folder / "eval_info.json").write_text(json.dumps({"task": task}))
+    return per_task
 
 
 def test_stage_5_refuses_a_variant_name_it_does_not_have(tmp_path):
@@ -55,3 +80,66 @@ def test_a_subset_resumes_in_its_own_folder_and_stage_6_tests_only_its_pairs(tmp
     assert sorted(results["variants"]) == sorted(SUBSET)
     assert results["variants"]["jiti"]["overall"] == committed["variants"]["jiti"]["overall"]
     assert [(pair["first"], pair["second"]) for pair in results["pairs"]] == [("jiti", "base"), ("jiti", "full")]
+
+
+def test_a_run_over_more_tasks_joins_them_all_after_a_one_task_run(tmp_path):
+    """EVAL_TASK_IDS=[0] first, then all tasks: the second run must join every task's log, not stop at the
+    first run's `complete` marker (which would leave the variant with task 0's episodes only)."""
+    eval_dir = tmp_path / "eval"
+    per_task = _evaluated_tasks(eval_dir / "base")
+    first = _stage("05_evaluate.sh", tmp_path, VARIANTS="base", EVAL_DIR=str(eval_dir), EVAL_TASK_IDS="[0]")
+    assert first.returncode == 0, first.stderr[-2000:]
+    assert (eval_dir / "base" / "libero_elegant_episodes.jsonl").read_bytes() == per_task[0]
+    assert (eval_dir / "base" / "complete").read_text().strip() == "0"
+
+    second = _stage("05_evaluate.sh", tmp_path, VARIANTS="base", EVAL_DIR=str(eval_dir))
+    assert second.returncode == 0, second.stderr[-2000:]
+    joined = (eval_dir / "base" / "libero_elegant_episodes.jsonl").read_bytes()
+    assert joined == b"".join(per_task[task] for task in range(8))
+    assert (eval_dir / "base" / "complete").read_text().strip() == ALL_TASKS
+
+
+def test_save_then_restore_carries_evaluated_tasks_and_the_critic_to_a_fresh_work(tmp_path):
+    """A stopped stage 5 saved into PROGRESS and restored into an empty $WORK: the finished tasks come back
+    byte for byte (stage 5 then skips them), the calibrated checkpoint and tau.json too; saving again from
+    the restored $WORK keeps what only PROGRESS had (the critic's training log, an earlier run's task)."""
+    work, progress = tmp_path / "work", tmp_path / "progress"
+    per_task = _evaluated_tasks(work / "eval" / "jiti")
+    unfinished = work / "eval" / "jiti" / "tasks" / "5" / "eval_info.json"
+    unfinished.unlink()  # a task lerobot-eval did not finish: not kept
+    jiti = work / "jiti_segment"
+    jiti.mkdir(parents=True)
+    (jiti / "model.safetensors").write_bytes(b"weights")
+    (jiti / "config.json").write_text("{}")
+    (work / "calibration" / "segment").mkdir(parents=True)
+    (work / "calibration" / "segment" / "tau.json").write_text('{"tau": 1.5}')
+    (progress / "critic_segment").mkdir(parents=True)
+    (progress / "critic_segment" / "training_log.txt").write_text("INFO step: 2000 td_loss 4.97")
+    (progress / "eval" / "full" / "tasks" / "0").mkdir(parents=True)
+    (progress / "eval" / "full" / "tasks" / "0" / "eval_info.json").write_text("{}")
+
+    settings = dict(PROGRESS=str(progress), CRITICS="segment")
+    saved = _stage("save_progress.sh", tmp_path, **settings)
+    assert saved.returncode == 0, saved.stderr[-2000:]
+    kept_tasks = sorted(int(p.name) for p in (progress / "eval" / "jiti" / "tasks").iterdir())
+    assert kept_tasks == [0, 1, 2, 3, 4, 6, 7]
+    assert (progress / "critic_segment" / "training_log.txt").read_text() == "INFO step: 2000 td_loss 4.97"
+    assert (progress / "critic_segment" / "jiti" / "model.safetensors").read_bytes() == b"weights"
+
+    fresh = tmp_path / "fresh"
+    restored = _stage("restore_progress.sh", tmp_path, **settings, WORK=str(fresh))
+    assert restored.returncode == 0, restored.stderr[-2000:]
+    for task in kept_tasks:
+        folder = fresh / "eval" / "jiti" / "tasks" / str(task)
+        assert (folder / "libero_elegant_episodes.jsonl").read_bytes() == per_task[task]
+        assert json.loads((folder / "eval_info.json").read_text()) == {"task": task}
+    assert not (fresh / "eval" / "jiti" / "tasks" / "5").exists()
+    assert (fresh / "eval" / "full" / "tasks" / "0" / "eval_info.json").exists()
+    assert (fresh / "jiti_segment" / "model.safetensors").read_bytes() == b"weights"
+    assert (fresh / "calibration" / "segment" / "tau.json").read_text() == '{"tau": 1.5}'
+    assert not list(fresh.rglob("*.partial"))
+
+    again = _stage("save_progress.sh", tmp_path, **settings, WORK=str(fresh))
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert (progress / "critic_segment" / "training_log.txt").exists()
+    assert (progress / "eval" / "full" / "tasks" / "0" / "eval_info.json").exists()
