@@ -1,3 +1,3 @@
-"""LeRobot plugin entry point: importing it registers the `jiti` policy type (and the project's env types)."""
+"""LeRobot plugin entry point: importing it registers the `jiti` policy type (and the project's env and robot types)."""
 
-import lerobot_jiti  # noqa: F401
+import lerobot_jiti.registration  # noqa: F401

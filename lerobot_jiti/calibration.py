@@ -28,9 +28,7 @@ import shutil
 from pathlib import Path
 
 import numpy as np
-import torch
 
-from lerobot_jiti.intervention import InterventionController, JitiMode
 from lerobot_jiti.report.cli import JITI_EPISODES
 PERCENTILES = (50, 75, 90, 95, 99)
 
@@ -67,6 +65,10 @@ def read_q_sequences(paths: list[Path]) -> list[list[float]]:
 
 def replay_fluctuations(q_sequences: list[list[float]], history_window: int) -> np.ndarray:
     """dq of every scored decision, computed by the policy's own `InterventionController` with window k."""
+    import torch  # here, not at the top: `--help` does not wait for torch
+
+    from lerobot_jiti.intervention import InterventionController, JitiMode
+
     controller = InterventionController(JitiMode.JITI, history_window, threshold=math.inf)
     fluctuations = []
     for sequence in q_sequences:

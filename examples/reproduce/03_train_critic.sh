@@ -2,10 +2,11 @@
 # Stage 3: Elegance Critics (Cal-QL on the frozen base's features) on the critic's tasks (the seen objects and
 # the 8 benchmark tasks; the unseen objects stay out for the generalization split), with segment
 # rewards (the method) and binary rewards (the ablation), one after the other (side by side they share two
-# cores and each ran ~1.1 updates/s instead of ~5). Critic chunk K = the base's n_action_steps (8).
-# The Q learning rate is CORL's Cal-QL default for MLP critics (3e-4): the config file's 1e-5 is
-# the paper's rate for a critic on a VLM's features and barely moves a small MLP in a few thousand updates.
-# The CQL term's "policy" samples are the frozen base's own candidates (--policy.policy_samples=base), not
+# cores and each ran ~1.1 updates/s instead of ~5), with policies/jiti_critic_train_state.json: critic chunk
+# K = the base's n_action_steps (8). The Q learning rate is CORL's Cal-QL default for MLP critics (3e-4): the
+# paper's config (jiti_critic_train.json) has 1e-5, its rate for a critic on a VLM's features, which barely
+# moves a small MLP in a few thousand updates.
+# The CQL term's "policy" samples are the frozen base's own candidates (policy_samples=base), not
 # the auxiliary actor: two of the demonstrator's seven action dimensions never vary, which makes the actor's
 # importance weights degenerate (measured with the actor: log density of random chunks +71.7, actor entropy
 # -72, CQL difference -66, TD targets below zero although every reward is >= 0); the base's candidates are
@@ -16,10 +17,9 @@ for scheme in $CRITICS; do
     [ -f "$out/checkpoints/last/pretrained_model/model.safetensors" ] && continue
     [ "$scheme" = binary ] && { data="$WORK/data/critic_binary"; repo_id="local/libero_elegant_critic_binary"; }
     rm -rf "$out"
-    lerobot-train --config_path="$repo/policies/jiti_critic_train.json" \
-        --policy.base_policy_path="$BASE" --policy.device="${DEVICE:-cpu}" --policy.critic_chunk_length=8 \
-        --policy.reward_scheme="$scheme" --policy.num_candidates="$NUM_CANDIDATES" --policy.policy_samples=base \
-        --policy.optimizer_lr=3e-4 \
+    lerobot-train --config_path="$repo/policies/jiti_critic_train_state.json" \
+        --policy.base_policy_path="$BASE" --policy.device="${DEVICE:-cpu}" \
+        --policy.reward_scheme="$scheme" --policy.num_candidates="$NUM_CANDIDATES" \
         --dataset.repo_id="$repo_id" --dataset.root="$data" \
         --steps="$CRITIC_STEPS" --save_freq="$CRITIC_STEPS" --log_freq=200 --num_workers=1 \
         --output_dir="$out" --wandb.enable=false >"$WORK/critic_$scheme.log" 2>&1 \

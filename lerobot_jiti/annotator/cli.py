@@ -12,7 +12,6 @@ The dataset is only read. Labels go to a segments file beside it (`<root>.elegan
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import getpass
 import ipaddress
 import json
@@ -27,12 +26,12 @@ from lerobot_jiti.annotator.source import DatasetOpenError, DatasetSource
 from lerobot_jiti.annotator.store import AnnotatorBusy, SegmentStore, WriterLock, default_segments_path
 from lerobot_jiti.data import segments as seg
 from lerobot_jiti.data.annotate import SCHEMES
-from lerobot_jiti.policies.jiti.configuration_jiti import JitiConfig
+from lerobot_jiti.critic.returns import DEFAULT_DISCOUNT
 
 logger = logging.getLogger(__name__)
 
 PROG = "lerobot-jiti-annotator"
-DEFAULT_GAMMA = next(f.default for f in dataclasses.fields(JitiConfig) if f.name == "discount")
+DEFAULT_GAMMA = DEFAULT_DISCOUNT
 
 
 def _dataset_arguments(parser: argparse.ArgumentParser) -> None:
@@ -175,9 +174,9 @@ def _is_loopback(host: str) -> bool:
 
 
 def plot(argv: list[str]) -> None:
-    from lerobot_jiti.annotator import plot as plots
-
     args = plot_parser().parse_args(argv)
+    from lerobot_jiti.annotator import plot as plots  # matplotlib: after --help
+
     source, path = _open(args)
     store = _load_store(path, source, labeller="")
     preset = presets.choose_preset(args.preset, [ep.task for ep in source.episodes.values()])

@@ -5,6 +5,7 @@
     lerobot-jiti-bench training [--repeats R] [--batch-size B] [--base-size tiny|smolvla] [--device D] [--output FILE]
     lerobot-jiti-bench rollout [--decisions D] [--base-size tiny|smolvla] [--num-candidates N] [--device D] [--output FILE]
     lerobot-jiti-bench dataloading [--dataset-root DIR] [--samples S] [--repeats R] [--output FILE]
+    lerobot-jiti-bench help [--repeats R] [--output FILE]
     lerobot-jiti-bench all [--output-dir DIR] [--reuse FILE ...] [--base-size tiny|smolvla] [--repeats R] [--decisions D]
 
 `sampling`: decision latency of naive replication vs the shared prefix for N = 1, 4, 8, 16 candidates, and the
@@ -13,7 +14,8 @@ steps per second with and without the feature cache (see `lerobot_jiti.bench.tra
 step time with and without the constraint monitors (see `lerobot_jiti.bench.env`). `rollout`: decision latency
 of modes off / jiti / full in lerobot-rollout's synchronous loop on so100_sim (see `lerobot_jiti.bench.rollout`).
 `dataloading`: time per diffusion training sample from LeRobot's dataset reader vs lerobot-jiti-train's
-in-memory columns (see `lerobot_jiti.bench.dataloading`).
+in-memory columns (see `lerobot_jiti.bench.dataloading`). `help`: `--help` wall time of every plugin tool
+and sub-command, beside `lerobot-train --help` (see `lerobot_jiti.bench.help_time`).
 `all`: every one of them (or the reused JSON of earlier runs) into `benchmarks.json` + `benchmarks.md` (see
 `lerobot_jiti.bench.summary`). Times are medians in
 milliseconds on the machine named in the output; ratios are computed within one run.
@@ -66,6 +68,9 @@ def main(argv: list[str] | None = None) -> None:
     dataloading.add_argument("--dataset-root", type=Path, default=None,
                              help="a local LeRobot dataset to read (default: a synthetic state-only dataset)")
     dataloading.add_argument("--samples", type=int, default=DEFAULT_SAMPLES, help="random items read per timed pass")
+    help_time = sub.add_parser(
+        "help", help="--help wall time (s) of every lerobot-jiti-* tool and sub-command, and of lerobot-train"
+    )
     everything = sub.add_parser(
         "all", help="run every benchmark (or reuse earlier JSON) into one benchmarks.json + benchmarks.md"
     )
@@ -86,9 +91,9 @@ def main(argv: list[str] | None = None) -> None:
             "dimensions: minutes on a CPU)",
         )
         command.add_argument("--device", default="cpu", help="torch device of the policy (cpu, cuda, ...)")
-    for command in (sampling, training, env, dataloading, everything):
+    for command in (sampling, training, env, dataloading, help_time, everything):
         command.add_argument("--repeats", type=int, default=10, help="timed repetitions per figure (median)")
-    for command in (sampling, training, env, rollout, dataloading):
+    for command in (sampling, training, env, rollout, dataloading, help_time):
         command.add_argument("--output", type=Path, default=None, help="also write the JSON to this file")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
@@ -120,6 +125,10 @@ def main(argv: list[str] | None = None) -> None:
         from lerobot_jiti.bench.dataloading import bench_dataloading
 
         result = bench_dataloading(args.samples, args.repeats, args.dataset_root)
+    elif args.command == "help":
+        from lerobot_jiti.bench.help_time import bench_help
+
+        result = bench_help(args.repeats)
     elif args.command == "env":
         from lerobot_jiti.bench.env import bench_env
 

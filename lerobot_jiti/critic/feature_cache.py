@@ -4,10 +4,15 @@ Training the critic needs the frozen base's features of s_t and s_{t+K} at every
 a full VLM prefix pass per frame, the dominant cost of a step. The cache computes them once, in dataset order,
 and training looks them up by the frame's global `index`.
 
-Layout, beside the dataset (or in `feature_cache_dir`):
+Layout, in `feature_cache_dir` or by default in this user's cache, never beside the dataset (a Hub dataset sits
+in the Hugging Face cache, a committed one inside a repository):
 
-    <dataset root>_jiti_cache/<name>.safetensors   features (T, F) [, candidates (T, M, K, D)]
-    <dataset root>_jiti_cache/<name>.json          what it was built from (fingerprint, base, dataset, shapes)
+    ~/.cache/lerobot-jiti/features/<dataset folder>-<hash of its path>/<name>.safetensors   features (T, F)
+                                                                       [, candidates (T, M, K, D)]
+    ~/.cache/lerobot-jiti/features/<dataset folder>-<hash of its path>/<name>.json          what it was built
+                                                                       from (fingerprint, base, dataset, shapes)
+
+(`LEROBOT_JITI_CACHE`, else `XDG_CACHE_HOME`/lerobot-jiti, replaces `~/.cache/lerobot-jiti`.)
 
 `<name>` says which base and settings it is for; the fingerprint inside hashes the base's files and the
 dataset's data/metadata files, so a cache whose base or dataset changed since is stale: it is reported and
@@ -21,6 +26,7 @@ import fcntl
 import hashlib
 import json
 import logging
+import os
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -47,10 +53,20 @@ class CachedFeatures:
     path: Path
 
 
+def cache_home() -> Path:
+    """This user's lerobot-jiti cache: `LEROBOT_JITI_CACHE`, else `$XDG_CACHE_HOME/lerobot-jiti`, else
+    `~/.cache/lerobot-jiti`."""
+    if os.environ.get("LEROBOT_JITI_CACHE"):
+        return Path(os.environ["LEROBOT_JITI_CACHE"]).expanduser()
+    return Path(os.environ.get("XDG_CACHE_HOME") or "~/.cache").expanduser() / "lerobot-jiti"
+
+
 def default_cache_dir(dataset_root: Path) -> Path:
-    """`<dataset root>_jiti_cache`, a sibling of the dataset folder (the dataset itself is never written)."""
-    dataset_root = Path(dataset_root)
-    return dataset_root.parent / f"{dataset_root.name}_jiti_cache"
+    """`<cache home>/features/<dataset folder>-<hash of its absolute path>`: one folder per dataset, outside it
+    (nothing is written into or beside the dataset)."""
+    dataset_root = Path(dataset_root).expanduser().resolve()
+    digest = hashlib.sha256(str(dataset_root).encode()).hexdigest()[:12]
+    return cache_home() / "features" / f"{dataset_root.name}-{digest}"
 
 
 def _hash_files(digest: "hashlib._Hash", root: Path, files: Iterable[Path], content: bool) -> None:

@@ -14,9 +14,15 @@ Reward convention (declared in `JitiConfig.reward_scheme`):
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import torch
-from torch import Tensor
+
+if TYPE_CHECKING:  # torch is imported where a tensor is computed: the annotator reads returns without it
+    from torch import Tensor
+
+# gamma per environment step, the critic's default (`JitiConfig.discount`) and that of the annotator's curves.
+DEFAULT_DISCOUNT = 0.98
 
 
 def chunk_rewards(rewards: Tensor, is_pad: Tensor | None, discount: float) -> Tensor:
@@ -30,6 +36,8 @@ def chunk_rewards(rewards: Tensor, is_pad: Tensor | None, discount: float) -> Te
     Returns:
         (B,) chunk rewards.
     """
+    import torch
+
     if rewards.ndim != 2:
         raise ValueError(f"rewards must be shaped (B, K), got {tuple(rewards.shape)}")
     weights = discount ** torch.arange(rewards.shape[1], device=rewards.device, dtype=torch.float32)

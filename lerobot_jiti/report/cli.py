@@ -39,26 +39,50 @@ def _read_jsonl(path: Path) -> list[dict]:
 
 
 def build_report(eval_dir: Path) -> dict:
-    """Per-task and overall figures from one lerobot-eval output folder."""
+    """Per-task and overall figures from one lerobot-eval output folder, whatever the env.
+
+    With the libero_elegant env's per-episode records: SR, ESR, violation rates and failure modes per task.
+    With any other env: the task success LeRobot recorded in `eval_info.json` per task. With a jiti policy:
+    its intervention summary (`jiti`) from `jiti_episodes.jsonl`.
+    """
     episodes = _read_jsonl(eval_dir / ENV_EPISODES)
-    if not episodes:
-        raise FileNotFoundError(
-            f"{eval_dir / ENV_EPISODES} is missing or empty: run lerobot-eval with --env.type=libero_elegant "
-            f"--env.stats_dir={eval_dir} --output_dir={eval_dir} (the env writes one line per episode there)"
-        )
     jiti = _read_jsonl(eval_dir / JITI_EPISODES)
-    by_task: dict[str, list[dict]] = defaultdict(list)
-    for episode in episodes:
-        by_task[episode["task"]].append(episode)
-    tasks = {name: _figures(rows) for name, rows in sorted(by_task.items())}
-    report = {"tasks": tasks, "overall": _figures(episodes)}
+    eval_info_path = eval_dir / "eval_info.json"
+    eval_info = json.loads(eval_info_path.read_text()) if eval_info_path.is_file() else None
+    if episodes:
+        by_task: dict[str, list[dict]] = defaultdict(list)
+        for episode in episodes:
+            by_task[episode["task"]].append(episode)
+        report = {"env": "libero_elegant", "tasks": {name: _figures(rows) for name, rows in sorted(by_task.items())},
+                  "overall": _figures(episodes)}
+    elif eval_info is not None:
+        report = {"env": "any", **_success_figures(eval_info)}
+    else:
+        raise FileNotFoundError(
+            f"{eval_dir} holds no lerobot-eval results (no eval_info.json, no {ENV_EPISODES}): pass the "
+            "--output_dir of a finished lerobot-eval run"
+        )
     if jiti:
-        report["overall"]["interventions_per_episode"] = sum(e["interventions"] for e in jiti) / len(jiti)
-        report["overall"]["decisions_per_episode"] = sum(e["decisions"] for e in jiti) / len(jiti)
-    eval_info = eval_dir / "eval_info.json"
-    if eval_info.is_file():
-        report["lerobot_eval_pc_success"] = json.loads(eval_info.read_text())["overall"]["pc_success"]
+        from lerobot_jiti.policies.jiti.episode_log import summarize
+
+        report["jiti"] = summarize(jiti)
+        report["overall"]["interventions_per_episode"] = report["jiti"]["interventions_per_episode"]
+        report["overall"]["decisions_per_episode"] = report["jiti"]["decisions"] / len(jiti)
+    if eval_info is not None:
+        report["lerobot_eval_pc_success"] = eval_info["overall"]["pc_success"]
     return report
+
+
+def _success_figures(eval_info: dict) -> dict:
+    """Per-task and overall success from lerobot-eval's eval_info.json (any env: no elegance monitors)."""
+    tasks = {}
+    for entry in eval_info.get("per_task", []):
+        successes = entry["metrics"]["successes"]
+        name = f"{entry['task_group']}/{entry['task_id']}"
+        tasks[name] = {"episodes": len(successes),
+                       "sr": 100.0 * sum(bool(s) for s in successes) / len(successes) if successes else 0.0}
+    overall = eval_info["overall"]
+    return {"tasks": tasks, "overall": {"episodes": overall["n_episodes"], "sr": overall["pc_success"]}}
 
 
 def _figures(rows: list[dict]) -> dict:
@@ -86,6 +110,27 @@ def _failure_modes(rows: list[dict]) -> dict:
 
 
 def to_markdown(report: dict) -> str:
+    if report.get("env") == "any":
+        lines = ["| task | episodes | SR % |", "|---|---|---|"]
+        for name, figures in [*report["tasks"].items(), ("overall", report["overall"])]:
+            lines.append(f"| {name} | {figures['episodes']} | {figures['sr']:.1f} |")
+        lines.append("\n(Success as lerobot-eval recorded it; ESR and violations need --env.type=libero_elegant.)")
+    else:
+        lines = _elegance_markdown(report)
+    if "jiti" in report:
+        jiti = report["jiti"]
+        latency = "-" if jiti["decision_ms_median"] is None else f"{jiti['decision_ms_median']:.1f}"
+        lines.append(
+            f"\nJITI: {jiti['interventions_per_episode']:.2f} interventions per episode "
+            f"({report['overall']['decisions_per_episode']:.1f} decisions, intervention rate "
+            f"{100 * jiti['intervention_rate']:.1f} %), decision latency {latency} ms median"
+            + (f", {jiti['critic_failures']} critic failures." if jiti["critic_failures"] else ".")
+        )
+    return "\n".join(lines) + "\n"
+
+
+def _elegance_markdown(report: dict) -> list[str]:
+    """The libero_elegant tables: SR / ESR / violation rates, and the task failures by mode."""
     columns = ["episodes", "sr", "esr", *(f"violation_rate_{c}" for c in CRITERIA)]
     header = "| task | episodes | SR % | ESR % | " + " | ".join(f"{c} viol. %" for c in CRITERIA) + " |"
     lines = [header, "|" + "---|" * (len(columns) + 1)]
@@ -103,12 +148,7 @@ def to_markdown(report: dict) -> str:
         unrecorded = f" ({failures['unrecorded']} unrecorded)" if failures["unrecorded"] else ""
         lines.append(f"| {name} | {failures['count']}{unrecorded} | "
                      + " | ".join(str(failures[c]) for c in failure_columns) + " |")
-    if "interventions_per_episode" in report["overall"]:
-        lines.append(
-            f"\nJITI: {report['overall']['interventions_per_episode']:.2f} interventions per episode "
-            f"({report['overall']['decisions_per_episode']:.1f} decisions)."
-        )
-    return "\n".join(lines) + "\n"
+    return lines
 
 
 def plot_q_traces(eval_dir: Path, indices: list[int]) -> list[Path]:
@@ -165,9 +205,6 @@ def _named_paths(items: list[str], error: str) -> dict[str, Path]:
 
 
 def compare_main(argv: list[str]) -> None:
-    from lerobot_jiti.report.compare import compare_runs
-    from lerobot_jiti.report.compare import to_markdown as compare_markdown
-
     parser = argparse.ArgumentParser(
         prog="lerobot-jiti-report compare",
         description="Compare lerobot-eval runs of several variants on the same (paired) episodes: SR / ESR with "
@@ -180,6 +217,9 @@ def compare_main(argv: list[str]) -> None:
     parser.add_argument("--output", type=Path, default=None,
                         help="write the JSON here (and the Markdown table beside it, .md)")
     args = parser.parse_args(argv)
+    from lerobot_jiti.report.compare import compare_runs
+    from lerobot_jiti.report.compare import to_markdown as compare_markdown
+
     try:
         variants = _named_paths(args.variant, "--variant must be NAME=DIR, e.g. --variant jiti=outputs/eval/jiti")
         if any(":" not in item for item in args.pair):
@@ -192,9 +232,6 @@ def compare_main(argv: list[str]) -> None:
 
 
 def curve_main(argv: list[str]) -> None:
-    from lerobot_jiti.report.curve import learning_curve, plot_curve
-    from lerobot_jiti.report.curve import to_markdown as curve_markdown
-
     parser = argparse.ArgumentParser(
         prog="lerobot-jiti-report curve",
         description="A policy's learning curve: SR / ESR (95 % Wilson intervals) overall and per task for each "
@@ -209,6 +246,9 @@ def curve_main(argv: list[str]) -> None:
     parser.add_argument("--output", type=Path, required=True,
                         help="the JSON file to write; the Markdown table (.md) and the plot (.png) go beside it")
     args = parser.parse_args(argv)
+    from lerobot_jiti.report.curve import learning_curve, plot_curve  # matplotlib: after --help
+    from lerobot_jiti.report.curve import to_markdown as curve_markdown
+
     try:
         checkpoints = {}
         for item in args.checkpoint:
@@ -303,7 +343,8 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
         prog="lerobot-jiti-report",
         description="Per-task success (SR), Elegant Success Rate (ESR) and per-criterion violation rates of a "
-        "lerobot-eval run on --env.type=libero_elegant; interventions per episode for the jiti policy. "
+        "lerobot-eval run on --env.type=libero_elegant (on any other env: the success lerobot-eval recorded per "
+        "task); for the jiti policy its intervention summary (interventions per episode, rate, decision latency). "
         "Sub-commands (each with --help): `compare` (variants on paired episodes, McNemar tests), `curve` (a "
         "learning curve from per-checkpoint evaluations), `fit` (checkpoints' sampled chunks against a dataset), `rank` (a critic's AUC, elegant vs violating chunks).",
     )

@@ -1,5 +1,1 @@
-"""Robot types registered by the plugin (`--robot.type=...`)."""
-
-from lerobot_jiti.robots.so100_sim import SO100SimConfig
-
-__all__ = ["SO100SimConfig"]
+"""Robot types of the plugin (`--robot.type=so100_sim`), registered by `lerobot_jiti.registration`."""

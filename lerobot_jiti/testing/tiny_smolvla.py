@@ -17,8 +17,6 @@ import json
 import logging
 from pathlib import Path
 
-import torch
-
 logger = logging.getLogger(__name__)
 
 SPECIAL_TOKENS = {
@@ -147,6 +145,7 @@ def build_tiny_smolvla(
     SigLIP vision tower (hidden 768, 12 layers) at 512 px, patch 16, pixel shuffle 4 (64 tokens per camera);
     ``image_size``, ``patch_size`` and ``scale_factor`` are then ignored. For benchmarks of real-size cost.
     """
+    import torch  # here, not at the top: `--help` does not wait for torch
     from lerobot.configs.types import FeatureType, NormalizationMode, PolicyFeature
     from lerobot.policies.smolvla.configuration_smolvla import SmolVLAConfig
     from lerobot.policies.smolvla.modeling_smolvla import SmolVLAPolicy

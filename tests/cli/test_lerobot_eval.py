@@ -48,7 +48,7 @@ def lerobot_eval(output_dir: Path, *policy_args: str, seed: int = 1000, in_proce
 @pytest.mark.parametrize(
     ("mode_args", "check"),
     [
-        (["--policy.mode=off", "--policy.num_candidates=1"], "off"),
+        (["--policy.mode=off"], "off"),  # N stays at its default (8): unused with mode off, not refused
         (["--policy.mode=full", "--policy.num_candidates=4"], "full"),
         (["--policy.mode=jiti", "--policy.threshold=0.0", "--policy.num_candidates=4"], "jiti"),
     ],
@@ -102,3 +102,77 @@ def test_rollout_loader_builds_the_checkpoint(tiny_smolvla, tmp_path):
     config.pretrained_path = tmp_path / "ckpt"
     policy = _load_pretrained_policy(config)
     assert isinstance(policy, JitiPolicy) and policy.config.mode == "jiti"
+
+
+def test_eval_of_any_env_leaves_a_jiti_summary_that_the_report_reads(tiny_smolvla, tmp_path):
+    """No --policy.stats_dir and no --output_dir (LeRobot's dated folder): the episodes and jiti_summary.json go
+    beside eval_info.json, the summary is the last thing logged, and lerobot-jiti-report reads the run."""
+    result = subprocess.run(
+        [LEROBOT_EVAL, "--policy.type=jiti", f"--policy.base_policy_path={tiny_smolvla}", "--policy.mode=full",
+         "--policy.num_candidates=4", "--policy.device=cpu", "--env.type=jiti_reach", "--env.episode_length=20",
+         "--eval.n_episodes=2", "--eval.batch_size=2", "--eval.use_async_envs=false"],
+        capture_output=True, text=True, env={**os.environ, "HF_HUB_OFFLINE": "1"}, cwd=tmp_path, timeout=600,
+    )
+    assert result.returncode == 0, result.stderr[-4000:]
+    (eval_info,) = (tmp_path / "outputs" / "eval").glob("*/*/eval_info.json")
+    output_dir = eval_info.parent
+    summary = json.loads((output_dir / "jiti_summary.json").read_text())
+    assert (summary["episodes"], summary["decisions"], summary["interventions"]) == (2, 4, 4)  # full: every decision
+    assert summary["intervention_rate"] == 1.0 and summary["decision_ms_median"] > 0
+    assert len((output_dir / "jiti_episodes.jsonl").read_text().splitlines()) == 2
+    log = result.stdout + result.stderr
+    assert "jiti: 2 episodes, 2.00 interventions per episode (100.0 % of 4 decisions), decision" in log
+
+    report = subprocess.run([str(Path(sys.executable).with_name("lerobot-jiti-report")), str(output_dir)],
+                            capture_output=True, text=True, timeout=300)
+    assert report.returncode == 0, report.stderr[-2000:]
+    assert "| overall | 2 |" in report.stdout
+    assert "JITI: 2.00 interventions per episode (2.0 decisions, intervention rate 100.0 %)" in report.stdout
+    assert json.loads((output_dir / "report.json").read_text())["jiti"]["interventions"] == 4
+
+
+@pytest.mark.parametrize(
+    ("settings", "message"),
+    [
+        (["--policy.mode=off", "--policy.num_candidates=8"],
+         "--policy.mode=off never samples candidates, so --policy.num_candidates=8 would be silently ignored: "
+         "remove it, or use mode full/jiti"),
+        (["--policy.base_policy_path=outputs/no/such/base"],
+         "--policy.base_policy_path=outputs/no/such/base: no such folder; pass an existing checkpoint folder or a "
+         "Hub repo id (owner/name)"),
+        (["--policy.base_policy_path=lerobot/smolvla_base"],
+         "--policy.base_policy_path=lerobot/smolvla_base is not a local folder, and the Hugging Face Hub is offline "
+         "(HF_HUB_OFFLINE=1) with no cached copy of it: pass a local checkpoint folder, or unset HF_HUB_OFFLINE to "
+         "download it"),
+    ],
+    ids=["candidates-with-mode-off", "missing-base-folder", "hub-base-offline"],
+)
+def test_a_refused_setting_ends_lerobot_eval_in_one_line_before_any_env(tiny_smolvla, tmp_path, settings, message):
+    base = [] if any(s.startswith("--policy.base_policy_path") for s in settings) else [
+        f"--policy.base_policy_path={tiny_smolvla}"]
+    result = subprocess.run(
+        [LEROBOT_EVAL, "--policy.type=jiti", *base, *settings, "--policy.device=cpu", "--env.type=jiti_reach",
+         "--eval.n_episodes=1", "--eval.batch_size=1", f"--output_dir={tmp_path / 'eval'}"],
+        capture_output=True, text=True, env={**os.environ, "HF_HUB_OFFLINE": "1"}, cwd=tmp_path, timeout=600,
+    )
+    assert result.returncode == 1
+    # draccus reports a refused `--policy.type=...` choice under LeRobot's "error: `policy`: ..." line
+    assert result.stderr.strip().splitlines()[-1] == f"    PreTrainedConfig: {message}"
+    assert "Traceback" not in result.stderr
+    assert "Making environment" not in result.stdout + result.stderr and not (tmp_path / "eval").exists()
+
+
+def test_a_refused_setting_on_a_saved_checkpoint_is_one_error_line(tiny_smolvla, tmp_path):
+    """`--policy.path=<jiti checkpoint>` with a setting the run would ignore: `error: <what to change>` alone."""
+    checkpoint = tmp_path / "ckpt"
+    JitiPolicy(JitiConfig(base_policy_path=str(tiny_smolvla), device="cpu", push_to_hub=False)).save_pretrained(
+        checkpoint)
+    result = subprocess.run(
+        [LEROBOT_EVAL, f"--policy.path={checkpoint}", "--policy.mode=off", "--policy.selection=worst",
+         "--env.type=jiti_reach", "--eval.n_episodes=1", f"--output_dir={tmp_path / 'eval'}"],
+        capture_output=True, text=True, env={**os.environ, "HF_HUB_OFFLINE": "1"}, timeout=600,
+    )
+    assert result.returncode == 1
+    assert result.stderr.strip().splitlines()[-1] == (
+        "error: --policy.selection=worst has no effect with --policy.mode=off; remove it")
+    assert "Traceback" not in result.stderr and not (tmp_path / "eval").exists()

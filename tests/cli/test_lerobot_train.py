@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import math
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -15,7 +17,8 @@ from safetensors.torch import load_file
 from tests.cli_calls import call_lerobot_script
 
 BIN = Path(sys.executable).parent
-TRAIN_CONFIG = Path(__file__).resolve().parents[2] / "policies" / "jiti_critic_train.json"
+REPO = Path(__file__).resolve().parents[2]
+TRAIN_CONFIG = REPO / "policies" / "jiti_critic_train.json"
 
 
 def run(command: list[str]) -> subprocess.CompletedProcess:
@@ -61,6 +64,9 @@ def test_train_resume_and_evaluate(tiny_smolvla, reward_dataset, tmp_path):
     first = load_file(checkpoint / "model.safetensors")
     assert any(key.startswith("calql.target_critic.") for key in first)
     assert (checkpoint / "policy_preprocessor.json").is_file()
+    card = (checkpoint / "README.md").read_text()  # the model card, readable offline
+    assert f"# JITI Elegance Critic for `{tiny_smolvla}`" in card
+    assert "mode `jiti`, N = 8" in card and "reward scheme | `segment`" in card
     assert list((tmp_path / "cache").glob("*.safetensors")), "the feature cache was not built"
 
     # resumed and evaluated in this process (the first run above is the installed script)
@@ -114,3 +120,37 @@ def test_two_processes_share_one_feature_cache(tiny_smolvla, reward_dataset, tmp
     assert "Effective batch size: 4 x 2 = 8" in log
     assert log.count("jiti feature cache:   0%") == 1, "the feature cache was built more than once"
     assert (tmp_path / "train" / "checkpoints" / "000004" / "pretrained_model" / "model.safetensors").is_file()
+
+
+def _readme_command(starts_with: str) -> list[str]:
+    """The README's shell command that starts with `starts_with` (backslash continuations joined), as argv."""
+    import shlex
+
+    readme = (REPO / "README.md").read_text().splitlines()
+    start = next(i for i, line in enumerate(readme) if line.startswith(starts_with))
+    lines = [readme[start]]
+    while lines[-1].endswith("\\"):
+        lines.append(readme[start + len(lines)])
+    return shlex.split(" ".join(line.rstrip("\\") for line in lines))
+
+
+def test_the_readme_critic_training_command_trains_on_the_shipped_sample(tmp_path):
+    """The README's own command on a fresh clone: the committed sample, the shipped base, the shipped state
+    config; Cal-QL's diagnostics are sane (positive CQL gap, finite TD loss, Q near the MC returns), and the
+    feature cache lands in the user's cache, nothing beside or inside the committed dataset."""
+    command = _readme_command("lerobot-train --config_path=policies/jiti_critic_train_state.json")
+    command = [a for a in command if not a.startswith("--output_dir=")] + [
+        f"--output_dir={tmp_path / 'train'}", "--steps=20", "--log_freq=20", "--save_freq=20"]
+    fixtures = REPO / "tests" / "fixtures"
+    before = sorted(p.relative_to(fixtures) for p in fixtures.rglob("*"))
+    result = subprocess.run([str(BIN / command[0]), *command[1:]], capture_output=True, text=True, cwd=REPO,
+                            env={**os.environ, "HF_HUB_OFFLINE": "1", "LEROBOT_JITI_CACHE": str(tmp_path / "cache")},
+                            timeout=1200)
+    assert result.returncode == 0, result.stderr[-4000:]
+    (line,) = [line for line in (result.stdout + result.stderr).replace("\r", "\n").splitlines() if " step:20 " in line]
+    logged = {key: float(value) for key, value in re.findall(r"(\w+):(-?[\d.]+(?:e-?\d+)?)\b", line)}
+    assert logged["cql_diff"] > 0, line  # the base's candidates sampled: no degenerate importance weights
+    assert math.isfinite(logged["td_loss"]) and 0 <= logged["q_data"] <= 1 / (1 - 0.98), line
+    assert (tmp_path / "train" / "checkpoints" / "000020" / "pretrained_model" / "model.safetensors").is_file()
+    assert list((tmp_path / "cache" / "features").glob("libero_elegant_sample-*/*.safetensors"))
+    assert sorted(p.relative_to(fixtures) for p in fixtures.rglob("*")) == before  # nothing written there

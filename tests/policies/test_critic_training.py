@@ -14,7 +14,7 @@ from lerobot.datasets.factory import resolve_delta_timestamps
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from torch.utils.data import DataLoader
 
-from lerobot_jiti.policies.jiti.configuration_jiti import JitiConfig
+from lerobot_jiti.policies.jiti.configuration_jiti import JitiConfig, JitiSettingsError
 from lerobot_jiti.policies.jiti.modeling_jiti import JitiPolicy
 from lerobot_jiti.policies.jiti.processor_jiti import make_jiti_pre_post_processors
 from lerobot_jiti.policies.jiti.training import split_time
@@ -164,8 +164,8 @@ def test_optimizer_groups_carry_the_papers_learning_rates(tiny_smolvla):
     ],
 )
 def test_contradictory_training_settings_are_refused(settings, message):
-    with pytest.raises(ValueError, match=message):
-        JitiConfig(base_policy_path="unused", **settings).validate_settings()
+    with pytest.raises(JitiSettingsError, match=message):
+        JitiConfig(base_policy_path="unused", **settings)
 
 
 class FakeHfApi:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from lerobot_jiti.policies.jiti.configuration_jiti import JitiConfig
+from lerobot_jiti.policies.jiti.configuration_jiti import JitiConfig, JitiSettingsError
 from lerobot_jiti.policies.jiti.modeling_jiti import JitiPolicy
 from lerobot_jiti.sampling.noise_streams import EpisodeNoiseStreams
 from tests.sampling.test_samplers import smolvla_batch
@@ -236,21 +236,36 @@ def test_observation_of_another_layout_is_refused_before_the_base_runs(tiny_act)
 @pytest.mark.parametrize(
     ("settings", "message"),
     [
-        (dict(mode="off", num_candidates=8), "num_candidates=8 would be silently ignored"),
         (dict(mode="full", num_candidates=1), "needs --policy.num_candidates >= 2"),
         (dict(mode="sometimes"), "is not one of"),
         (dict(selection="best_of_luck"), "is not one of"),
-        (dict(mode="off", num_candidates=1, selection="worst"), "has no effect with --policy.mode=off"),
         (dict(critic_refinement="vlm"), "needs --policy.critic_refinement_model"),
         (dict(critic_refinement_model="x"), "only used with --policy.critic_refinement=vlm"),
         (dict(threshold=-0.1), "threshold"),
         (dict(sampler="perturbation", allow_fallback_sampler=False), "contradicts"),
     ],
 )
-def test_contradictory_settings_are_refused(settings, message):
-    config = JitiConfig(base_policy_path="x", device="cpu", **settings)
-    with pytest.raises(ValueError, match=message):
-        config.validate_features()
+def test_contradictory_settings_are_refused_when_the_config_is_built(settings, message):
+    with pytest.raises(JitiSettingsError, match=message):
+        JitiConfig(base_policy_path="x", device="cpu", **settings)
+
+
+@pytest.mark.parametrize(
+    ("settings", "typed", "message"),
+    [
+        (dict(mode="off", num_candidates=8), {"mode", "num_candidates"}, "num_candidates=8 would be silently ignored"),
+        (dict(mode="off", selection="worst"), {"mode", "selection"}, "has no effect with --policy.mode=off"),
+        (dict(base_policy_path="no/such/folder/here"), {"base_policy_path"}, "no such folder"),
+        (dict(critic_path="owner/critic"), {"critic_path"}, "the Hugging Face Hub is offline"),
+        (dict(push_to_hub=True, repo_id="me/critic"), {"repo_id"}, "needs the Hugging Face Hub, but HF_HUB_OFFLINE=1"),
+    ],
+)
+def test_what_the_user_typed_and_the_run_cannot_use_is_refused(settings, typed, message, monkeypatch):
+    monkeypatch.setattr("huggingface_hub.constants.HF_HUB_OFFLINE", True)
+    config = JitiConfig(**{"base_policy_path": "x", "device": "cpu", "push_to_hub": False, **settings})
+    config.check_typed_settings(set())  # from defaults or a saved checkpoint: never refused for being unused
+    with pytest.raises(JitiSettingsError, match=message):
+        config.check_typed_settings(typed)
 
 
 def test_unreadable_checkpoint(tiny_smolvla, tmp_path):

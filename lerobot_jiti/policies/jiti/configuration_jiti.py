@@ -1,26 +1,76 @@
 """Configuration of the `jiti` policy: a frozen base policy, an Elegance Critic and the JITI rule.
 
 Every field carries a comment; `lerobot-train/-eval/-rollout --help` shows them as `--policy.<field>`.
-Settings that contradict each other (or would be silently ignored) are refused by `validate_settings`,
-called from `validate_features` when the policy is built: an exception raised in `__post_init__` would be
-swallowed by draccus ("Couldn't instantiate class ...") and the user would never see what to change.
+Settings that contradict each other, or that the user typed and the run would silently ignore, are refused
+with a `JitiSettingsError` when the config is built, i.e. while LeRobot parses the command line, before any
+env, dataset or robot exists. It is deliberately not a ValueError: draccus turns those into "Couldn't
+instantiate class ..." and the user would never see what to change; `lerobot_jiti.registration` prints it as
+one `error: ...` line. Which fields the user typed is read from the command line (`--policy.<field>`): a value
+that only comes from a default or a saved checkpoint (e.g. N = 8 when `--policy.mode=off` is given alone) is
+never refused for being unused.
 """
 
 from __future__ import annotations
 
+import re
+import sys
 from dataclasses import dataclass, field, fields
+from pathlib import Path
 
+from huggingface_hub import constants as hub_constants
+from huggingface_hub import get_token, try_to_load_from_cache
 from lerobot.configs import PreTrainedConfig
 from lerobot.configs.types import NormalizationMode
 from lerobot.optim import AdamWConfig
 
 from lerobot_jiti.critic.calql import POLICY_SAMPLE_SOURCES, CalQLSettings
+from lerobot_jiti.critic.returns import DEFAULT_DISCOUNT
 from lerobot_jiti.intervention import JitiMode, SelectionRule
 
 SAMPLER_CHOICES = ("auto", "shared_prefix", "naive", "diffusion", "perturbation")
 FEATURE_SOURCES = ("auto", "base", "observation")
 REFINEMENT_HEADS = ("mlp", "vlm")
 REWARD_SCHEMES = ("segment", "binary")
+
+
+class JitiSettingsError(Exception):
+    """A jiti setting refused at start-up, with what to change (printed as one line by lerobot-* CLIs)."""
+
+
+def typed_policy_fields(argv: list[str] | None = None) -> set[str]:
+    """The `--policy.<field>` names given on this process's command line (the user's own settings)."""
+    argv = sys.argv[1:] if argv is None else argv
+    return {arg.removeprefix("--policy.").split("=", 1)[0] for arg in argv if arg.startswith("--policy.")}
+
+
+def _looks_like_hub_repo_id(reference: str) -> bool:
+    """`name` or `owner/name`, the form of a Hugging Face repo id (a local path has other separators)."""
+    return re.fullmatch(r"[\w-][\w.-]*(/[\w-][\w.-]*)?", reference) is not None
+
+
+def check_checkpoint_reference(option: str, reference: str, revision: str | None = None) -> None:
+    """Refuse, before anything is built, a checkpoint reference that cannot load: a missing or non-checkpoint
+    local folder, or a Hub id while the Hub is offline and nothing of it is cached."""
+    path = Path(reference).expanduser()
+    if path.exists():
+        if not path.is_dir():
+            raise JitiSettingsError(f"{option}={reference} is a file: pass the checkpoint folder holding config.json")
+        if not (path / "config.json").is_file():
+            raise JitiSettingsError(
+                f"{option}={reference} has no config.json: pass a LeRobot checkpoint folder (the pretrained_model "
+                "folder lerobot-train writes)"
+            )
+        return
+    if not _looks_like_hub_repo_id(reference):
+        raise JitiSettingsError(f"{option}={reference}: no such folder; pass an existing checkpoint folder or a Hub "
+                                "repo id (owner/name)")
+    if hub_constants.HF_HUB_OFFLINE and not isinstance(
+        try_to_load_from_cache(reference, "config.json", revision=revision), str
+    ):
+        raise JitiSettingsError(
+            f"{option}={reference} is not a local folder, and the Hugging Face Hub is offline (HF_HUB_OFFLINE=1) "
+            "with no cached copy of it: pass a local checkpoint folder, or unset HF_HUB_OFFLINE to download it"
+        )
 
 
 @PreTrainedConfig.register_subclass("jiti")
@@ -130,15 +180,16 @@ class JitiConfig(PreTrainedConfig):
     # values is positive (i.e. it holds an annotated elegant segment).
     binary_success_key: str | None = None
     # Discount per environment step; across a K-step chunk transition the discount is gamma ** K.
-    discount: float = 0.98
+    discount: float = DEFAULT_DISCOUNT
 
     # [Critic training: frozen features]
     # Precompute the base's frozen features (and base candidates, see `policy_samples`) for every frame of
-    # the dataset once, before training, and read them from disk-backed tensors during training instead of
+    # the dataset once, before training, and load them into memory once for training instead of
     # running the base at every step. Rebuilt automatically when the base or the dataset changes. Cached
     # features are those of the stored frames: `--dataset.image_transforms` augmentations do not reach them.
     feature_cache: bool = True
-    # Folder of the feature cache; None: `<dataset root>_jiti_cache/` beside the dataset.
+    # Folder of the feature cache; None: `~/.cache/lerobot-jiti/features/<dataset folder>-<hash of its path>/`
+    # (LEROBOT_JITI_CACHE or XDG_CACHE_HOME move it), never inside or beside the dataset.
     feature_cache_dir: str | None = None
     # Frames per forward pass of the base while building the feature cache.
     feature_cache_batch_size: int = 32
@@ -198,93 +249,115 @@ class JitiConfig(PreTrainedConfig):
         # str field "False").
         if self.mode is False or self.mode == "False":
             self.mode = JitiMode.OFF.value
+        self.validate_settings()
+        self.check_typed_settings(typed_policy_fields())
+
+    def check_typed_settings(self, typed: set[str]) -> None:
+        """Refuse what the user typed (`typed`: the `--policy.<field>` names on the command line) and the run
+        would ignore or could not use: candidates or a selection rule with mode off, a checkpoint reference
+        that cannot load, a Hub push that cannot happen. Values from defaults or a saved checkpoint pass."""
+        if self.mode == JitiMode.OFF and "num_candidates" in typed and self.num_candidates > 1:
+            raise JitiSettingsError(
+                f"--policy.mode=off never samples candidates, so --policy.num_candidates={self.num_candidates} "
+                "would be silently ignored: remove it, or use mode full/jiti"
+            )
+        if self.mode == JitiMode.OFF and "selection" in typed and self.selection != SelectionRule.BEST:
+            raise JitiSettingsError(
+                f"--policy.selection={self.selection} has no effect with --policy.mode=off; remove it"
+            )
+        if "base_policy_path" in typed and self.base_policy_path:
+            check_checkpoint_reference("--policy.base_policy_path", self.base_policy_path, self.base_policy_revision)
+        if "critic_path" in typed and self.critic_path:
+            check_checkpoint_reference("--policy.critic_path", self.critic_path)
+        if self.push_to_hub and typed & {"push_to_hub", "repo_id"}:
+            if hub_constants.HF_HUB_OFFLINE:
+                raise JitiSettingsError(
+                    "--policy.push_to_hub=true needs the Hugging Face Hub, but HF_HUB_OFFLINE=1: unset it, or pass "
+                    "--policy.push_to_hub=false and push the checkpoint later"
+                )
+            if get_token() is None:
+                raise JitiSettingsError(
+                    "--policy.push_to_hub=true needs a Hugging Face token: run `hf auth login` (or set HF_TOKEN) "
+                    "first, or pass --policy.push_to_hub=false"
+                )
 
     def validate_settings(self) -> None:
         """Refuse contradictory settings with a message that says what to change."""
         if self.mode not in JitiMode._value2member_map_:
-            raise ValueError(f"--policy.mode={self.mode!r} is not one of {[m.value for m in JitiMode]}")
+            raise JitiSettingsError(f"--policy.mode={self.mode!r} is not one of {[m.value for m in JitiMode]}")
         if self.selection not in SelectionRule._value2member_map_:
-            raise ValueError(
+            raise JitiSettingsError(
                 f"--policy.selection={self.selection!r} is not one of {[s.value for s in SelectionRule]}"
             )
         if self.sampler not in SAMPLER_CHOICES:
-            raise ValueError(f"--policy.sampler={self.sampler!r} is not one of {list(SAMPLER_CHOICES)}")
+            raise JitiSettingsError(f"--policy.sampler={self.sampler!r} is not one of {list(SAMPLER_CHOICES)}")
         if self.critic_feature_source not in FEATURE_SOURCES:
-            raise ValueError(
+            raise JitiSettingsError(
                 f"--policy.critic_feature_source={self.critic_feature_source!r} is not one of "
                 f"{list(FEATURE_SOURCES)}"
             )
         if self.critic_refinement not in REFINEMENT_HEADS:
-            raise ValueError(
+            raise JitiSettingsError(
                 f"--policy.critic_refinement={self.critic_refinement!r} is not one of {list(REFINEMENT_HEADS)}"
             )
         if self.critic_refinement == "vlm" and not self.critic_refinement_model:
-            raise ValueError(
+            raise JitiSettingsError(
                 "--policy.critic_refinement=vlm needs --policy.critic_refinement_model=<local folder or Hub id> "
                 "(e.g. HuggingFaceTB/SmolVLM2-256M-Video-Instruct)"
             )
         if self.critic_refinement != "vlm" and self.critic_refinement_model:
-            raise ValueError(
+            raise JitiSettingsError(
                 "--policy.critic_refinement_model is only used with --policy.critic_refinement=vlm; "
                 "set both or neither"
             )
         if self.num_candidates < 1:
-            raise ValueError(f"--policy.num_candidates must be >= 1, got {self.num_candidates}")
-        if self.mode == JitiMode.OFF and self.num_candidates > 1:
-            raise ValueError(
-                f"--policy.mode=off never samples candidates, so --policy.num_candidates={self.num_candidates} "
-                "would be silently ignored: use --policy.num_candidates=1 with mode off, or mode full/jiti"
-            )
+            raise JitiSettingsError(f"--policy.num_candidates must be >= 1, got {self.num_candidates}")
         if self.mode != JitiMode.OFF and self.num_candidates < 2:
-            raise ValueError(
+            raise JitiSettingsError(
                 f"--policy.mode={self.mode} selects among candidates and needs --policy.num_candidates >= 2 "
                 "(or use --policy.mode=off to run the base policy alone)"
             )
-        if self.mode == JitiMode.OFF and self.selection != SelectionRule.BEST:
-            raise ValueError(
-                f"--policy.selection={self.selection} has no effect with --policy.mode=off; remove it"
-            )
         if self.critic_chunk_length < 1:
-            raise ValueError(f"--policy.critic_chunk_length (K) must be >= 1, got {self.critic_chunk_length}")
+            raise JitiSettingsError(f"--policy.critic_chunk_length (K) must be >= 1, got {self.critic_chunk_length}")
         if self.history_window < 1:
-            raise ValueError(f"--policy.history_window (k) must be >= 1, got {self.history_window}")
+            raise JitiSettingsError(f"--policy.history_window (k) must be >= 1, got {self.history_window}")
         if self.threshold < 0:
-            raise ValueError(f"--policy.threshold (tau) must be >= 0, got {self.threshold}")
+            raise JitiSettingsError(f"--policy.threshold (tau) must be >= 0, got {self.threshold}")
         if self.critic_ensemble_size < 1:
-            raise ValueError(f"--policy.critic_ensemble_size must be >= 1, got {self.critic_ensemble_size}")
+            raise JitiSettingsError(f"--policy.critic_ensemble_size must be >= 1, got {self.critic_ensemble_size}")
         if not self.critic_hidden_dims or any(d < 1 for d in self.critic_hidden_dims):
-            raise ValueError(f"--policy.critic_hidden_dims must be positive sizes, got {self.critic_hidden_dims}")
+            raise JitiSettingsError(f"--policy.critic_hidden_dims must be positive sizes, got {self.critic_hidden_dims}")
         if self.perturbation_scale <= 0:
-            raise ValueError(f"--policy.perturbation_scale must be > 0, got {self.perturbation_scale}")
+            raise JitiSettingsError(f"--policy.perturbation_scale must be > 0, got {self.perturbation_scale}")
         if self.sampler == "perturbation" and not self.allow_fallback_sampler:
-            raise ValueError(
+            raise JitiSettingsError(
                 "--policy.sampler=perturbation contradicts --policy.allow_fallback_sampler=false"
             )
         if not 0.0 < self.discount <= 1.0:
-            raise ValueError(f"--policy.discount must be in (0, 1], got {self.discount}")
+            raise JitiSettingsError(f"--policy.discount must be in (0, 1], got {self.discount}")
         self._validate_training_settings()
 
     def _validate_training_settings(self) -> None:
         if self.reward_scheme not in REWARD_SCHEMES:
-            raise ValueError(f"--policy.reward_scheme={self.reward_scheme!r} is not one of {list(REWARD_SCHEMES)}")
+            raise JitiSettingsError(f"--policy.reward_scheme={self.reward_scheme!r} is not one of {list(REWARD_SCHEMES)}")
         if self.binary_success_key and self.reward_scheme != "binary":
-            raise ValueError(
+            raise JitiSettingsError(
                 "--policy.binary_success_key is only used with --policy.reward_scheme=binary; set both or neither"
             )
         if self.policy_samples not in POLICY_SAMPLE_SOURCES:
-            raise ValueError(
+            raise JitiSettingsError(
                 f"--policy.policy_samples={self.policy_samples!r} is not one of {list(POLICY_SAMPLE_SOURCES)}"
             )
         if self.cql_alpha < 0:
-            raise ValueError(f"--policy.cql_alpha must be >= 0, got {self.cql_alpha}")
+            raise JitiSettingsError(f"--policy.cql_alpha must be >= 0, got {self.cql_alpha}")
         if self.cql_num_samples < 1:
-            raise ValueError(f"--policy.cql_num_samples must be >= 1, got {self.cql_num_samples}")
+            raise JitiSettingsError(f"--policy.cql_num_samples must be >= 1, got {self.cql_num_samples}")
         if self.cql_temperature <= 0:
-            raise ValueError(f"--policy.cql_temperature must be > 0, got {self.cql_temperature}")
+            raise JitiSettingsError(f"--policy.cql_temperature must be > 0, got {self.cql_temperature}")
         if not 0.0 < self.target_update_rate <= 1.0:
-            raise ValueError(f"--policy.target_update_rate must be in (0, 1], got {self.target_update_rate}")
+            raise JitiSettingsError(f"--policy.target_update_rate must be in (0, 1], got {self.target_update_rate}")
         if self.feature_cache_batch_size < 1:
-            raise ValueError(f"--policy.feature_cache_batch_size must be >= 1, got {self.feature_cache_batch_size}")
+            raise JitiSettingsError(f"--policy.feature_cache_batch_size must be >= 1, got {self.feature_cache_batch_size}")
         if self.policy_samples == "base":
             self._refuse_changed(
                 "--policy.policy_samples=base trains no actor",
@@ -307,7 +380,7 @@ class JitiConfig(PreTrainedConfig):
             if (tuple(v) if isinstance(v := getattr(self, name), list) else v) != defaults[name]
         ]
         if changed:
-            raise ValueError(
+            raise JitiSettingsError(
                 f"{reason}, so {', '.join('--policy.' + name for name in changed)} would be silently ignored: "
                 f"remove {'it' if len(changed) == 1 else 'them'} or {alternative}"
             )

@@ -1,4 +1,5 @@
-"""The model card pushed with a jiti critic checkpoint (`--policy.push_to_hub=true`).
+"""The model card of a jiti critic checkpoint: README.md in every saved checkpoint, and the card pushed with it
+(`--policy.push_to_hub=true`, which adds the training dataset and any evaluation found).
 
 It states what a user needs before running the critic on a robot: which base policy it was trained for,
 on which data and reward scheme, the Cal-QL settings, the JITI defaults the checkpoint runs with, and
@@ -45,6 +46,7 @@ def build_model_card(
     )
     repo_id = config.repo_id or "<this repo>"
     base = config.base_policy_path
+    dataset = f"`{dataset_repo_id}`" if dataset_repo_id else "not recorded in a local save (a Hub push names it)"
     if eval_results:
         rows = "\n".join(f"| {key} | {value} |" for key, value in eval_results.items() if not isinstance(value, list))
         evaluation = f"Results of `lerobot-eval` found in the training output folder:\n\n| metric | value |\n|---|---|\n{rows}\n"
@@ -73,7 +75,7 @@ Intervention* (CVPR 2026).
 |---|---|
 | base policy | `{base}` (revision `{config.base_policy_revision or 'default'}`) |
 | base embedded in this repo | {config.embed_base_policy} |
-| dataset | `{dataset_repo_id}` |
+| dataset | {dataset} |
 | reward scheme | `{config.reward_scheme}` |
 | chunk length K | {config.critic_chunk_length} |
 | discount gamma | {config.discount} (gamma^K across a chunk) |

@@ -49,6 +49,7 @@ from lerobot_jiti.policies.jiti.base_loading import (
     resolve_checkpoint_folder,
 )
 from lerobot_jiti.policies.jiti.configuration_jiti import JitiConfig
+from lerobot_jiti.policies.jiti.episode_log import EpisodeLog
 from lerobot_jiti.policies.jiti.model_card import build_model_card, find_eval_results
 from lerobot_jiti.policies.jiti.training import (
     FrameTable,
@@ -66,8 +67,6 @@ from lerobot_jiti.sampling.noise_streams import EpisodeNoiseStreams
 from lerobot_jiti.sampling.observation_features import ObservationSummary
 
 logger = logging.getLogger(__name__)
-
-STATS_FILE = "jiti_episodes.jsonl"
 
 
 class JitiPolicy(PreTrainedPolicy):
@@ -140,10 +139,10 @@ class JitiPolicy(PreTrainedPolicy):
         self._episode_log = EpisodeLog(config.stats_dir)
         self._warned: set[str] = set()
         self.reset()
-        # lerobot-eval never resets after its last rollout: write the episodes still open when the policy is
-        # released (a script that evaluates in-process) or, at the latest, at exit. The callback holds only the
-        # small log and controller, not the model.
-        weakref.finalize(self, self._episode_log.close_batch, self.controller)
+        # lerobot-eval never resets after its last rollout: write the episodes still open, and the run's summary,
+        # when the policy is released (the end of lerobot-eval or of a script) or, at the latest, at exit. The
+        # callback holds only the small log and controller, not the model.
+        weakref.finalize(self, self._episode_log.release, self.controller)
 
     # --- construction helpers ------------------------------------------------------------------------
     @property
@@ -552,8 +551,10 @@ class JitiPolicy(PreTrainedPolicy):
 
     # --- save / load -----------------------------------------------------------------------------------
     def _save_pretrained(self, save_directory: Path, state_dict: dict[str, Tensor] | None = None) -> None:
-        """Config + critic weights + the base's processors; with `embed_base_policy`, the base too."""
+        """Config + critic weights + the base's processors + the model card (README.md, readable offline; a Hub
+        push replaces it by one naming the training dataset); with `embed_base_policy`, the base too."""
         super()._save_pretrained(save_directory, state_dict=state_dict)
+        build_model_card(self.config, None, None, None, None).save(save_directory / "README.md")
         base_folder = resolve_checkpoint_folder(self.config.base_policy_path, self.config.base_policy_revision)
         preprocessor, postprocessor = load_processors(base_folder, device=None)
         preprocessor.save_pretrained(save_directory)
@@ -661,36 +662,3 @@ def _episode_tasks(batch: dict[str, Any], batch_size: int) -> list[str]:
     if isinstance(tasks, (list, tuple)) and len(tasks) == batch_size:
         return [str(task) for task in tasks]
     return [""] * batch_size
-
-
-class EpisodeLog:
-    """Collects per-episode statistics at every reset and appends them to `<stats_dir>/jiti_episodes.jsonl`.
-
-    One batch of episodes (one lerobot-eval rollout of `eval.batch_size` envs) runs between two resets;
-    each batch row is one episode.
-    """
-
-    def __init__(self, stats_dir: str | None):
-        self.stats_dir = Path(stats_dir) if stats_dir else None
-        self.finished: list[dict] = []
-        self.batch_index = 0
-
-    def rows(self, controller: InterventionController) -> list[dict]:
-        return [
-            {"episode_batch": self.batch_index, "row": row, **stats.to_dict()}
-            for row, stats in enumerate(controller.episodes)
-        ]
-
-    def close_batch(self, controller: InterventionController) -> None:
-        """Store (and write) the controller's episodes, if any, then reset it for the next batch."""
-        rows = self.rows(controller)
-        controller.reset()
-        if not rows:
-            return
-        self.batch_index += 1
-        self.finished.extend(rows)
-        if self.stats_dir is not None:
-            self.stats_dir.mkdir(parents=True, exist_ok=True)
-            with open(self.stats_dir / STATS_FILE, "a") as f:
-                for row in rows:
-                    f.write(json.dumps(row) + "\n")
