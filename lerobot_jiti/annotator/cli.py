@@ -31,7 +31,6 @@ from lerobot_jiti.critic.returns import DEFAULT_DISCOUNT
 logger = logging.getLogger(__name__)
 
 PROG = "lerobot-jiti-annotator"
-DEFAULT_GAMMA = DEFAULT_DISCOUNT
 
 
 def _dataset_arguments(parser: argparse.ArgumentParser) -> None:
@@ -46,8 +45,8 @@ def _dataset_arguments(parser: argparse.ArgumentParser) -> None:
                         help="task presets (ITC text and criteria shown while labelling): so100_real = the paper's 6 "
                         "real SO-100 tasks, libero_elegant = the LIBERO-Elegant tasks, auto = the one matching the "
                         "dataset's task instructions, none = generic criteria only")
-    parser.add_argument("--gamma", type=float, default=DEFAULT_GAMMA,
-                        help=f"discount of the MC-return curves (default {DEFAULT_GAMMA:g}, the critic's "
+    parser.add_argument("--gamma", type=float, default=DEFAULT_DISCOUNT,
+                        help=f"discount of the MC-return curves (default {DEFAULT_DISCOUNT:g}, the critic's "
                         "--policy.discount default); changeable in the viewer")
     parser.add_argument("--reward-scheme", choices=SCHEMES, default="segment",
                         help="segment: 1 inside elegant segments; binary: 1 on the last frame of episodes holding "

@@ -13,13 +13,12 @@ never refused for being unused.
 from __future__ import annotations
 
 import re
-import sys
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 from huggingface_hub import constants as hub_constants
 from huggingface_hub import get_token, try_to_load_from_cache
-from lerobot.configs import PreTrainedConfig
+from lerobot.configs import PreTrainedConfig, parser
 from lerobot.configs.types import NormalizationMode
 from lerobot.optim import AdamWConfig
 
@@ -38,9 +37,10 @@ class JitiSettingsError(Exception):
 
 
 def typed_policy_fields(argv: list[str] | None = None) -> set[str]:
-    """The `--policy.<field>` names given on this process's command line (the user's own settings)."""
-    argv = sys.argv[1:] if argv is None else argv
-    return {arg.removeprefix("--policy.").split("=", 1)[0] for arg in argv if arg.startswith("--policy.")}
+    """The `--policy.<field>` names given on this process's command line (the user's own settings), as
+    LeRobot's parser finds them (`--policy.type` / `--policy.path` excluded)."""
+    overrides = parser.get_cli_overrides("policy", argv) or []
+    return {arg.removeprefix("--").split("=", 1)[0] for arg in overrides if arg.startswith("--")}
 
 
 def _looks_like_hub_repo_id(reference: str) -> bool:
