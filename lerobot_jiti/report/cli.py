@@ -60,7 +60,8 @@ def build_report(eval_dir: Path) -> dict:
     else:
         raise FileNotFoundError(
             f"{eval_dir} holds no lerobot-eval results (no eval_info.json, no {ENV_EPISODES}): pass the "
-            "--output_dir of a finished lerobot-eval run"
+            "--output_dir of a finished lerobot-eval run; for libero_elegant's per-constraint figures run "
+            "lerobot-eval with --env.stats_dir set to that same folder"
         )
     if jiti:
         from lerobot_jiti.policies.jiti.episode_log import summarize

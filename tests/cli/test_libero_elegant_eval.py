@@ -39,7 +39,7 @@ def test_state_only_eval_with_async_workers_and_report(tiny_state_act, tmp_path)
         "--policy.device=cpu",
         "--env.type=libero_elegant",
         "--env.obs_type=state",
-        "--env.task_ids=[0,2]",
+        "--env.task_ids=[2]",  # one task: each async worker re-imports LeRobot and robosuite (~40 s here)
         "--env.episode_length=25",
         f"--env.stats_dir={tmp_path}",
         "--eval.n_episodes=2",
@@ -48,19 +48,19 @@ def test_state_only_eval_with_async_workers_and_report(tiny_state_act, tmp_path)
         f"--output_dir={tmp_path}",
     ])
     episodes = [json.loads(line) for line in (tmp_path / "libero_elegant_episodes.jsonl").read_text().splitlines()]
-    assert sorted(e["task"] for e in episodes) == ["T-0", "T-0", "T-2", "T-2"]
+    assert sorted(e["task"] for e in episodes) == ["T-2", "T-2"]
     assert all(e["steps"] == 25 and not e["task_success"] for e in episodes)  # random weights, truncated
     result = call_main(report_main, str(tmp_path))
     assert result.returncode == 0, result.stderr
     report = json.loads((tmp_path / "report.json").read_text())
-    assert report["overall"]["episodes"] == 4
+    assert report["overall"]["episodes"] == 2
     assert report["overall"]["esr"] == report["lerobot_eval_pc_success"]
     assert "| T-2 |" in result.stdout and (tmp_path / "report.md").is_file()
     failures = report["overall"]["task_failures"]  # every truncated episode classified, none unrecorded
     modes = ("missed_grasp", "not_taken", "held_at_time_limit", "left_off_goal")
-    assert failures["count"] == 4 and failures["unrecorded"] == 0 and sum(failures[m] for m in modes) == 4
-    assert [e["outcome"]["failure_mode"] in modes for e in episodes] == [True] * 4
-    assert "| overall | 4 |" in result.stdout
+    assert failures["count"] == 2 and failures["unrecorded"] == 0 and sum(failures[m] for m in modes) == 2
+    assert [e["outcome"]["failure_mode"] in modes for e in episodes] == [True] * 2
+    assert "| overall | 2 |" in result.stdout
 
 
 def test_camera_eval_runs_a_libero_shaped_smolvla(tiny_smolvla, tmp_path):
@@ -114,4 +114,5 @@ def test_report_figures_on_known_episodes(tmp_path):
 
 def test_report_without_episodes_says_how_to_get_them(tmp_path):
     result = subprocess.run([str(BIN / "lerobot-jiti-report"), str(tmp_path)], capture_output=True, text=True)
-    assert result.returncode == 2 and "--env.stats_dir" in result.stderr
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert "--output_dir of a finished lerobot-eval run" in result.stderr and "--env.stats_dir" in result.stderr
