@@ -10,6 +10,13 @@ import pytest
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("TOKENIZERS_PARALLELISM", "false")
+# Under pytest-xdist the workers share the cores: each gets its share of intra-op threads (torch, MKL, OpenMP, in
+# the test process and in the CLIs it starts), set before anything imports torch, so that two workers on two
+# cores do not each start a thread per core.
+if os.environ.get("PYTEST_XDIST_WORKER_COUNT"):
+    _threads = str(max(1, len(os.sched_getaffinity(0)) // int(os.environ["PYTEST_XDIST_WORKER_COUNT"])))
+    for _variable in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ.setdefault(_variable, _threads)
 
 #: Unix time after which tests not yet started are skipped (set by `.ci/run` for the long run, so that it ends
 #: within CI's budget: the cases it did not reach are reported as skipped, with this reason, not cut off).
@@ -30,6 +37,16 @@ def pytest_configure(config: pytest.Config) -> None:
         "heights, the other tasks' camera builds, `bench all`); left out of the default run, `.ci/run` runs them "
         "after it when time allows; run them with `-m long`"
     )
+
+
+#: `-n auto` (pyproject's addopts) runs one pytest-xdist worker per core, at most this many: each worker holds
+#: torch, LeRobot and built MuJoCo scenes (~2 GB), and most tests are single-threaded simulation or a CLI run.
+MAX_WORKERS = 4
+
+
+def pytest_xdist_auto_num_workers(config: pytest.Config) -> int:
+    """How many workers `-n auto` starts: the usable cores, capped by MAX_WORKERS (2 on CI's 2-core machine)."""
+    return max(1, min(len(os.sched_getaffinity(0)), MAX_WORKERS))
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:

@@ -147,15 +147,18 @@ def test_eval_of_any_env_leaves_a_jiti_summary_that_the_report_reads(tiny_smolvl
     ],
     ids=["candidates-with-mode-off", "missing-base-folder", "hub-base-offline"],
 )
-def test_a_refused_setting_ends_lerobot_eval_in_one_line_before_any_env(tiny_smolvla, tmp_path, settings, message):
+def test_a_refused_setting_ends_lerobot_eval_in_one_line_before_any_env(
+        tiny_smolvla, tmp_path, monkeypatch, settings, message):
+    """lerobot-eval's own `main` in this process (the next test runs the installed script and its exit hook)."""
     base = [] if any(s.startswith("--policy.base_policy_path") for s in settings) else [
         f"--policy.base_policy_path={tiny_smolvla}"]
-    result = subprocess.run(
-        [LEROBOT_EVAL, "--policy.type=jiti", *base, *settings, "--policy.device=cpu", "--env.type=jiti_reach",
-         "--eval.n_episodes=1", "--eval.batch_size=1", f"--output_dir={tmp_path / 'eval'}"],
-        capture_output=True, text=True, env={**os.environ, "HF_HUB_OFFLINE": "1"}, cwd=tmp_path, timeout=600,
+    monkeypatch.chdir(tmp_path)  # the relative base path is the user's working directory's
+    monkeypatch.setenv("HF_HUB_OFFLINE", "1")
+    result = call_lerobot_script(
+        lerobot_eval_main, "--policy.type=jiti", *base, *settings, "--policy.device=cpu", "--env.type=jiti_reach",
+        "--eval.n_episodes=1", "--eval.batch_size=1", f"--output_dir={tmp_path / 'eval'}",
     )
-    assert result.returncode == 1
+    assert result.returncode != 0
     # draccus reports a refused `--policy.type=...` choice under LeRobot's "error: `policy`: ..." line
     assert result.stderr.strip().splitlines()[-1] == f"    PreTrainedConfig: {message}"
     assert "Traceback" not in result.stderr

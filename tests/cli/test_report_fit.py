@@ -11,7 +11,9 @@ import numpy as np
 import pytest
 
 from lerobot_jiti.envs.libero_elegant.tasks import get_task
+from lerobot_jiti.report.cli import main as report_main
 from lerobot_jiti.report.fit import JERKY_STEP_CHANGE, _errors, jerky_share
+from tests.cli_calls import call_main
 
 REPORT = str(Path(sys.executable).with_name("lerobot-jiti-report"))
 REPO = Path(__file__).resolve().parents[2]
@@ -52,7 +54,13 @@ def test_jerky_share_by_hand_counts_chunks_whose_position_changes_fast_on_averag
 
 
 def run_fit(*args: str) -> subprocess.CompletedProcess:
+    """The installed script (a new process)."""
     return subprocess.run([REPORT, "fit", *args], capture_output=True, text=True, timeout=300)
+
+
+def call_fit(*args: str):
+    """The same command's `main` in this process (refusals, reruns: no second torch import)."""
+    return call_main(report_main, "fit", *args)
 
 
 def test_fit_cli_a_base_fits_the_task_it_was_trained_on_best(tmp_path):
@@ -69,14 +77,14 @@ def test_fit_cli_a_base_fits_the_task_it_was_trained_on_best(tmp_path):
     assert 0.0 <= fit["overall"]["gripper_sign_agreement"] <= 1.0
     assert 0.0 <= fit["jerky_chunk_share"]["sampled"] <= 1.0 and 0.0 <= fit["jerky_chunk_share"]["recorded"] <= 1.0
     assert result.stdout.endswith(output.with_suffix(".md").read_text())
-    again = run_fit(*args)
+    again = call_fit(*args)
     assert again.returncode == 0 and again.stdout == result.stdout  # same frames, same noise
 
 
 def test_fit_cli_refuses_what_is_not_a_dataset_or_a_checkpoint(tmp_path):
-    result = run_fit(f"--checkpoint=base={BASE}", f"--root={tmp_path}")
+    result = call_fit(f"--checkpoint=base={BASE}", f"--root={tmp_path}")
     assert result.returncode == 2 and "is not a LeRobotDataset root" in result.stderr
-    result = run_fit(f"--checkpoint=base={tmp_path}", f"--root={SAMPLE}")
+    result = call_fit(f"--checkpoint=base={tmp_path}", f"--root={SAMPLE}")
     assert result.returncode == 2 and "pass a checkpoint's pretrained_model folder" in result.stderr
-    result = run_fit(f"--checkpoint={BASE}", f"--root={SAMPLE}")
+    result = call_fit(f"--checkpoint={BASE}", f"--root={SAMPLE}")
     assert result.returncode == 2 and "--checkpoint must be NAME=DIR" in result.stderr

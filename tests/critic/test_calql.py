@@ -195,13 +195,13 @@ def test_critic_learns_to_rank_held_out_chunks(policy_samples):
     features = torch.randn(num, feature_dim)
     actions = behaviour(features)
     rewards = reward(features, actions)
-    critic = EleganceCritic(feature_dim, action_dim, k, hidden_dims=(128, 128), state_embedding_dim=64)
+    critic = EleganceCritic(feature_dim, action_dim, k, hidden_dims=(64, 64), state_embedding_dim=64)
     settings = CalQLSettings(discount=0.9, chunk_length=k, cql_alpha=0.5, num_samples=4, policy_samples=policy_samples)
     calql = CalQL(critic, settings, actor_hidden_dims=(64,))
     calql.box.set(actions.amin(dim=0), actions.amax(dim=0))
     optimizer = torch.optim.Adam([*critic.parameters(), *calql.parameters()], lr=1e-3)
     generator = torch.Generator().manual_seed(0)
-    for _ in range(1200):
+    for _ in range(600):  # pairwise accuracy 0.94 for both sample sources (0.92-0.94 after 400)
         idx = torch.randint(0, num, (128,), generator=generator)
         next_idx = torch.randint(0, num, (128,), generator=generator)
         batch = ChunkTransitions(

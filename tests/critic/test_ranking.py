@@ -12,6 +12,8 @@ import pytest
 import torch
 
 from lerobot_jiti.critic.ranking import auc, key_windows
+from lerobot_jiti.report.cli import main as report_main
+from tests.cli_calls import call_main
 
 REPORT = str(Path(sys.executable).with_name("lerobot-jiti-report"))
 REPO = Path(__file__).resolve().parents[2]
@@ -89,6 +91,5 @@ def test_rank_cli_on_the_shipped_critic_agrees_with_a_direct_computation(tmp_pat
 
 
 def test_rank_cli_refuses_a_dataset_without_verdicts(tmp_path):
-    result = subprocess.run([REPORT, "rank", f"--policy={JITI}", f"--root={tmp_path}"], capture_output=True,
-                            text=True, timeout=300)
+    result = call_main(report_main, "rank", f"--policy={JITI}", f"--root={tmp_path}")  # the installed one: above
     assert result.returncode == 2 and "needs the monitors' verdicts per episode" in result.stderr
