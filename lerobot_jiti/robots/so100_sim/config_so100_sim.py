@@ -27,6 +27,10 @@ class SO100SimCameraConfig:
     fps: int = 30
     # The scene camera to render: front, top or wrist (mounted on the gripper). Empty = the camera's name.
     view: str = ""
+    # Render shadows and reflections. Off by default: rendered on a CPU (EGL through Mesa) they cost ~200 ms
+    # per image (measured: 215 ms vs 8 ms for a 64 x 48 frame on a 2-core CPU), which keeps lerobot-record's
+    # and lerobot-rollout's real-time loops far below their --fps and shortens every recorded episode.
+    shadows: bool = False
 
 
 def _default_cameras() -> dict[str, SO100SimCameraConfig]:

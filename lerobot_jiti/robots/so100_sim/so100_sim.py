@@ -38,6 +38,7 @@ class SimCamera:
         self.name = name
         self.view = config.view or name
         self.width, self.height, self.fps = config.width, config.height, config.fps
+        self.shadows = config.shadows
         self._renderers: dict[int, object] = {}
 
     @property
@@ -53,6 +54,9 @@ class SimCamera:
             self._renderers[thread] = mujoco.Renderer(self.robot.model, self.height, self.width)
         renderer = self._renderers[thread]
         renderer.update_scene(self.robot.data, camera=self.view)
+        if not self.shadows:
+            renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
+            renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
         return renderer.render().copy()
 
     def close(self) -> None:
