@@ -57,7 +57,7 @@ NOISE_MAX = 0.03
 NOISE_HOLD = 1
 WINDOW_FRAMES = 25
 FPS = 20
-#: Tasks the scripted demonstrator is verified on (README "The scripted demonstrator, task by task": how often each
+#: Tasks the scripted demonstrator is verified on (docs/demonstrator.md: how often each
 #: style shows what it claims, per task).
 COLLECTABLE_TASKS = ("T-0", "T-1", "T-2", "T-3", "T-4", "T-5", "T-6", "T-7", "G-milk", "G-alphabet_soup",
                      "G-salad_dressing", "G-bbq_sauce", "G-tomato_sauce", "G-orange_juice")

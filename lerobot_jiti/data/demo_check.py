@@ -1,7 +1,7 @@
 """`lerobot-jiti-demo-check`: does the scripted demonstrator show what each style claims, on LIBERO's init states?
 
 For every task x style x init state it runs one noise-free scripted episode (state observation) and records the
-monitor's verdict. The table it prints is the one in the README:
+monitor's verdict. The table it prints is the one in docs/demonstrator.md:
 
 - elegant style: the share of episodes that are task-successful, and judged elegant (targets >= 95 % / >= 90 %);
 - each violation style: the share that flag the criterion the style breaks (target >= 90 %), and the share that
@@ -88,7 +88,7 @@ def summarise(records: list[dict]) -> dict[str, dict[str, dict]]:
 
 
 def markdown_table(records: list[dict]) -> str:
-    """The README's table: one row per task and style, with the targets each share must reach."""
+    """docs/demonstrator.md's table: one row per task and style, with the targets each share must reach."""
     lines = [
         "| task | style | episodes | task success | judged elegant | flags its criterion | flags no other | "
         "episodes / min |",
@@ -120,7 +120,7 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
         prog="lerobot-jiti-demo-check",
         description="Run the scripted demonstrator over LIBERO's init states for each task and style and print "
-        "how often each style shows what it claims (the README's demonstrator table). Resumable through --log.",
+        "how often each style shows what it claims (docs/demonstrator.md's table). Resumable through --log.",
     )
     parser.add_argument("--log", type=Path, required=True, help="JSON-lines file of finished episodes (appended)")
     parser.add_argument("--tasks", default=",".join(COLLECTABLE_TASKS),

@@ -17,7 +17,7 @@ BDDL_DIR = Path(__file__).parent / "bddl"
 #: then the hand-to-object offset 3 (object minus end effector) and the object-to-target offset 3 (target centre
 #: minus object). The offsets repeat what the absolute positions imply, because the skill is relative: a policy
 #: fed only absolute positions must learn those subtractions to millimetre precision (the measured
-#: 36 000-update diffusion base never did, see README "Results").
+#: 36 000-update diffusion base never did, see docs/results.md).
 STATE_DIM = 8
 MAX_NEIGHBOURS = 5
 POSES_DIM = 7 + 3 + 7 * MAX_NEIGHBOURS  # the absolute part: object pose, target centre, neighbour poses
