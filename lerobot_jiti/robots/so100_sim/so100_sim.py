@@ -51,12 +51,13 @@ class SimCamera:
 
         thread = threading.get_ident()
         if thread not in self._renderers:  # GL contexts belong to the thread that made them
-            self._renderers[thread] = mujoco.Renderer(self.robot.model, self.height, self.width)
+            renderer = mujoco.Renderer(self.robot.model, self.height, self.width)
+            if not self.shadows:  # scene flags persist across update_scene: set once per renderer
+                renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
+                renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
+            self._renderers[thread] = renderer
         renderer = self._renderers[thread]
         renderer.update_scene(self.robot.data, camera=self.view)
-        if not self.shadows:
-            renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
-            renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
         return renderer.render().copy()
 
     def close(self) -> None:
