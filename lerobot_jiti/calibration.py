@@ -6,12 +6,12 @@ Procedure (on TRAINING tasks or training-time rollouts, never on the evaluation 
    log: `lerobot-eval ... --policy.mode=jiti --policy.threshold=inf --policy.stats_dir=DIR` (or the same
    `--policy.*` flags with `lerobot-rollout` on the arm). Every decision's q (critic value of the base's
    default chunk) lands in `DIR/jiti_episodes.jsonl`.
-2. `lerobot-jiti-calibrate DIR --target-rate 0.3 --history-windows 3,5,8` replays those q sequences through the
+2. `lerobot-jiti-calibrate DIR --target_rate 0.3 --history_windows 3,5,8` replays those q sequences through the
    same `InterventionController` the policy uses, for each window k, and returns the tau at which the given
    fraction of decisions would intervene, with the dq distribution it came from.
 3. Optionally `--checkpoint CKPT --window K --save NEW` writes a copy of the jiti checkpoint that runs JITI with
    that k and its tau (`lerobot-eval --policy.path=NEW` / `lerobot-rollout --policy.path=NEW` need no flags);
-   `--embed-base` also copies the base policy into it, so the folder is self-contained (ship it to the robot
+   `--embed_base` also copies the base policy into it, so the folder is self-contained (ship it to the robot
    or push it to the Hub as is).
 
 The q sequences come from the base policy acting alone; once JITI intervenes the trajectory (and so later q)
@@ -20,7 +20,6 @@ changes, so the realized rate can differ from the target: check it in the evalua
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
@@ -29,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lerobot_jiti.cli_parser import FlagParser
 from lerobot_jiti.report.cli import JITI_EPISODES
 PERCENTILES = (50, 75, 90, 95, 99)
 
@@ -87,7 +87,7 @@ def threshold_for_rate(fluctuations: np.ndarray, target_rate: float) -> float:
     whose q differ in the last bits (other thread counts, another machine) makes the same decisions.
     """
     if not 0.0 < target_rate < 1.0:
-        raise CalibrationError(f"--target-rate must be in (0, 1), got {target_rate}")
+        raise CalibrationError(f"--target_rate must be in (0, 1), got {target_rate}")
     values = np.sort(fluctuations)
     allowed = math.floor(target_rate * len(values))  # decisions that may exceed tau
     if allowed == 0:
@@ -157,7 +157,7 @@ def write_calibrated_checkpoint(checkpoint: Path, window: dict, output: Path, em
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(
+    parser = FlagParser(
         prog="lerobot-jiti-calibrate",
         description="Choose JITI's threshold tau for a target intervention rate from critic statistics recorded "
         "on training tasks with interventions off (--policy.mode=jiti --policy.threshold=inf "
@@ -165,39 +165,39 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("stats", nargs="+", type=Path,
                         help="jiti_episodes.jsonl files, or the --policy.stats_dir folders holding them")
-    parser.add_argument("--target-rate", type=float, default=0.3,
+    parser.add_argument("--target_rate", type=float, default=0.3,
                         help="fraction of decisions that should intervene (default 0.3: under the paper's 40%% "
                         "of Full-Guidance's interventions)")
-    parser.add_argument("--history-windows", default="5",
+    parser.add_argument("--history_windows", default="5",
                         help="comma-separated windows k to calibrate (the policy's --policy.history_window; "
                         "default 5, its default)")
     parser.add_argument("--output", type=Path, default=None, help="also write the JSON to this file")
     parser.add_argument("--checkpoint", type=Path, default=None,
                         help="a jiti checkpoint folder to copy with the calibrated settings (needs --save)")
     parser.add_argument("--window", type=int, default=None,
-                        help="which calibrated k goes into the copy (default: the first of --history-windows)")
+                        help="which calibrated k goes into the copy (default: the first of --history_windows)")
     parser.add_argument("--save", type=Path, default=None,
                         help="new folder for the calibrated copy of --checkpoint (mode jiti, its k and tau)")
-    parser.add_argument("--embed-base", action="store_true",
+    parser.add_switch("--embed_base",
                         help="with --save: copy the base policy into the new folder too (self-contained)")
     args = parser.parse_args(argv)
     if (args.checkpoint is None) != (args.save is None):
         parser.error("--checkpoint and --save go together: the copy of CHECKPOINT is written to SAVE")
     if args.embed_base and args.save is None:
-        parser.error("--embed-base applies to the copy written by --checkpoint ... --save ...; add them")
+        parser.error("--embed_base applies to the copy written by --checkpoint ... --save ...; add them")
     try:
         windows = [int(k) for k in args.history_windows.split(",") if k.strip()]
         if not windows or min(windows) < 1:
-            raise CalibrationError("--history-windows must list integers >= 1, e.g. 3,5,8")
+            raise CalibrationError("--history_windows must list integers >= 1, e.g. 3,5,8")
         window = windows[0] if args.window is None else args.window
         if window not in windows:
-            raise CalibrationError(f"--window {window} is not among --history-windows {args.history_windows}")
+            raise CalibrationError(f"--window {window} is not among --history_windows {args.history_windows}")
         result = calibrate(read_q_sequences(args.stats), args.target_rate, windows)
         if args.checkpoint is not None:
             chosen = next(w for w in result["windows"] if w["history_window"] == window)
             result["checkpoint"] = str(write_calibrated_checkpoint(args.checkpoint, chosen, args.save, args.embed_base))
-    except (ValueError, FileNotFoundError) as err:  # CalibrationError, int() on a bad --history-windows entry,
-        parser.error(str(err))  # and a base policy that --embed-base cannot find
+    except (ValueError, FileNotFoundError) as err:  # CalibrationError, int() on a bad --history_windows entry,
+        parser.error(str(err))  # and a base policy that --embed_base cannot find
     text = json.dumps(result, indent=2)
     if args.output is not None:
         from lerobot_jiti.atomic import atomic_write_text

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import tempfile
 import time
 from pathlib import Path
 
@@ -10,6 +11,9 @@ import pytest
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("TOKENIZERS_PARALLELISM", "false")
+# What the plugin keeps in the user's data folder (the annotator's default labels) goes to a throw-away one; each
+# test gets its own below (`user_data_home`), this one serves session- and module-scoped fixtures.
+os.environ["LEROBOT_JITI_DATA"] = tempfile.mkdtemp(prefix="lerobot-jiti-data-")
 # Under pytest-xdist the workers share the cores: each gets its share of intra-op threads (torch, MKL, OpenMP, in
 # the test process and in the CLIs it starts), set before anything imports torch, so that two workers on two
 # cores do not each start a thread per core.
@@ -64,6 +68,14 @@ def pytest_runtest_setup(item: pytest.Item) -> None:
     deadline = os.environ.get(DEADLINE_VARIABLE)
     if deadline and time.time() > float(deadline):
         pytest.skip(f"{DEADLINE_VARIABLE} passed: CI's time budget ran out before this test started")
+
+
+@pytest.fixture(autouse=True)
+def user_data_home(tmp_path_factory, monkeypatch) -> Path:
+    """This test's own lerobot-jiti data home (`lerobot_jiti.user_dirs.data_home`), inherited by the CLIs it runs."""
+    path = tmp_path_factory.mktemp("data_home")
+    monkeypatch.setenv("LEROBOT_JITI_DATA", str(path))
+    return path
 
 
 @pytest.fixture(scope="session")

@@ -54,7 +54,7 @@ def test_calibrated_tau_gives_the_target_rate_on_the_same_observations(tiny_smol
     stats = tmp_path / "stats"
     stats.mkdir()
     (stats / "jiti_episodes.jsonl").write_text("".join(json.dumps(row) + "\n" for row in logged))
-    result = subprocess.run([CALIBRATE, str(stats), "--target-rate", "0.25", "--history-windows", "3,5"],
+    result = subprocess.run([CALIBRATE, str(stats), "--target_rate", "0.25", "--history_windows", "3,5"],
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout)
@@ -69,8 +69,8 @@ def test_calibrated_tau_gives_the_target_rate_on_the_same_observations(tiny_smol
     from lerobot_jiti.policies.jiti.modeling_jiti import JitiPolicy
 
     watching.save_pretrained(tmp_path / "checkpoint")  # the same critic, copied with the calibrated settings
-    saved = call_main(calibrate, str(stats), "--target-rate", "0.25", "--history-windows", "3,5",
-                      "--checkpoint", str(tmp_path / "checkpoint"), "--save", str(tmp_path / "calibrated"), "--embed-base")
+    saved = call_main(calibrate, str(stats), "--target_rate", "0.25", "--history_windows", "3,5",
+                      "--checkpoint", str(tmp_path / "checkpoint"), "--save", str(tmp_path / "calibrated"), "--embed_base")
     assert saved.returncode == 0, saved.stderr
     assert json.loads(saved.stdout)["checkpoint"] == str(tmp_path / "calibrated")
     config = PreTrainedConfig.from_pretrained(tmp_path / "calibrated")
@@ -93,13 +93,13 @@ def test_unusable_statistics_are_explained(tmp_path):
         read_q_sequences([off])
     missing = call_main(calibrate, str(tmp_path / "nowhere"))
     assert missing.returncode == 2 and "does not exist" in missing.stderr
-    bad = call_main(calibrate, str(off), "--history-windows", "0")
-    assert bad.returncode == 2 and "--history-windows must list integers >= 1" in bad.stderr
+    bad = call_main(calibrate, str(off), "--history_windows", "0")
+    assert bad.returncode == 2 and "--history_windows must list integers >= 1" in bad.stderr
     good = tmp_path / "good.jsonl"
     good.write_text(json.dumps({"q": [1.0, 1.5, 0.5, 2.0], "dq": []}) + "\n")
     alone = call_main(calibrate, str(good), "--checkpoint", str(tmp_path))
     assert alone.returncode == 2 and "--checkpoint and --save go together" in alone.stderr
-    window = call_main(calibrate, str(good), "--history-windows", "3", "--window", "5")
+    window = call_main(calibrate, str(good), "--history_windows", "3", "--window", "5")
     assert window.returncode == 2 and "--window 5 is not among" in window.stderr
     (tmp_path / "ckpt").mkdir()
     (tmp_path / "ckpt" / "config.json").write_text(json.dumps({"type": "diffusion"}))
@@ -108,6 +108,6 @@ def test_unusable_statistics_are_explained(tmp_path):
     assert not (tmp_path / "new").exists()
     (tmp_path / "ckpt" / "config.json").write_text(json.dumps({"type": "jiti", "base_policy_path": str(tmp_path / "gone")}))
     no_base = call_main(calibrate, str(good), "--checkpoint", str(tmp_path / "ckpt"), "--save", str(tmp_path / "new"),
-                        "--embed-base")
+                        "--embed_base")
     assert no_base.returncode == 2 and "is not a local folder" in no_base.stderr
     assert not (tmp_path / "new").exists() and not (tmp_path / "new.partial").exists()

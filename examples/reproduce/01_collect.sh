@@ -8,19 +8,19 @@
 # for its ranking check (stage 3b). Merging drops the plugin's per-episode meta files, so the binary copies are
 # annotated per split before they are merged.
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
-lerobot-jiti-collect --output-root "$WORK/data/seen" --repo-id local/libero_elegant_seen \
-    --tasks "$SEEN_TASKS" --episodes-per-task "$EPISODES_PER_TASK" --seed 100
-lerobot-jiti-collect --output-root "$WORK/data/unseen" --repo-id local/libero_elegant_unseen \
-    --tasks "$UNSEEN_TASKS" --episodes-per-task "$EPISODES_PER_TASK" --seed 5100
-lerobot-jiti-collect --output-root "$WORK/data/benchmark" --repo-id local/libero_elegant_benchmark \
-    --tasks "$BENCHMARK_TASKS" --episodes-per-task "$EPISODES_PER_TASK" --seed 9100
-lerobot-jiti-collect --output-root "$WORK/data/heldout" --repo-id local/libero_elegant_heldout \
-    --tasks "$SEEN_TASKS,$BENCHMARK_TASKS" --episodes-per-task "$HELDOUT_EPISODES_PER_TASK" --seed 20100
+lerobot-jiti-collect --dataset.root "$WORK/data/seen" --dataset.repo_id local/libero_elegant_seen \
+    --tasks "$SEEN_TASKS" --episodes_per_task "$EPISODES_PER_TASK" --seed 100
+lerobot-jiti-collect --dataset.root "$WORK/data/unseen" --dataset.repo_id local/libero_elegant_unseen \
+    --tasks "$UNSEEN_TASKS" --episodes_per_task "$EPISODES_PER_TASK" --seed 5100
+lerobot-jiti-collect --dataset.root "$WORK/data/benchmark" --dataset.repo_id local/libero_elegant_benchmark \
+    --tasks "$BENCHMARK_TASKS" --episodes_per_task "$EPISODES_PER_TASK" --seed 9100
+lerobot-jiti-collect --dataset.root "$WORK/data/heldout" --dataset.repo_id local/libero_elegant_heldout \
+    --tasks "$SEEN_TASKS,$BENCHMARK_TASKS" --episodes_per_task "$HELDOUT_EPISODES_PER_TASK" --seed 20100
 base_splits=(seen unseen benchmark)
 if [ "$CORRECTIVE_EPISODES_PER_TASK" -gt 0 ]; then
-    lerobot-jiti-collect --output-root "$WORK/data/corrective" --repo-id local/libero_elegant_corrective \
-        --tasks "$CORRECTIVE_TASKS" --episodes-per-task "$CORRECTIVE_EPISODES_PER_TASK" --seed 40100 \
-        --noise-max "$CORRECTIVE_NOISE_MAX" --noise-hold 8
+    lerobot-jiti-collect --dataset.root "$WORK/data/corrective" --dataset.repo_id local/libero_elegant_corrective \
+        --tasks "$CORRECTIVE_TASKS" --episodes_per_task "$CORRECTIVE_EPISODES_PER_TASK" --seed 40100 \
+        --noise_max "$CORRECTIVE_NOISE_MAX" --noise_hold 8
     base_splits+=(corrective)
 fi
 base_sets=()
@@ -29,8 +29,8 @@ for split in "${base_splits[@]}"; do  # the base imitates clean actions only (co
     base_sets+=("local/libero_elegant_${split}_base:$WORK/data/${split}_base")
 done
 for split in seen benchmark; do
-    [ -d "$WORK/data/${split}_binary" ] || lerobot-jiti-annotate --root "$WORK/data/$split" --reward-scheme binary \
-        --output-root "$WORK/data/${split}_binary" --repo-id "local/libero_elegant_${split}_binary"
+    [ -d "$WORK/data/${split}_binary" ] || lerobot-jiti-annotate --dataset.root "$WORK/data/$split" --reward_scheme binary \
+        --new_root "$WORK/data/${split}_binary" --new_repo_id "local/libero_elegant_${split}_binary"
 done
 for suffix in "" _binary; do  # the critic's set, segment and binary rewards
     merge_datasets "local/libero_elegant_critic$suffix" "$WORK/data/critic$suffix" \

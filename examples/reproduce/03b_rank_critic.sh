@@ -8,6 +8,6 @@ for scheme in $CRITICS; do
     critic="$CRITIC_SEGMENT"
     [ "$scheme" = binary ] && critic="$CRITIC_BINARY"
     [ -f "$WORK/rank_$scheme.json" ] && continue
-    lerobot-jiti-report rank --policy "$critic" --root "$WORK/data/heldout" --window "${RANK_WINDOW:-20}" \
+    lerobot-jiti-report rank --policy.path "$critic" --dataset.root "$WORK/data/heldout" --window "${RANK_WINDOW:-20}" \
         --output "$WORK/rank_$scheme.json"
 done

@@ -14,6 +14,6 @@ for scheme in $CRITICS; do
         --policy.device="${DEVICE:-cpu}" --policy.mode=jiti --policy.threshold=inf \
         --policy.num_candidates="$NUM_CANDIDATES" --env.init_states=false --env.hard_reset=true --seed=77
     rm -rf "$calibrated"
-    lerobot-jiti-calibrate "$out" --target-rate "${TARGET_RATE:-0.3}" --history-windows 3,5,8 \
-        --window "${HISTORY_WINDOW:-5}" --checkpoint "$critic" --save "$calibrated" --embed-base --output "$out/tau.json"
+    lerobot-jiti-calibrate "$out" --target_rate "${TARGET_RATE:-0.3}" --history_windows 3,5,8 \
+        --window "${HISTORY_WINDOW:-5}" --checkpoint "$critic" --save "$calibrated" --embed_base --output "$out/tau.json"
 done

@@ -13,23 +13,20 @@ Episodes are matched the way lerobot-eval hands LIBERO init states to its vector
 
 from __future__ import annotations
 
-import argparse
-import json
 import statistics
 from collections import defaultdict
 from pathlib import Path
 
-
-def read_jsonl(path: Path) -> list[dict]:
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+from lerobot_jiti.cli_parser import FlagParser
+from lerobot_jiti.report.cli import read_jsonl
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = FlagParser(prog="trigger_at_violations.py", description=__doc__.split("\n\n")[0])
     parser.add_argument("task_dir", type=Path, help="a stage-5 task folder: eval/<variant>/tasks/<id>")
     parser.add_argument("--tau", type=float, required=True, help="the checkpoint's calibrated threshold (tau.json)")
     parser.add_argument("--window", type=int, default=4, help="decisions before each violation to look at")
-    parser.add_argument("--phase-steps", type=int, default=40, help="env steps per phase in the dq-by-phase table")
+    parser.add_argument("--phase_steps", type=int, default=40, help="env steps per phase in the dq-by-phase table")
     args = parser.parse_args(argv)
 
     decisions = read_jsonl(args.task_dir / "jiti_episodes.jsonl")

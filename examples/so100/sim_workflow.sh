@@ -14,7 +14,7 @@ cameras="{front: {width: 128, height: 96}, wrist: {width: 128, height: 96, view:
 rm -rf "$work" && mkdir -p "$work"
 
 # 0. A base policy with the SO-100's features (6 joints, cameras front + wrist). Yours: --policy.path=<user>/smolvla_so100
-lerobot-jiti-make-tiny-smolvla "$work/base" --state-dim 6 --action-dim 6 --cameras front,wrist >/dev/null
+lerobot-jiti-make-tiny-smolvla "$work/base" --state_dim 6 --action_dim 6 --cameras front,wrist >/dev/null
 
 # 1. Demonstrations. On the real arm: lerobot-record --teleop.type=so100_leader (README). Offline, the base
 #    policy drives the simulated arm and lerobot-rollout's episodic strategy records what it does.
@@ -37,10 +37,10 @@ segments = [{"episode": e["episode_index"], "start": e["length"] // 3, "end": 2 
             for e in episodes if e["episode_index"] % 2 == 0]
 (work / "segments.json").write_text(json.dumps({"format": "lerobot-jiti/elegance-segments@1", "segments": segments}))
 PY
-lerobot-jiti-annotate --root="$work/demos" --segments="$work/segments.json" --output-root="$work/rewarded" \
-    --repo-id=local/so100_sim_rewarded
+lerobot-jiti-annotate --dataset.root="$work/demos" --segments="$work/segments.json" --new_root="$work/rewarded" \
+    --new_repo_id=local/so100_sim_rewarded
 lerobot-jiti-annotator plot --dataset.repo_id=local/so100_sim_rewarded --dataset.root="$work/rewarded" \
-    --output-dir="$work/plots" >/dev/null
+    --output_dir="$work/plots" >/dev/null
 
 # 3. The Elegance Critic, trained offline with Cal-QL on the frozen base's features (unchanged lerobot-train).
 lerobot-train --config_path="$repo/policies/jiti_critic_train.json" \

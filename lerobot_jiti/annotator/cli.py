@@ -1,10 +1,11 @@
 """`lerobot-jiti-annotator`: label elegance segments of any LeRobotDataset in the browser, and check the rewards.
 
     lerobot-jiti-annotator --dataset.repo_id=alice/so100_carrot [--dataset.root=...]   # the web app
-    lerobot-jiti-annotator plot --dataset.repo_id=... --output-dir=plots/             # PNGs for reports
+    lerobot-jiti-annotator plot --dataset.repo_id=... --output_dir=plots/             # PNGs for reports
 
-The dataset is only read. Labels go to a segments file beside it (`<root>.elegance_segments.json`, or
-`--segments`); an existing one is loaded, otherwise labelling starts from the dataset's own labels (its
+The dataset is only read. Labels go to a segments file in this user's data folder
+(`~/.local/share/lerobot-jiti/annotations/<dataset folder>-<hash>.elegance_segments.json`, see
+`lerobot_jiti.user_dirs`; logged at start-up), or to `--segments`; an existing one is loaded, otherwise labelling starts from the dataset's own labels (its
 `meta/elegance_segments.json`, or the runs of positive `next.reward`). The app's Export button (or
 `lerobot-jiti-annotate`) turns the segments into a new dataset with the `next.reward` column for training.
 """
@@ -24,6 +25,7 @@ from pathlib import Path
 from lerobot_jiti.annotator import curves, presets
 from lerobot_jiti.annotator.source import DatasetOpenError, DatasetSource
 from lerobot_jiti.annotator.store import AnnotatorBusy, SegmentStore, WriterLock, default_segments_path
+from lerobot_jiti.cli_parser import FlagParser
 from lerobot_jiti.data import segments as seg
 from lerobot_jiti.data.annotate import SCHEMES
 from lerobot_jiti.critic.returns import DEFAULT_DISCOUNT
@@ -33,14 +35,15 @@ logger = logging.getLogger(__name__)
 PROG = "lerobot-jiti-annotator"
 
 
-def _dataset_arguments(parser: argparse.ArgumentParser) -> None:
+def _dataset_arguments(parser: FlagParser) -> None:
     parser.add_argument("--dataset.repo_id", dest="repo_id", required=True,
                         help="the dataset's repo id (downloaded from the Hub unless --dataset.root is given)")
     parser.add_argument("--dataset.root", dest="root", type=Path, default=None,
                         help="local dataset folder (the one holding meta/info.json); it is never modified")
     parser.add_argument("--segments", type=Path, default=None,
-                        help="the segments file to read and write (default: <dataset root>.elegance_segments.json, "
-                        "beside the dataset)")
+                        help="the segments file to read and write (default: <data home>/annotations/<dataset folder>-"
+                        "<hash of its path>.elegance_segments.json, data home = $LEROBOT_JITI_DATA, else "
+                        "$XDG_DATA_HOME/lerobot-jiti, else ~/.local/share/lerobot-jiti)")
     parser.add_argument("--preset", choices=presets.PRESET_CHOICES, default="auto",
                         help="task presets (ITC text and criteria shown while labelling): so100_real = the paper's 6 "
                         "real SO-100 tasks, libero_elegant = the LIBERO-Elegant tasks, auto = the one matching the "
@@ -48,14 +51,19 @@ def _dataset_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--gamma", type=float, default=DEFAULT_DISCOUNT,
                         help=f"discount of the MC-return curves (default {DEFAULT_DISCOUNT:g}, the critic's "
                         "--policy.discount default); changeable in the viewer")
-    parser.add_argument("--reward-scheme", choices=SCHEMES, default="segment",
+    parser.add_argument("--reward_scheme", choices=SCHEMES, default="segment",
                         help="segment: 1 inside elegant segments; binary: 1 on the last frame of episodes holding "
                         "one (as lerobot-jiti-annotate and the critic's --policy.reward_scheme)")
 
 
-def serve_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+#: options a release renamed to LeRobot's flag style
+RENAMED = {"--reward-scheme": "--reward_scheme", "--output-dir": "--output_dir"}
+
+
+def serve_parser() -> FlagParser:
+    parser = FlagParser(
         prog=PROG,
+        renamed=RENAMED,
         description="Elegance Segment Annotator and Reward Validation Viewer: a local web app to mark elegant / "
         "violation segments on the synchronized camera videos of a LeRobotDataset, and to check the resulting "
         "per-frame rewards and MC returns. Run `lerobot-jiti-annotator plot --help` for the PNG plots.",
@@ -70,19 +78,20 @@ def serve_parser() -> argparse.ArgumentParser:
     parser.add_argument("--port", type=int, default=8765, help="port to listen on (0 picks a free one)")
     parser.add_argument("--labeller", default=getpass.getuser(),
                         help="name recorded as labelled_by=human:<name> on new segments (default: your user name)")
-    parser.add_argument("--open", action="store_true", help="open the app in the default web browser")
+    parser.add_switch("--open", help="open the app in the default web browser")
     return parser
 
 
-def plot_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+def plot_parser() -> FlagParser:
+    parser = FlagParser(
         prog=f"{PROG} plot",
+        renamed=RENAMED,
         description="Write reward validation plots as PNG files: per episode, reward per frame with the segments "
         "shaded and MC return; and a dataset summary (episode_<i>.png, summary.png). The segments are those "
         "the annotator would show (its segments file, else the dataset's own labels).",
     )
     _dataset_arguments(parser)
-    parser.add_argument("--output-dir", type=Path, required=True, help="folder for the PNG files (created)")
+    parser.add_argument("--output_dir", type=Path, required=True, help="folder for the PNG files (created)")
     parser.add_argument("--episodes", default=None,
                         help="comma-separated episode indices to plot (default: all); the summary covers all")
     return parser

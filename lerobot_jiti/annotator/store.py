@@ -20,6 +20,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from lerobot_jiti.data import segments as seg
+from lerobot_jiti.user_dirs import data_home, per_dataset_name
 
 SEGMENT_FIELDS = ("start", "end", "label", "criterion", "labelled_by", "note")
 
@@ -33,9 +34,10 @@ class StoreConflict(RuntimeError):
 
 
 def default_segments_path(dataset_root: Path) -> Path:
-    """`<dataset root>.elegance_segments.json`, beside the dataset (the source itself is never written)."""
-    dataset_root = Path(dataset_root)
-    return dataset_root.with_name(f"{dataset_root.name}.elegance_segments.json")
+    """`<data home>/annotations/<dataset folder>-<hash of its path>.elegance_segments.json`: in this user's data
+    folder (see `user_dirs`), neither inside the dataset nor beside it (a Hub dataset sits in the Hugging Face
+    cache, a committed one inside a repository), and not in a cache folder that may be cleared."""
+    return data_home() / "annotations" / f"{per_dataset_name(dataset_root)}.elegance_segments.json"
 
 
 def _digest(path: Path) -> str | None:

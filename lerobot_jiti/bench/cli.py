@@ -1,12 +1,12 @@
 """`lerobot-jiti-bench`: benchmark figures as one JSON object per sub-command (keys say what they measure).
 
     lerobot-jiti-bench sampling [--repeats R] [--output FILE]
-    lerobot-jiti-bench env [--state-steps S] [--pixel-steps P] [--repeats R] [--output FILE]
-    lerobot-jiti-bench training [--repeats R] [--batch-size B] [--base-size tiny|smolvla] [--device D] [--output FILE]
-    lerobot-jiti-bench rollout [--decisions D] [--base-size tiny|smolvla] [--num-candidates N] [--device D] [--output FILE]
-    lerobot-jiti-bench dataloading [--dataset-root DIR] [--samples S] [--repeats R] [--output FILE]
+    lerobot-jiti-bench env [--state_steps S] [--pixel_steps P] [--repeats R] [--output FILE]
+    lerobot-jiti-bench training [--repeats R] [--batch_size B] [--base_size tiny|smolvla] [--device D] [--output FILE]
+    lerobot-jiti-bench rollout [--decisions D] [--base_size tiny|smolvla] [--num_candidates N] [--device D] [--output FILE]
+    lerobot-jiti-bench dataloading [--dataset.root DIR] [--samples S] [--repeats R] [--output FILE]
     lerobot-jiti-bench help [--repeats R] [--output FILE]
-    lerobot-jiti-bench all [--output-dir DIR] [--reuse FILE ...] [--base-size tiny|smolvla] [--repeats R] [--decisions D]
+    lerobot-jiti-bench all [--output_dir DIR] [--reuse FILE ...] [--base_size tiny|smolvla] [--repeats R] [--decisions D]
 
 `sampling`: decision latency of naive replication vs the shared prefix for N = 1, 4, 8, 16 candidates, and the
 critic's overhead on a non-intervening decision (see `lerobot_jiti.bench.sampling`). `training`: critic update
@@ -28,11 +28,12 @@ import json
 import logging
 from pathlib import Path
 
+from lerobot_jiti.cli_parser import FlagParser
 from lerobot_jiti.bench.dataloading import DEFAULT_SAMPLES
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(
+    parser = FlagParser(
         prog="lerobot-jiti-bench",
         description="Measure lerobot-jiti's speed figures; each sub-command prints one JSON object.",
     )
@@ -46,26 +47,26 @@ def main(argv: list[str] | None = None) -> None:
         help="critic update steps/s (forward + backward + optimizer + target update) with and without the "
         "feature cache",
     )
-    training.add_argument("--batch-size", type=int, default=32, help="training batch size (the paper: 32)")
+    training.add_argument("--batch_size", type=int, default=32, help="training batch size (the paper: 32)")
     env = sub.add_parser(
         "env", help="LIBERO-Elegant step time with and without the constraint monitors, state-only steps/s"
     )
-    env.add_argument("--state-steps", type=int, default=200, help="timed steps of the state-only env")
-    env.add_argument("--pixel-steps", type=int, default=30, help="timed steps of the 2-camera env")
+    env.add_argument("--state_steps", type=int, default=200, help="timed steps of the state-only env")
+    env.add_argument("--pixel_steps", type=int, default=30, help="timed steps of the 2-camera env")
     rollout = sub.add_parser(
         "rollout", help="decision latency of modes off / jiti / full in lerobot-rollout's loop on so100_sim"
     )
     rollout.add_argument("--decisions", type=int, default=8, help="timed decisions per mode (after one warm-up)")
-    rollout.add_argument("--num-candidates", type=int, default=8, help="candidates N of jiti / full decisions")
+    rollout.add_argument("--num_candidates", type=int, default=8, help="candidates N of jiti / full decisions")
     rollout.add_argument("--fps", type=float, default=30.0, help="control rate whose tick budget is checked")
-    rollout.add_argument("--camera-size", default="640x480",
+    rollout.add_argument("--camera_size", default="640x480",
                          help="WIDTHxHEIGHT of both cameras (SO-100 recordings are usually 640x480)")
     dataloading = sub.add_parser(
         "dataloading",
         help="ms per training sample (2 observation + 16 action rows): LeRobot's reader vs lerobot-jiti-train's "
         "in-memory columns",
     )
-    dataloading.add_argument("--dataset-root", type=Path, default=None,
+    dataloading.add_argument("--dataset.root", dest="dataset_root", type=Path, default=None,
                              help="a local LeRobot dataset to read (default: a synthetic state-only dataset)")
     dataloading.add_argument("--samples", type=int, default=DEFAULT_SAMPLES, help="random items read per timed pass")
     help_time = sub.add_parser(
@@ -74,17 +75,17 @@ def main(argv: list[str] | None = None) -> None:
     everything = sub.add_parser(
         "all", help="run every benchmark (or reuse earlier JSON) into one benchmarks.json + benchmarks.md"
     )
-    everything.add_argument("--output-dir", type=Path, default=Path("docs/bench"),
+    everything.add_argument("--output_dir", type=Path, default=Path("docs/bench"),
                             help="where benchmarks.json and benchmarks.md are written")
     everything.add_argument("--reuse", type=Path, nargs="*", default=[],
                             help="JSON files of earlier `lerobot-jiti-bench <command> --output` runs to include "
                             "instead of re-measuring that benchmark (e.g. a real-size or GPU run)")
     everything.add_argument("--decisions", type=int, default=8, help="rollout: timed decisions per mode")
-    everything.add_argument("--state-steps", type=int, default=200, help="env: timed state-only steps")
-    everything.add_argument("--pixel-steps", type=int, default=30, help="env: timed 2-camera steps")
+    everything.add_argument("--state_steps", type=int, default=200, help="env: timed state-only steps")
+    everything.add_argument("--pixel_steps", type=int, default=30, help="env: timed 2-camera steps")
     for command in (training, rollout, everything):
         command.add_argument(
-            "--base-size",
+            "--base_size",
             choices=("tiny", "smolvla"),
             default="tiny",
             help="random-weight SmolVLA base: 'tiny' (seconds on a CPU) or 'smolvla' (the real SmolVLA's "
@@ -106,9 +107,9 @@ def main(argv: list[str] | None = None) -> None:
         try:
             width, height = (int(v) for v in args.camera_size.lower().split("x"))
         except ValueError:
-            parser.error(f"--camera-size must be WIDTHxHEIGHT, e.g. 640x480 (got {args.camera_size!r})")
+            parser.error(f"--camera_size must be WIDTHxHEIGHT, e.g. 640x480 (got {args.camera_size!r})")
         if args.decisions < 1 or args.num_candidates < 2 or args.fps <= 0:
-            parser.error("--decisions must be >= 1, --num-candidates >= 2 and --fps > 0")
+            parser.error("--decisions must be >= 1, --num_candidates >= 2 and --fps > 0")
         from lerobot_jiti.bench.rollout import bench_rollout
 
         result = bench_rollout(args.decisions, args.base_size, args.num_candidates, args.device, args.fps,
@@ -121,7 +122,7 @@ def main(argv: list[str] | None = None) -> None:
         if args.samples < 1:
             parser.error("--samples must be >= 1")
         if args.dataset_root is not None and not (args.dataset_root / "meta" / "info.json").is_file():
-            parser.error(f"--dataset-root {args.dataset_root} is not a LeRobot dataset (no meta/info.json)")
+            parser.error(f"--dataset.root {args.dataset_root} is not a LeRobot dataset (no meta/info.json)")
         from lerobot_jiti.bench.dataloading import bench_dataloading
 
         result = bench_dataloading(args.samples, args.repeats, args.dataset_root)
@@ -135,7 +136,7 @@ def main(argv: list[str] | None = None) -> None:
         result = bench_env(args.state_steps, args.pixel_steps, args.repeats)
     else:
         if args.batch_size < 1:
-            parser.error("--batch-size must be >= 1")
+            parser.error("--batch_size must be >= 1")
         from lerobot_jiti.bench.training import bench_training
 
         result = bench_training(args.repeats, args.batch_size, args.base_size, args.device)
@@ -156,7 +157,7 @@ def _run_all(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     from lerobot_jiti.bench.training import bench_training
 
     if args.decisions < 1 or args.state_steps < 1 or args.pixel_steps < 1:
-        parser.error("--decisions, --state-steps and --pixel-steps must be >= 1")
+        parser.error("--decisions, --state_steps and --pixel_steps must be >= 1")
     try:
         reused = load_runs(args.reuse)
     except ValueError as error:

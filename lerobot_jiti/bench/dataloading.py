@@ -3,7 +3,7 @@
 The samples are what `lerobot-train` asks a LeRobotDataset for when it trains a diffusion policy with
 n_obs_steps = 2 and horizon = 16 (2 observation rows + 16 action rows per sample), read once with LeRobot's
 own `DatasetReader` and once with `lerobot-jiti-train`'s `InMemoryColumnsReader`, from the same dataset and
-at the same random indices. On `--dataset-root` (any local LeRobot dataset), or by default on a synthetic
+at the same random indices. On `--dataset.root` (any local LeRobot dataset), or by default on a synthetic
 state-only dataset built in a temporary folder (so the benchmark runs offline on a fresh machine).
 """
 

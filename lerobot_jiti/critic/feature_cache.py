@@ -26,7 +26,6 @@ import fcntl
 import hashlib
 import json
 import logging
-import os
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,6 +34,7 @@ from safetensors.torch import load_file, save_file
 from torch import Tensor
 
 from lerobot_jiti.atomic import atomic_write, atomic_write_text
+from lerobot_jiti.user_dirs import cache_home, per_dataset_name
 
 logger = logging.getLogger(__name__)
 
@@ -53,20 +53,10 @@ class CachedFeatures:
     path: Path
 
 
-def cache_home() -> Path:
-    """This user's lerobot-jiti cache: `LEROBOT_JITI_CACHE`, else `$XDG_CACHE_HOME/lerobot-jiti`, else
-    `~/.cache/lerobot-jiti`."""
-    if os.environ.get("LEROBOT_JITI_CACHE"):
-        return Path(os.environ["LEROBOT_JITI_CACHE"]).expanduser()
-    return Path(os.environ.get("XDG_CACHE_HOME") or "~/.cache").expanduser() / "lerobot-jiti"
-
-
 def default_cache_dir(dataset_root: Path) -> Path:
     """`<cache home>/features/<dataset folder>-<hash of its absolute path>`: one folder per dataset, outside it
     (nothing is written into or beside the dataset)."""
-    dataset_root = Path(dataset_root).expanduser().resolve()
-    digest = hashlib.sha256(str(dataset_root).encode()).hexdigest()[:12]
-    return cache_home() / "features" / f"{dataset_root.name}-{digest}"
+    return cache_home() / "features" / per_dataset_name(dataset_root)
 
 
 def _hash_files(digest: "hashlib._Hash", root: Path, files: Iterable[Path], content: bool) -> None:

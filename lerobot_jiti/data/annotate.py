@@ -9,7 +9,6 @@ read. Re-annotating an annotated dataset replaces its reward column.
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
 import shutil
@@ -17,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lerobot_jiti.cli_parser import FlagParser
 from lerobot_jiti.data import segments as seg
 
 logger = logging.getLogger(__name__)
@@ -39,13 +39,13 @@ def annotate(
 
     source_root, output_root = Path(source_root).resolve(), Path(output_root).resolve()
     if reward_scheme not in SCHEMES:
-        raise ValueError(f"--reward-scheme must be one of {SCHEMES}, got {reward_scheme!r}")
+        raise ValueError(f"--reward_scheme must be one of {SCHEMES}, got {reward_scheme!r}")
     if not (source_root / "meta" / "info.json").is_file():
         raise FileNotFoundError(f"{source_root} is not a LeRobotDataset folder (no meta/info.json)")
     if output_root == source_root or source_root in output_root.parents:
         raise ValueError("the output must be a new folder outside the source dataset: the source is never edited")
     if output_root.exists():
-        raise FileExistsError(f"{output_root} already exists; choose a new --output-root (nothing was written)")
+        raise FileExistsError(f"{output_root} already exists; choose a new --new_root (nothing was written)")
     segments = seg.load(segments_path)
     source = LeRobotDataset(repo_id, root=source_root)
     lengths = {int(e): int(n) for e, n in zip(source.meta.episodes["episode_index"], source.meta.episodes["length"], strict=True)}
@@ -84,23 +84,30 @@ def annotate(
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(
+    parser = FlagParser(
         prog="lerobot-jiti-annotate",
         description="Apply an elegance segments file to a LeRobotDataset: writes a NEW dataset with a next.reward "
         "column generated from the segments (the source is never modified).",
+        renamed={"--root": "--dataset.root", "--output-root": "--new_root", "--repo-id": "--new_repo_id"},
     )
-    parser.add_argument("--root", type=Path, required=True, help="source dataset folder (read only)")
+    parser.add_argument("--dataset.root", dest="root", type=Path, required=True,
+                        help="source dataset folder, the one holding meta/info.json (read only)")
+    parser.add_argument("--dataset.repo_id", dest="repo_id", default=None,
+                        help="the source's repo id (default: local/<folder name of --dataset.root>)")
     parser.add_argument("--segments", type=Path, default=None,
                         help="segments JSON file (default: the source's meta/elegance_segments.json)")
-    parser.add_argument("--output-root", type=Path, required=True, help="new dataset folder (must not exist)")
-    parser.add_argument("--repo-id", default="local/annotated", help="repo id of the new dataset")
-    parser.add_argument("--reward-scheme", choices=SCHEMES, default="segment",
+    parser.add_argument("--new_root", type=Path, required=True, help="the new dataset's folder (must not exist)")
+    parser.add_argument("--new_repo_id", default=None,
+                        help="repo id of the new dataset (default: the source's with _rewarded appended)")
+    parser.add_argument("--reward_scheme", choices=SCHEMES, default="segment",
                         help="segment: 1 inside elegant segments; binary: 1 on the last frame of episodes holding one")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO)
     segments_path = args.segments or args.root / seg.SEGMENTS_FILE
+    source_repo_id = args.repo_id or f"local/{Path(args.root).resolve().name}"
     try:
-        out = annotate(args.root, segments_path, args.output_root, args.repo_id, args.reward_scheme)
+        out = annotate(args.root, segments_path, args.new_root, args.new_repo_id or f"{source_repo_id}_rewarded",
+                       args.reward_scheme)
     except (seg.SegmentsError, ValueError, FileNotFoundError, FileExistsError) as err:
         parser.error(str(err))
     print(json.dumps({"output_root": str(out), "segments": str(segments_path)}))

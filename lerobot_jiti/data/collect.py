@@ -2,8 +2,8 @@
 
 Per episode a quality style is drawn (half `elegant`, the rest split over the flawed styles of
 `envs/libero_elegant/scripted.py` the task can show, plus `jittery`: heavy action noise; `--styles` restricts
-the draw) and a small action noise (standard deviation drawn from U(0, `--noise-max`), each draw held for
-`--noise-hold` steps); the scripted
+the draw) and a small action noise (standard deviation drawn from U(0, `--noise_max`), each draw held for
+`--noise_hold` steps); the scripted
 demonstrator runs in the `libero_elegant` env, whose monitors give the verdict. The small noise is executed but
 not recorded: each frame's action is the demonstrator's clean action from the state the noise led to
 (DART-style corrective demonstrations; `jittery` records its noise, which is its flaw). Output: a LeRobotDataset v3 with
@@ -23,7 +23,6 @@ episode), with a progress bar.
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
 from pathlib import Path
@@ -31,6 +30,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from lerobot_jiti.cli_parser import FlagParser
 from lerobot_jiti.atomic import atomic_write_text
 from lerobot_jiti.data import segments as seg
 from lerobot_jiti.envs.libero_elegant.setup import LiberoSetupError
@@ -201,9 +201,9 @@ def collect(
                 raise ValueError(f"none of --styles {','.join(styles)} can be shown on {name}; its styles: "
                                  f"{', '.join(collectable_styles(TASKS[name]))}")
     if not 0.0 <= noise_max <= 1.0:
-        raise ValueError(f"--noise-max must be within [0, 1] action units (got {noise_max})")
+        raise ValueError(f"--noise_max must be within [0, 1] action units (got {noise_max})")
     if noise_hold < 1:
-        raise ValueError(f"--noise-hold must be >= 1 step (got {noise_hold})")
+        raise ValueError(f"--noise_hold must be >= 1 step (got {noise_hold})")
     output_root = Path(output_root)
     settings = {"seed": seed, "cameras": cameras, "image_size": image_size,
                 "styles": None if styles is None else list(styles), "noise_max": noise_max, "noise_hold": noise_hold}
@@ -225,9 +225,9 @@ def collect(
     collected = [record["task"] for record in records]
     if collected != [task for task, _ in plan[:len(collected)]]:
         raise ValueError(f"{output_root} holds episodes of {', '.join(dict.fromkeys(collected))} in an order this "
-                         f"--tasks / --episodes-per-task plan does not start with: resume with the tasks and episodes "
+                         f"--tasks / --episodes_per_task plan does not start with: resume with the tasks and episodes "
                          "per task it was started with (more episodes per task extend a single-task dataset only), "
-                         "or pass a new --output-root")
+                         "or pass a new --dataset.root")
     progress = tqdm(plan, desc="lerobot-jiti-collect", unit="episode", initial=min(done, len(plan)))
     envs: dict[str, LiberoElegantEnv] = {}
     try:
@@ -264,7 +264,7 @@ def _check_resumed_settings(output_root: Path, settings: dict) -> None:
     if changed:
         listed = "; ".join(f"{key}: started with {was!r}, now {now!r}" for key, (was, now) in changed.items())
         raise ValueError(f"{output_root} was started with other collection settings ({listed}): re-run with the "
-                         "settings of its meta/elegance_collection.json to resume it, or pass a new --output-root")
+                         "settings of its meta/elegance_collection.json to resume it, or pass a new --dataset.root")
 
 
 def _record_episode(
@@ -300,37 +300,40 @@ def _record_episode(
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(
+    parser = FlagParser(
         prog="lerobot-jiti-collect",
+        renamed={"--output-root": "--dataset.root", "--repo-id": "--dataset.repo_id"},
         description="Collect mixed-quality scripted demonstrations on LIBERO-Elegant as an annotated "
         "LeRobotDataset (next.reward from automatic elegance segments). Re-run to resume.",
     )
-    parser.add_argument("--output-root", type=Path, required=True, help="dataset folder (created or resumed)")
-    parser.add_argument("--repo-id", default="local/libero_elegant_mixed", help="dataset repo id (default %(default)s)")
+    parser.add_argument("--dataset.root", dest="root", type=Path, required=True,
+                        help="dataset folder (created, or resumed when it exists)")
+    parser.add_argument("--dataset.repo_id", dest="repo_id", default="local/libero_elegant_mixed",
+                        help="dataset repo id (default %(default)s)")
     parser.add_argument("--tasks", default="T-0", help=f"comma-separated tasks among {', '.join(COLLECTABLE_TASKS)}")
-    parser.add_argument("--episodes-per-task", type=int, default=10, help="episodes per task (default 10)")
+    parser.add_argument("--episodes_per_task", type=int, default=10, help="episodes per task (default 10)")
     parser.add_argument("--seed", type=int, default=0, help="base seed; episode e uses seed + e")
-    parser.add_argument("--cameras", action="store_true", help="record the two cameras (slow on CPU) "
+    parser.add_switch("--cameras", help="record the two cameras (slow on CPU) "
                         "instead of the object poses")
-    parser.add_argument("--image-size", type=int, default=128, help="camera image side with --cameras")
+    parser.add_argument("--image_size", type=int, default=128, help="camera image side with --cameras")
     parser.add_argument("--styles", default=None,
                         help=f"comma-separated quality styles to draw from, among {', '.join(STYLE_WEIGHTS)} (each "
                         "task draws those it can show, weights renormalised); default: the mixed-quality "
                         "distribution (half elegant)")
-    parser.add_argument("--noise-max", type=float, default=NOISE_MAX,
+    parser.add_argument("--noise_max", type=float, default=NOISE_MAX,
                         help="corrective (DART) noise: each episode's translation-noise standard deviation is drawn "
                         "from U(0, this), in action units (1 = a full OSC step); executed, not recorded "
                         "(default %(default)s)")
-    parser.add_argument("--noise-hold", type=int, default=NOISE_HOLD,
+    parser.add_argument("--noise_hold", type=int, default=NOISE_HOLD,
                         help="steps each corrective noise draw is held: 1 = independent per step; the base's chunk "
                         "length gives a drift like a learned policy's (default %(default)s)")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO)
     if args.episodes_per_task < 1:
-        parser.error("--episodes-per-task must be >= 1")
+        parser.error("--episodes_per_task must be >= 1")
     try:
         styles = None if args.styles is None else tuple(style for style in args.styles.split(",") if style)
-        root = collect(args.output_root, args.repo_id, [t for t in args.tasks.split(",") if t],
+        root = collect(args.root, args.repo_id, [t for t in args.tasks.split(",") if t],
                        args.episodes_per_task, args.seed, args.cameras, args.image_size, styles, args.noise_max,
                        args.noise_hold)
     except (ValueError, LiberoSetupError) as err:  # bad task names; LIBERO not installed or misconfigured

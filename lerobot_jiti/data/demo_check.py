@@ -9,12 +9,11 @@ monitor's verdict. The table it prints is the one in docs/demonstrator.md:
 - collection speed: episodes per minute (wall clock, reset included) on this machine.
 
 One JSON line per episode is appended to `--log` as it finishes, so a stopped run resumes where it stopped
-(episodes already logged are skipped) and the table can be printed from the log alone (`--table-only`).
+(episodes already logged are skipped) and the table can be printed from the log alone (`--table_only`).
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
 import time
@@ -22,6 +21,8 @@ from collections import defaultdict
 from pathlib import Path
 
 from tqdm import tqdm
+
+from lerobot_jiti.cli_parser import FlagParser
 
 logger = logging.getLogger(__name__)
 
@@ -117,7 +118,7 @@ def main(argv: list[str] | None = None) -> None:
     from lerobot_jiti.envs.libero_elegant.scripted import styles_for
     from lerobot_jiti.envs.libero_elegant.tasks import get_task
 
-    parser = argparse.ArgumentParser(
+    parser = FlagParser(
         prog="lerobot-jiti-demo-check",
         description="Run the scripted demonstrator over LIBERO's init states for each task and style and print "
         "how often each style shows what it claims (docs/demonstrator.md's table). Resumable through --log.",
@@ -127,12 +128,12 @@ def main(argv: list[str] | None = None) -> None:
                         help="comma-separated tasks (default: every collectable task)")
     parser.add_argument("--styles", default=None,
                         help="comma-separated styles (default: every style each task can show)")
-    parser.add_argument("--init-states", type=int, default=50, help="LIBERO init states 0..N-1 per task (default 50)")
-    parser.add_argument("--table-only", action="store_true", help="print the table from --log without running")
+    parser.add_argument("--init_states", type=int, default=50, help="LIBERO init states 0..N-1 per task (default 50)")
+    parser.add_switch("--table_only", help="print the table from --log without running")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO)
     if not 1 <= args.init_states <= 50:
-        parser.error("--init-states must be within 1..50 (LIBERO ships 50 init states per task)")
+        parser.error("--init_states must be within 1..50 (LIBERO ships 50 init states per task)")
     if not args.table_only:
         try:
             tasks = [get_task(name) for name in args.tasks.split(",") if name]

@@ -8,7 +8,6 @@ counts. Rewards come from the `next.reward` column; verdicts from `meta/elegance
 
 from __future__ import annotations
 
-import argparse
 import json
 from collections import defaultdict
 from pathlib import Path
@@ -16,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
+from lerobot_jiti.cli_parser import FlagParser
 from lerobot_jiti.data import segments as seg
 from lerobot_jiti.data.collect import EPISODES_FILE
 from lerobot_jiti.envs.libero_elegant.constraints import CRITERIA
@@ -88,13 +88,13 @@ def dataset_table(root: Path) -> str:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(
+    parser = FlagParser(
         prog="lerobot-jiti-stats",
         description="Dataset table of an Elegance-Enriched LeRobotDataset: tasks, episodes, frames, task successes, "
         "elegant episodes, rewarded frames and per-criterion failure counts.",
     )
     parser.add_argument("root", type=Path, help="the dataset folder")
-    parser.add_argument("--json", action="store_true", help="print JSON instead of a Markdown table")
+    parser.add_switch("--json", help="print JSON instead of a Markdown table")
     args = parser.parse_args(argv)
     try:
         print(json.dumps(dataset_stats(args.root), indent=2) if args.json else dataset_table(args.root))

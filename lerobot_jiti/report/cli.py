@@ -3,26 +3,26 @@
 `lerobot-jiti-report compare --variant NAME=DIR ... --pair A:B ...` puts several runs on the same episodes
 side by side with confidence intervals and McNemar tests (`report/compare.py`); `lerobot-jiti-report curve
 --checkpoint STEP=DIR ...` draws a learning curve from the evaluations of several checkpoints (`report/curve.py`);
-`lerobot-jiti-report fit --checkpoint NAME=DIR ... --root DATASET` measures how closely checkpoints' sampled
+`lerobot-jiti-report fit --checkpoint NAME=DIR ... --dataset.root DATASET` measures how closely checkpoints' sampled
 chunks match the recorded ones, per task, without simulating (`report/fit.py`); `lerobot-jiti-report rank
---policy JITI --root DATASET` checks that a critic ranks elegant chunks above violating ones (`critic/ranking.py`).
+--policy.path JITI --dataset.root DATASET` checks that a critic ranks elegant chunks above violating ones (`critic/ranking.py`).
 
 Reads what the unchanged `lerobot-eval` wrote (`eval_info.json`: per-episode successes per task) plus the
 per-episode records this plugin adds next to it: `libero_elegant_episodes.jsonl` (written by the env wrapper
 at each episode end: task, task/elegant success, criteria flags, violations) and, for the `jiti` policy,
 `jiti_episodes.jsonl` (decisions, interventions, q/dq traces). Writes `report.md`, `report.json` and, with
-`--plot-episodes`, `q_trace_<n>.png` (q per decision, interventions marked).
+`--plot_episodes`, `q_trace_<n>.png` (q per decision, interventions marked).
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
 import sys
 from collections import defaultdict
 from pathlib import Path
 
+from lerobot_jiti.cli_parser import FlagParser
 from lerobot_jiti.envs.libero_elegant.constraints import CRITERIA
 from lerobot_jiti.envs.libero_elegant.outcome import FAILURE_MODES
 
@@ -32,7 +32,8 @@ JITI_EPISODES = "jiti_episodes.jsonl"
 STILL_AT_END_STEPS = 40  # a failure whose hand was still this many final steps (2 s) is counted as frozen
 
 
-def _read_jsonl(path: Path) -> list[dict]:
+def read_jsonl(path: Path) -> list[dict]:
+    """The records of a JSON-lines log (lerobot-eval's per-episode files); [] for a file that does not exist."""
     if not path.is_file():
         return []
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
@@ -45,8 +46,8 @@ def build_report(eval_dir: Path) -> dict:
     With any other env: the task success LeRobot recorded in `eval_info.json` per task. With a jiti policy:
     its intervention summary (`jiti`) from `jiti_episodes.jsonl`.
     """
-    episodes = _read_jsonl(eval_dir / ENV_EPISODES)
-    jiti = _read_jsonl(eval_dir / JITI_EPISODES)
+    episodes = read_jsonl(eval_dir / ENV_EPISODES)
+    jiti = read_jsonl(eval_dir / JITI_EPISODES)
     eval_info_path = eval_dir / "eval_info.json"
     eval_info = json.loads(eval_info_path.read_text()) if eval_info_path.is_file() else None
     if episodes:
@@ -159,11 +160,11 @@ def plot_q_traces(eval_dir: Path, indices: list[int]) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    episodes = _read_jsonl(eval_dir / JITI_EPISODES)
+    episodes = read_jsonl(eval_dir / JITI_EPISODES)
     written = []
     for index in indices:
         if index >= len(episodes):
-            raise ValueError(f"--plot-episodes {index}: only {len(episodes)} jiti episodes in {eval_dir}")
+            raise ValueError(f"--plot_episodes {index}: only {len(episodes)} jiti episodes in {eval_dir}")
         episode = episodes[index]
         steps, q = episode["steps"], episode["q"]
         fig, ax = plt.subplots(figsize=(7, 3))
@@ -206,7 +207,7 @@ def _named_paths(items: list[str], error: str) -> dict[str, Path]:
 
 
 def compare_main(argv: list[str]) -> None:
-    parser = argparse.ArgumentParser(
+    parser = FlagParser(
         prog="lerobot-jiti-report compare",
         description="Compare lerobot-eval runs of several variants on the same (paired) episodes: SR / ESR with "
         "95 % Wilson intervals, interventions per episode, McNemar exact tests between chosen pairs.",
@@ -233,7 +234,7 @@ def compare_main(argv: list[str]) -> None:
 
 
 def curve_main(argv: list[str]) -> None:
-    parser = argparse.ArgumentParser(
+    parser = FlagParser(
         prog="lerobot-jiti-report curve",
         description="A policy's learning curve: SR / ESR (95 % Wilson intervals) overall and per task for each "
         "evaluated checkpoint, optionally beside the demonstrator it imitates; writes JSON, Markdown and a plot.",
@@ -269,8 +270,9 @@ def curve_main(argv: list[str]) -> None:
 
 
 def fit_main(argv: list[str]) -> None:
-    parser = argparse.ArgumentParser(
+    parser = FlagParser(
         prog="lerobot-jiti-report fit",
+        renamed={"--root": "--dataset.root"},
         description="How closely policy checkpoints' sampled action chunks match a dataset's recorded ones, per "
         "task, in the dataset's action units (no simulation: seconds, where a learning-curve point "
         "takes minutes); beside the error of always predicting the mean action. Writes JSON and Markdown.",
@@ -278,7 +280,7 @@ def fit_main(argv: list[str]) -> None:
     parser.add_argument("--checkpoint", action="append", required=True, metavar="NAME=DIR",
                         help="a name and a LeRobot policy checkpoint (its pretrained_model folder); repeat to "
                         "compare several on the same frames")
-    parser.add_argument("--root", type=Path, required=True,
+    parser.add_argument("--dataset.root", dest="root", type=Path, required=True,
                         help="a LeRobotDataset root, e.g. the data the policy was trained on or held-out episodes")
     parser.add_argument("--frames", type=int, default=512,
                         help="recorded frames drawn (seeded, the same for every checkpoint)")
@@ -302,23 +304,24 @@ def fit_main(argv: list[str]) -> None:
 
 
 def rank_main(argv: list[str]) -> None:
-    parser = argparse.ArgumentParser(
+    parser = FlagParser(
         prog="lerobot-jiti-report rank",
+        renamed={"--root": "--dataset.root", "--policy": "--policy.path"},
         description="Does a jiti checkpoint's Elegance Critic rank chunks that continue elegantly above chunks "
         "that lead into a violation? Scores the recorded chunks in a window before each episode's release "
         "(elegant episodes) or first violation (violation episodes) of a lerobot-jiti-collect dataset and reports "
         "the AUC per task, per criterion and overall (1.0: every elegant episode ranked first, 0.5: chance). "
         "Use episodes the critic was not trained on. Writes JSON and Markdown.",
     )
-    parser.add_argument("--policy", type=Path, required=True,
+    parser.add_argument("--policy.path", dest="policy", type=Path, required=True,
                         help="a jiti checkpoint folder (critic + its base), e.g. outputs/critic/checkpoints/last/"
                         "pretrained_model")
-    parser.add_argument("--root", type=Path, required=True,
+    parser.add_argument("--dataset.root", dest="root", type=Path, required=True,
                         help="a dataset written by lerobot-jiti-collect (its meta/elegance_episodes.json holds the "
                         "monitors' verdicts)")
     parser.add_argument("--window", type=int, default=20,
                         help="frames before each episode's key moment whose chunks are scored (20 = 1 s at 20 fps)")
-    parser.add_argument("--batch-size", type=int, default=64, help="frames scored per forward pass")
+    parser.add_argument("--batch_size", type=int, default=64, help="frames scored per forward pass")
     parser.add_argument("--output", type=Path, default=None,
                         help="write the JSON here (and the Markdown table beside it, .md)")
     args = parser.parse_args(argv)
@@ -341,7 +344,7 @@ def main(argv: list[str] | None = None) -> None:
     if argv[:1] and argv[0] in SUBCOMMANDS:
         SUBCOMMANDS[argv[0]](argv[1:])
         return
-    parser = argparse.ArgumentParser(
+    parser = FlagParser(
         prog="lerobot-jiti-report",
         description="Per-task success (SR), Elegant Success Rate (ESR) and per-criterion violation rates of a "
         "lerobot-eval run on --env.type=libero_elegant (on any other env: the success lerobot-eval recorded per "
@@ -351,7 +354,7 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("eval_dir", type=Path, help="the --output_dir of the lerobot-eval run")
     parser.add_argument(
-        "--plot-episodes",
+        "--plot_episodes",
         type=int,
         nargs="*",
         default=[],

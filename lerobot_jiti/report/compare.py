@@ -13,7 +13,7 @@ import statistics
 from pathlib import Path
 
 from lerobot_jiti.machine import describe_machine
-from lerobot_jiti.report.cli import ENV_EPISODES, JITI_EPISODES, _read_jsonl
+from lerobot_jiti.report.cli import ENV_EPISODES, JITI_EPISODES, read_jsonl
 from lerobot_jiti.report.significance import mcnemar_exact, pair_outcomes, wilson_interval
 
 METRICS = {"sr": "task_success", "esr": "elegant_success"}
@@ -38,11 +38,11 @@ def rates_by_task(records: list[dict]) -> dict:
 
 
 def _load(folder: Path) -> tuple[list[dict], list[dict]]:
-    records = _read_jsonl(folder / ENV_EPISODES)
+    records = read_jsonl(folder / ENV_EPISODES)
     if not records:
         raise FileNotFoundError(f"{folder / ENV_EPISODES} is missing or empty: evaluate with "
                                 f"--env.stats_dir={folder} (and --policy.stats_dir={folder} for jiti)")
-    return records, _read_jsonl(folder / JITI_EPISODES)
+    return records, read_jsonl(folder / JITI_EPISODES)
 
 
 def compare_runs(variants: dict[str, Path], pairs: list[tuple[str, str]]) -> dict:

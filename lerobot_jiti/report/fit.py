@@ -94,7 +94,7 @@ def chunk_fit(checkpoints: dict[str, Path], dataset_root: Path, frames: int = 51
         raise ValueError("no checkpoint given: pass --checkpoint NAME=DIR for each policy to measure")
     if not (Path(dataset_root) / "meta" / "info.json").is_file():
         raise FileNotFoundError(f"{dataset_root} is not a LeRobotDataset root (no meta/info.json): pass the "
-                                "--root the data was collected to")
+                                "--dataset.root the data was collected to")
     from lerobot.datasets.factory import resolve_delta_timestamps
     from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
 

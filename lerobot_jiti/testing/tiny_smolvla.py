@@ -7,15 +7,16 @@ policy built on it with ``load_vlm_weights=False``, saved with its pre/post-proc
 ``lerobot-train`` would save them. The resulting folder loads with ``--policy.path`` / ``base_policy_path``.
 
 The token count per camera is ``(image_size / patch_size / scale_factor) ** 2``: the defaults give 16;
-``--image-size 128 --patch-size 16 --scale-factor 1`` gives the 64 tokens per camera of the benchmark.
+``--image_size 128 --patch_size 16 --scale_factor 1`` gives the 64 tokens per camera of the benchmark.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
 from pathlib import Path
+
+from lerobot_jiti.cli_parser import FlagParser
 
 logger = logging.getLogger(__name__)
 
@@ -210,24 +211,24 @@ def build_tiny_smolvla(
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(
+    parser = FlagParser(
         prog="lerobot-jiti-make-tiny-smolvla",
         description="Write a tiny random-weight SmolVLA checkpoint that works fully offline "
         "(for tests, benchmarks and trying lerobot-jiti without downloading a VLA).",
     )
     parser.add_argument("output_dir", type=Path, help="folder to write the checkpoint into")
-    parser.add_argument("--state-dim", type=int, default=8, help="size of observation.state (default 8)")
-    parser.add_argument("--action-dim", type=int, default=7, help="size of the action (default 7)")
+    parser.add_argument("--state_dim", type=int, default=8, help="size of observation.state (default 8)")
+    parser.add_argument("--action_dim", type=int, default=7, help="size of the action (default 7)")
     parser.add_argument(
         "--cameras",
         default="image,image2",
         help="comma-separated camera names, each becomes observation.images.<name> (default image,image2)",
     )
-    parser.add_argument("--image-size", type=int, default=64, help="square image side in pixels")
-    parser.add_argument("--patch-size", type=int, default=16, help="vision patch size in pixels")
-    parser.add_argument("--scale-factor", type=int, default=2, help="SmolVLM pixel-shuffle factor")
-    parser.add_argument("--chunk-size", type=int, default=10, help="action chunk length predicted")
-    parser.add_argument("--n-action-steps", type=int, default=10, help="actions executed per chunk")
+    parser.add_argument("--image_size", type=int, default=64, help="square image side in pixels")
+    parser.add_argument("--patch_size", type=int, default=16, help="vision patch size in pixels")
+    parser.add_argument("--scale_factor", type=int, default=2, help="SmolVLM pixel-shuffle factor")
+    parser.add_argument("--chunk_size", type=int, default=10, help="action chunk length predicted")
+    parser.add_argument("--n_action_steps", type=int, default=10, help="actions executed per chunk")
     parser.add_argument("--seed", type=int, default=0, help="seed of the random weights")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO)

@@ -18,7 +18,7 @@ from lerobot_jiti.annotator import presets
 from lerobot_jiti.annotator.cli import main as annotator_main
 from lerobot_jiti.annotator.server import AnnotatorApp, make_server
 from lerobot_jiti.annotator.source import DatasetSource
-from lerobot_jiti.annotator.store import SegmentStore, StoreConflict, WriterLock
+from lerobot_jiti.annotator.store import SegmentStore, StoreConflict, WriterLock, default_segments_path
 from lerobot_jiti.data import segments as seg
 from lerobot_jiti.envs.libero_elegant import constraints, tasks
 from lerobot_jiti.testing.frame_coded_dataset import decode_frame
@@ -252,6 +252,20 @@ def test_second_annotator_on_the_same_file_is_refused(annotator, coded_video_dat
     WriterLock(segments).release()  # the lock went with the first server: a new writer gets it
 
 
+def test_default_labels_and_lock_live_in_the_users_data_folder(annotator, coded_video_dataset, user_data_home):
+    """Without --segments nothing is written into or beside the dataset: the labels file and its lock go to the
+    data home (LEROBOT_JITI_DATA here), named by the dataset's folder and path, and the log says where."""
+    beside = sorted(p.name for p in coded_video_dataset.parent.iterdir())
+    server = annotator(["--dataset.repo_id=local/coded", f"--dataset.root={coded_video_dataset}"])
+    (lock,) = (user_data_home / "annotations").glob(f"{coded_video_dataset.name}-*.elegance_segments.json.lock")
+    segments = lock.with_name(lock.name.removesuffix(".lock"))
+    assert any(str(segments) in line for line in server.stderr), "".join(server.stderr)
+    assert sorted(p.name for p in coded_video_dataset.parent.iterdir()) == beside
+    assert default_segments_path(coded_video_dataset) == segments
+    twin = coded_video_dataset.parent / "elsewhere" / coded_video_dataset.name  # same folder name, other dataset
+    assert default_segments_path(twin) != segments
+
+
 def test_refuses_paths_inside_the_source_and_non_datasets(coded_video_dataset, tmp_path):
     inside = call_cli("--dataset.repo_id=local/coded", f"--dataset.root={coded_video_dataset}",
                       f"--segments={coded_video_dataset / 'meta' / 'segments.json'}")
@@ -263,8 +277,8 @@ def test_refuses_paths_inside_the_source_and_non_datasets(coded_video_dataset, t
 def test_help_explains_every_option():
     installed = run_cli("--help", timeout=60)  # the installed script itself, once
     for args, options in ((["--help"], ["--dataset.repo_id", "--dataset.root", "--segments", "--preset", "--gamma",
-                                        "--reward-scheme", "--host", "--port", "--labeller", "--open"]),
-                          (["plot", "--help"], ["--output-dir", "--episodes", "--gamma", "--segments"])):
+                                        "--reward_scheme", "--host", "--port", "--labeller", "--open"]),
+                          (["plot", "--help"], ["--output_dir", "--episodes", "--gamma", "--segments"])):
         result = installed if args == ["--help"] else call_cli(*args)
         assert result.returncode == 0
         for option in options:
@@ -275,7 +289,7 @@ def test_help_explains_every_option():
 def test_plot_writes_episode_and_summary_pngs(tmp_path):
     out = tmp_path / "plots"
     result = call_cli("plot", "--dataset.repo_id=local/libero", f"--dataset.root={LIBERO_VIDEO_SAMPLE}",
-                      f"--segments={tmp_path / 'none.json'}", f"--output-dir={out}", "--episodes=1,2", "--gamma=0.95")
+                      f"--segments={tmp_path / 'none.json'}", f"--output_dir={out}", "--episodes=1,2", "--gamma=0.95")
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout.strip().splitlines()[-1])
     assert report["segments"] == "dataset"
@@ -286,5 +300,5 @@ def test_plot_writes_episode_and_summary_pngs(tmp_path):
         # not a blank canvas: the curves and shaded segments put many colours on it
         assert len(np.unique(np.asarray(image.convert("RGB")).reshape(-1, 3), axis=0)) > 50
     bad = call_cli("plot", "--dataset.repo_id=local/libero", f"--dataset.root={LIBERO_VIDEO_SAMPLE}",
-                   f"--output-dir={out}", "--episodes=7")
+                   f"--output_dir={out}", "--episodes=7")
     assert bad.returncode == 2 and "--episodes [7] are not in the dataset" in bad.stderr

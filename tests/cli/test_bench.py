@@ -38,14 +38,14 @@ def test_bench_sampling_prints_json(tmp_path):
 
 
 def test_bench_training_prints_json(tmp_path):
-    figures = run_bench(tmp_path, "training", "--repeats", "1", "--batch-size", "4")
+    figures = run_bench(tmp_path, "training", "--repeats", "1", "--batch_size", "4")
     assert figures["batch_size"] == 4 and figures["num_frames"] == 160
     assert figures["cached_steps_per_s"] > 0 and figures["uncached_steps_per_s"] > 0
     assert figures["cache_speedup"] == round(figures["uncached_step_ms"] / figures["cached_step_ms"], 2)
 
 
 def test_bench_env_prints_json(tmp_path):
-    figures = run_bench(tmp_path, "env", "--state-steps", "5", "--pixel-steps", "2", "--repeats", "1")
+    figures = run_bench(tmp_path, "env", "--state_steps", "5", "--pixel_steps", "2", "--repeats", "1")
     for name in ("state", "pixels_256"):
         assert figures[f"{name}_step_ms_with_monitors"] > 0 and figures[f"{name}_step_ms_without_monitors"] > 0
         assert 0 < figures[f"{name}_monitor_time_fraction"] < 1  # the monitors ran, and are part of a step
@@ -53,7 +53,7 @@ def test_bench_env_prints_json(tmp_path):
 
 
 def test_bench_rollout_times_each_mode_in_the_control_loop(tmp_path):
-    figures = run_bench(tmp_path, "rollout", "--decisions", "2", "--camera-size", "64x48")
+    figures = run_bench(tmp_path, "rollout", "--decisions", "2", "--camera_size", "64x48")
     assert figures["num_candidates"] == 8 and figures["tick_budget_ms"] == pytest.approx(33.33, abs=0.01)
     modes = figures["modes"]
     assert set(modes) == {"off", "jiti", "full"}
@@ -63,21 +63,21 @@ def test_bench_rollout_times_each_mode_in_the_control_loop(tmp_path):
         assert mode["decision"]["median_ms"] > 0 and isinstance(mode["decision_fits_tick"], bool)
     assert modes["off"]["intervention_rate"] == 0.0 and modes["full"]["intervention_rate"] == 1.0
     assert figures["decision_over_off"]["off"] == 1.0
-    bad = call_main(bench_main, "rollout", "--camera-size", "big")
-    assert bad.returncode == 2 and "--camera-size must be WIDTHxHEIGHT" in bad.stderr
+    bad = call_main(bench_main, "rollout", "--camera_size", "big")
+    assert bad.returncode == 2 and "--camera_size must be WIDTHxHEIGHT" in bad.stderr
 
 
 def test_bench_dataloading_times_both_readers_on_a_dataset(tmp_path):
     """Per-sample reads of LeRobot's reader and of the in-memory columns, on a given dataset; bad root refused."""
     sample = Path(__file__).resolve().parents[1] / "fixtures" / "libero_elegant_sample"
-    figures = run_bench(tmp_path, "dataloading", "--dataset-root", str(sample), "--samples", "20", "--repeats", "2")
+    figures = run_bench(tmp_path, "dataloading", "--dataset.root", str(sample), "--samples", "20", "--repeats", "2")
     assert figures["benchmark"] == "dataloading" and figures["dataset"] == str(sample)
     assert figures["delta_keys"]["action"] == 16 and figures["delta_keys"]["observation.state"] == 2
     assert figures["samples"] == 20 and figures["frames"] > 20
     assert figures["lerobot_reader_ms_per_sample"] > 0 and figures["in_memory_columns_ms_per_sample"] > 0
     ratio = figures["lerobot_reader_ms_per_sample"] / figures["in_memory_columns_ms_per_sample"]
     assert figures["speedup"] == pytest.approx(ratio)
-    bad = call_main(bench_main, "dataloading", "--dataset-root", str(tmp_path))
+    bad = call_main(bench_main, "dataloading", "--dataset.root", str(tmp_path))
     assert bad.returncode == 2 and "is not a LeRobot dataset" in bad.stderr
 
 
@@ -88,7 +88,7 @@ def test_bench_all_collects_every_benchmark_into_json_and_markdown(tmp_path):
     repo = Path(__file__).resolve().parents[2]
     reused = [repo / "docs/bench/rollout_tiny_cpu.json", repo / "docs/bench/rollout_smolvla_cpu.json"]
     result = subprocess.run(
-        [BENCH, "all", "--output-dir", str(tmp_path), "--repeats", "1", "--state-steps", "5", "--pixel-steps", "2",
+        [BENCH, "all", "--output_dir", str(tmp_path), "--repeats", "1", "--state_steps", "5", "--pixel_steps", "2",
          "--reuse", *map(str, reused)],
         capture_output=True, text=True, timeout=900,
     )
@@ -112,7 +112,7 @@ def test_bench_all_collects_every_benchmark_into_json_and_markdown(tmp_path):
 
     bad = tmp_path / "not_bench.json"
     bad.write_text('{"episodes": 3}')
-    refused = subprocess.run([BENCH, "all", "--output-dir", str(tmp_path / "x"), "--reuse", str(bad)],
+    refused = subprocess.run([BENCH, "all", "--output_dir", str(tmp_path / "x"), "--reuse", str(bad)],
                              capture_output=True, text=True, timeout=120)
     assert refused.returncode == 2 and "not a lerobot-jiti-bench result" in refused.stderr
     assert not (tmp_path / "x").exists()

@@ -87,7 +87,7 @@ def test_camera_eval_runs_a_libero_shaped_smolvla(tiny_smolvla, tmp_path):
     assert evaluated.returncode == 0, evaluated.stderr[-4000:]
     info = json.loads((tmp_path / "eval_info.json").read_text())
     assert info["overall"]["n_episodes"] == 1
-    result = call_main(report_main, str(tmp_path), "--plot-episodes", "0")
+    result = call_main(report_main, str(tmp_path), "--plot_episodes", "0")
     assert result.returncode == 0, result.stderr
     report = json.loads((tmp_path / "report.json").read_text())
     assert report["overall"]["interventions_per_episode"] == 2  # full mode, 12 steps, chunks of 10

@@ -65,7 +65,7 @@ def call_fit(*args: str):
 
 def test_fit_cli_a_base_fits_the_task_it_was_trained_on_best(tmp_path):
     output = tmp_path / "fit.json"
-    args = [f"--checkpoint=base={BASE}", f"--root={SAMPLE}", "--frames=400", "--seed=3"]
+    args = [f"--checkpoint=base={BASE}", f"--dataset.root={SAMPLE}", "--frames=400", "--seed=3"]
     result = run_fit(*args, f"--output={output}")
     assert result.returncode == 0, result.stderr
     fit = json.loads(output.read_text())["checkpoints"]["base"]
@@ -82,9 +82,9 @@ def test_fit_cli_a_base_fits_the_task_it_was_trained_on_best(tmp_path):
 
 
 def test_fit_cli_refuses_what_is_not_a_dataset_or_a_checkpoint(tmp_path):
-    result = call_fit(f"--checkpoint=base={BASE}", f"--root={tmp_path}")
+    result = call_fit(f"--checkpoint=base={BASE}", f"--dataset.root={tmp_path}")
     assert result.returncode == 2 and "is not a LeRobotDataset root" in result.stderr
-    result = call_fit(f"--checkpoint=base={tmp_path}", f"--root={SAMPLE}")
+    result = call_fit(f"--checkpoint=base={tmp_path}", f"--dataset.root={SAMPLE}")
     assert result.returncode == 2 and "pass a checkpoint's pretrained_model folder" in result.stderr
-    result = call_fit(f"--checkpoint={BASE}", f"--root={SAMPLE}")
+    result = call_fit(f"--checkpoint={BASE}", f"--dataset.root={SAMPLE}")
     assert result.returncode == 2 and "--checkpoint must be NAME=DIR" in result.stderr

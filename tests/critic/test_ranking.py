@@ -46,8 +46,8 @@ def test_key_windows_stop_before_the_key_moment_and_keep_chunks_inside_the_episo
 
 def test_rank_cli_on_the_shipped_critic_agrees_with_a_direct_computation(tmp_path):
     output = tmp_path / "rank.json"
-    result = subprocess.run([REPORT, "rank", f"--policy={JITI}", f"--root={SAMPLE}", "--window=6",
-                             "--batch-size=5", f"--output={output}"], capture_output=True, text=True, timeout=300)
+    result = subprocess.run([REPORT, "rank", f"--policy.path={JITI}", f"--dataset.root={SAMPLE}", "--window=6",
+                             "--batch_size=5", f"--output={output}"], capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
     ranking = json.loads(output.read_text())
     episodes = ranking["episodes"]
@@ -91,5 +91,5 @@ def test_rank_cli_on_the_shipped_critic_agrees_with_a_direct_computation(tmp_pat
 
 
 def test_rank_cli_refuses_a_dataset_without_verdicts(tmp_path):
-    result = call_main(report_main, "rank", f"--policy={JITI}", f"--root={tmp_path}")  # the installed one: above
+    result = call_main(report_main, "rank", f"--policy.path={JITI}", f"--dataset.root={tmp_path}")  # the installed one: above
     assert result.returncode == 2 and "needs the monitors' verdicts per episode" in result.stderr

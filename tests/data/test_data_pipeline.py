@@ -69,8 +69,8 @@ def test_annotate_round_trip_leaves_the_source_untouched(tmp_path):
     moved = [seg.Segment(s.episode, s.start - 5, s.end - 5, "elegant", labelled_by="human:test") for s in elegant]
     segments_file = tmp_path / "segments.json"
     seg.dump(moved, segments_file)
-    run([str(BIN / "lerobot-jiti-annotate"), f"--root={source}", f"--segments={segments_file}",
-         f"--output-root={tmp_path / 'annotated'}"])
+    run([str(BIN / "lerobot-jiti-annotate"), f"--dataset.root={source}", f"--segments={segments_file}",
+         f"--new_root={tmp_path / 'annotated'}"])
     assert tree_digest(source) == before, "the source dataset changed"
     rewards = episode_rewards(tmp_path / "annotated")
     reconstructed = seg.segments_from_rewards(rewards)
@@ -79,8 +79,8 @@ def test_annotate_round_trip_leaves_the_source_untouched(tmp_path):
     stats = json.loads((tmp_path / "annotated" / "meta" / "stats.json").read_text())
     assert stats["next.reward"]["max"] == [1.0]
     # re-annotating the annotated copy with the binary scheme replaces the column
-    rebinarised = call_main(annotate_main, f"--root={tmp_path / 'annotated'}", "--reward-scheme=binary",
-                            f"--output-root={tmp_path / 'binary'}")
+    rebinarised = call_main(annotate_main, f"--dataset.root={tmp_path / 'annotated'}", "--reward_scheme=binary",
+                            f"--new_root={tmp_path / 'binary'}")
     assert rebinarised.returncode == 0, rebinarised.stderr[-4000:]
     binary = episode_rewards(tmp_path / "binary")
     for episode, values in binary.items():
@@ -102,7 +102,7 @@ def test_malformed_segments_name_the_entry(tmp_path, entry, message):
     first = {"episode": 0, "start": 150, "end": 175, "label": "elegant"}
     path = tmp_path / "bad.json"
     path.write_text(json.dumps({"format": seg.FORMAT, "segments": [first, entry]}))
-    result = call_main(annotate_main, f"--root={SAMPLE}", f"--segments={path}", f"--output-root={tmp_path / 'out'}")
+    result = call_main(annotate_main, f"--dataset.root={SAMPLE}", f"--segments={path}", f"--new_root={tmp_path / 'out'}")
     assert result.returncode == 2
     assert __import__("re").search(message, result.stderr), result.stderr[-500:]
     assert not (tmp_path / "out").exists()
@@ -115,7 +115,7 @@ def test_overlapping_elegant_segments_are_refused():
 
 
 def test_annotate_refuses_to_write_into_the_source(tmp_path):
-    result = call_main(annotate_main, f"--root={SAMPLE}", f"--output-root={SAMPLE / 'x'}")
+    result = call_main(annotate_main, f"--dataset.root={SAMPLE}", f"--new_root={SAMPLE / 'x'}")
     assert result.returncode == 2 and "never edited" in result.stderr
 
 
@@ -125,8 +125,8 @@ def test_collect_refuses_a_stale_libero_config(tmp_path, monkeypatch):
     (tmp_path / "libero" / "config.yaml").write_text("benchmark_root: /gone/libero\nbddl_files: /gone/bddl\n"
                                                      "init_states: /gone/init_files\n")
     monkeypatch.setenv("LIBERO_CONFIG_PATH", str(tmp_path / "libero"))
-    result = run([str(BIN / "lerobot-jiti-collect"), f"--output-root={tmp_path / 'ds'}", "--tasks=T-0",
-                  "--episodes-per-task=1"], check=False)
+    result = run([str(BIN / "lerobot-jiti-collect"), f"--dataset.root={tmp_path / 'ds'}", "--tasks=T-0",
+                  "--episodes_per_task=1"], check=False)
     assert result.returncode == 2, result.stderr[-800:]
     assert "init_states: /gone/init_files" in result.stderr and "Delete that file" in result.stderr
     assert "Traceback" not in result.stderr and not (tmp_path / "ds").exists()
@@ -134,12 +134,12 @@ def test_collect_refuses_a_stale_libero_config(tmp_path, monkeypatch):
 
 def test_collect_is_seeded_resumable_and_styles_match_verdicts(tmp_path):
     root = tmp_path / "ds"
-    args = [f"--output-root={root}", "--repo-id=local/c", "--tasks=T-0", "--seed=7"]
+    args = [f"--dataset.root={root}", "--dataset.repo_id=local/c", "--tasks=T-0", "--seed=7"]
 
-    first_run = call_main(collect_main, *args, "--episodes-per-task=2")  # in this process
+    first_run = call_main(collect_main, *args, "--episodes_per_task=2")  # in this process
     assert first_run.returncode == 0, first_run.stderr[-4000:]
     first = json.loads((root / "meta" / "elegance_episodes.json").read_text())
-    result = run([str(BIN / "lerobot-jiti-collect"), *args, "--episodes-per-task=3"])  # resumes after episode 2
+    result = run([str(BIN / "lerobot-jiti-collect"), *args, "--episodes_per_task=3"])  # resumes after episode 2
     assert "| T-0 | 3 |" in result.stdout  # the dataset table it prints
     records = json.loads((root / "meta" / "elegance_episodes.json").read_text())
     assert [r["episode"] for r in records] == list(range(3)) and records[:2] == first
@@ -151,9 +151,9 @@ def test_collect_is_seeded_resumable_and_styles_match_verdicts(tmp_path):
     assert sum(agree) / len(agree) >= 0.8, records
 
     # continuing with other draw settings, or another task plan, would silently mix two collections: refused
-    other_noise = call_main(collect_main, *args, "--episodes-per-task=4", "--noise-hold=8")
+    other_noise = call_main(collect_main, *args, "--episodes_per_task=4", "--noise_hold=8")
     assert other_noise.returncode == 2 and "noise_hold: started with 1, now 8" in other_noise.stderr
-    other_plan = call_main(collect_main, *args[:2], "--tasks=T-1,T-0", "--seed=7", "--episodes-per-task=3")
+    other_plan = call_main(collect_main, *args[:2], "--tasks=T-1,T-0", "--seed=7", "--episodes_per_task=3")
     assert other_plan.returncode == 2 and "holds episodes of T-0" in other_plan.stderr
     assert json.loads((root / "meta" / "elegance_episodes.json").read_text()) == records  # nothing added
 
@@ -170,7 +170,7 @@ def test_train_the_critic_on_the_collected_dataset(tmp_path):
     from lerobot_jiti.testing.tiny_policies import build_tiny_state_policy
 
     base = build_tiny_state_policy("act", tmp_path / "act", env_dim=ENV_STATE_DIM, n_action_steps=10)
-    annotated = call_main(annotate_main, f"--root={SAMPLE}", f"--output-root={tmp_path / 'annotated'}")
+    annotated = call_main(annotate_main, f"--dataset.root={SAMPLE}", f"--new_root={tmp_path / 'annotated'}")
     assert annotated.returncode == 0, annotated.stderr[-4000:]
     run([
         str(BIN / "lerobot-train"), "--policy.type=jiti", f"--policy.base_policy_path={base}",

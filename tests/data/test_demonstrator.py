@@ -49,8 +49,8 @@ def test_demo_check_shares_and_targets():
 
 def test_demo_check_refuses_bad_arguments(tmp_path):
     log = tmp_path / "log.jsonl"
-    result = call_main(demo_check_main, f"--log={log}", "--init-states=0")
-    assert result.returncode == 2 and "--init-states must be within 1..50" in result.stderr
+    result = call_main(demo_check_main, f"--log={log}", "--init_states=0")
+    assert result.returncode == 2 and "--init_states must be within 1..50" in result.stderr
     result = call_main(demo_check_main, f"--log={log}", "--styles=wobbly")
     assert result.returncode == 2 and "unknown style(s) ['wobbly']" in result.stderr
     result = call_main(demo_check_main, f"--log={log}", "--tasks=T-9")
@@ -59,10 +59,10 @@ def test_demo_check_refuses_bad_arguments(tmp_path):
 
 
 def test_collect_refuses_styles_a_task_cannot_show(tmp_path):
-    result = call_main(collect_main, f"--output-root={tmp_path / 'ds'}", "--tasks=T-2", "--styles=off_centre")
+    result = call_main(collect_main, f"--dataset.root={tmp_path / 'ds'}", "--tasks=T-2", "--styles=off_centre")
     assert result.returncode == 2 and "none of --styles off_centre can be shown on T-2" in result.stderr
     assert not (tmp_path / "ds").exists()
-    result = call_main(collect_main, f"--output-root={tmp_path / 'ds'}", "--styles=wobbly")
+    result = call_main(collect_main, f"--dataset.root={tmp_path / 'ds'}", "--styles=wobbly")
     assert result.returncode == 2 and "unknown style(s) ['wobbly']" in result.stderr
 
 
@@ -71,7 +71,7 @@ def test_collect_refuses_styles_a_task_cannot_show(tmp_path):
 def test_demo_check_runs_and_resumes(tmp_path):
     log = tmp_path / "checks.jsonl"
     command = [str(BIN / "lerobot-jiti-demo-check"), f"--log={log}", "--tasks=T-1", "--styles=elegant",
-               "--init-states=1"]
+               "--init_states=1"]
     result = run(command)
     assert "| T-1 | elegant | 1 | 100% | 100% |" in result.stdout, result.stdout
     rerun = run(command)  # everything logged already: nothing runs again
@@ -94,8 +94,8 @@ SEED_OF_TASK = {"T-6": 4}
 )
 def test_collect_shows_the_requested_style_on_each_task(tmp_path, task, style):
     root = tmp_path / "ds"
-    run([str(BIN / "lerobot-jiti-collect"), f"--output-root={root}", "--repo-id=local/d", f"--tasks={task}",
-         "--episodes-per-task=1", f"--styles={style}", f"--seed={SEED_OF_TASK.get(task, 3)}"])
+    run([str(BIN / "lerobot-jiti-collect"), f"--dataset.root={root}", "--dataset.repo_id=local/d", f"--tasks={task}",
+         "--episodes_per_task=1", f"--styles={style}", f"--seed={SEED_OF_TASK.get(task, 3)}"])
     (episode,) = json.loads((root / "meta" / "elegance_episodes.json").read_text())
     assert episode["task"] == task and episode["style"] == style and episode["task_success"], episode
     violated = {criterion for criterion, ok in episode["criteria"].items() if not ok}
@@ -108,7 +108,7 @@ def test_collect_shows_the_requested_style_on_each_task(tmp_path, task, style):
 
 
 def test_readme_demonstrator_table_is_the_committed_logs():
-    """The demonstrator table (docs/demonstrator.md) is what `lerobot-jiti-demo-check --table-only` prints from
+    """The demonstrator table (docs/demonstrator.md) is what `lerobot-jiti-demo-check --table_only` prints from
     the committed log (re-render it with that command after a new run)."""
     from lerobot_jiti.data.demo_check import load_log
 

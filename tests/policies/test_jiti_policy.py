@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 import torch
 
@@ -165,6 +167,8 @@ def test_embedded_base_makes_the_checkpoint_portable(tiny_smolvla, tmp_path):
     base_copy = shutil.copytree(tiny_smolvla, tmp_path / "base")
     policy = make_policy(base_copy, embed_base_policy=True, mode="full", num_candidates=2)
     policy.save_pretrained(tmp_path / "ckpt")
+    saved = json.loads((tmp_path / "ckpt" / "config.json").read_text())
+    assert saved["base_policy_path"] == "base_policy" and saved["base_policy_revision"] is None  # not this machine's
     shutil.rmtree(base_copy)  # the original base is gone: only the embedded copy remains
     reloaded = JitiPolicy.from_pretrained(tmp_path / "ckpt")
     assert reloaded.config.base_policy_path == str(tmp_path / "ckpt" / "base_policy")

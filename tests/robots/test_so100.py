@@ -2,8 +2,9 @@
 
 - `lerobot-rollout --robot.type=so100_follower --policy.path=<jiti checkpoint>` on a fake Feetech bus and
   fake cameras (patched in-process): the chosen chunks' actions reach the bus, within max_relative_target;
-- `lerobot-rollout --strategy.type=episodic --robot.type=so100_sim` records a dataset (a subprocess: the
-  plugin's robot type needs no patching);
+- `examples/so100/sim_workflow.sh`, the README's SO-100 example: `lerobot-rollout --strategy.type=episodic
+  --robot.type=so100_sim` records demos (a subprocess: the plugin's robot type needs no patching), labels,
+  `lerobot-train` trains a critic, `lerobot-rollout` runs it;
 - `lerobot-record --robot.type=so100_sim --teleop.type=so100_leader` (leader on a fake bus replaying a
   scripted motion) records demos, which `lerobot-jiti-annotate` turns into a rewarded dataset;
 - `--inference.type=rtc` is refused with a clear message.
@@ -87,36 +88,6 @@ def test_rollout_on_so100_follower_sends_the_chosen_chunks_to_the_bus(so100_jiti
     assert all(camera.frames > 0 for camera in hardware.cameras)
 
 
-def test_episodic_rollout_on_so100_sim_records_a_dataset(so100_jiti, tmp_path):
-    root = tmp_path / "rollout_dataset"
-    stats = tmp_path / "jiti_stats"
-    result = subprocess.run([
-        str(BIN / "lerobot-rollout"), "--robot.type=so100_sim", f"--robot.cameras={SIM_CAMERAS}",
-        "--robot.control_fps=10", f"--policy.path={so100_jiti}", f"--policy.stats_dir={stats}",
-        "--strategy.type=episodic", "--dataset.repo_id=local/rollout_so100_sim", f"--dataset.root={root}",
-        "--dataset.num_episodes=2", "--dataset.episode_time_s=2", "--dataset.reset_time_s=0", "--dataset.fps=10",
-        f"--dataset.single_task={TASK}", "--dataset.push_to_hub=false", "--fps=10", "--device=cpu",
-        "--play_sounds=false",
-    ], capture_output=True, text=True, timeout=600)
-    assert result.returncode == 0, result.stderr[-4000:]
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-    dataset = LeRobotDataset("local/rollout_so100_sim", root=root, video_backend="pyav")
-    # 2 s at 10 Hz per episode; a loaded machine drops ticks (the loop is real time), it never adds any
-    assert dataset.meta.total_episodes == 2 and all(3 <= n <= 21 for n in dataset.meta.episodes["length"])
-    features = dataset.meta.features
-    assert features["observation.state"]["names"] == [f"{m}.pos" for m in MOTORS]
-    assert features["action"]["names"] == [f"{m}.pos" for m in MOTORS]
-    assert features["observation.images.front"]["dtype"] == "video"
-    assert tuple(features["observation.images.wrist"]["shape"]) == (48, 64, 3)
-    assert "next.reward" not in features  # a rollout records no reward: label it with the annotator
-    assert dataset.meta.robot_type == "so100_sim"
-    frame = dataset[3]
-    assert frame["observation.images.front"].shape == (3, 48, 64) and frame["task"] == TASK
-    episodes = [json.loads(line) for line in (stats / "jiti_episodes.jsonl").read_text().splitlines()]
-    assert len(episodes) >= 1 and all(e["decisions"] > 0 for e in episodes)
-
-
 def test_record_teleop_demos_on_so100_sim_and_annotate(tmp_path, monkeypatch):
     from lerobot.scripts.lerobot_record import main
 
@@ -154,8 +125,8 @@ def test_record_teleop_demos_on_so100_sim_and_annotate(tmp_path, monkeypatch):
         {"episode": 0, "start": start, "end": end, "label": "elegant", "criterion": "task_sequence",
          "labelled_by": "human:test"},
         {"episode": 1, "start": 0, "end": 1, "label": "violation", "criterion": "collision_free"}]}))
-    subprocess.run([str(BIN / "lerobot-jiti-annotate"), f"--root={root}", f"--segments={segments}",
-                    f"--output-root={tmp_path / 'rewarded'}"], check=True, capture_output=True, timeout=300)
+    subprocess.run([str(BIN / "lerobot-jiti-annotate"), f"--dataset.root={root}", f"--segments={segments}",
+                    f"--new_root={tmp_path / 'rewarded'}"], check=True, capture_output=True, timeout=300)
     rewarded = LeRobotDataset("local/so100_sim_demos_rewarded", root=tmp_path / "rewarded", video_backend="pyav")
     reward = np.asarray(rewarded.hf_dataset.with_format("numpy")["next.reward"]).reshape(-1)
     expected = np.zeros(sum(lengths), dtype=np.float32)
@@ -174,10 +145,15 @@ def test_rtc_inference_is_refused_with_a_clear_message(so100_jiti):
     assert "--inference.type=sync" in result.stderr
 
 
-@pytest.mark.long  # the whole SO-100 example (~2.5 min); its steps are tested one by one in the default run
-@pytest.mark.slow
+@pytest.mark.slow  # the README's whole SO-100 example (~2.5 min on the 2-core CPU), in the default run
 def test_sim_workflow_example_runs_end_to_end(tmp_path):
-    """examples/so100/sim_workflow.sh: demos -> labels -> lerobot-train (critic) -> lerobot-rollout with jiti."""
+    """examples/so100/sim_workflow.sh: demos -> labels -> lerobot-train (critic) -> lerobot-rollout with jiti.
+
+    Both rollouts are `lerobot-rollout --strategy.type=episodic` on so100_sim: the recorded datasets have the
+    SO-100's features, and their episodes their intended length (4 s at 10 Hz = 40 frames). The loop is real
+    time, so a slow decision drops ticks: idle, the 2-core CPU records 38 / 38 demo frames and 32 with jiti (its
+    N = 8 decisions take 0.3-0.45 s). At least half is asked for (a loaded machine drops more); with the cameras'
+    shadows on (215 ms per image, before `shadows: bool = False`) the first episode had one frame."""
     import os
 
     work = tmp_path / "workflow"
@@ -188,6 +164,19 @@ def test_sim_workflow_example_runs_end_to_end(tmp_path):
     assert result.returncode == 0, result.stderr[-4000:]
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
+    intended = 40  # --dataset.episode_time_s=4 at --dataset.fps=10
+    demos = LeRobotDataset("local/rollout_so100_sim_demos", root=work / "demos", video_backend="pyav")
+    assert demos.meta.total_episodes == 2 and demos.meta.robot_type == "so100_sim"
+    assert all(intended // 2 <= n <= intended for n in demos.meta.episodes["length"]), demos.meta.episodes["length"]
+    features = demos.meta.features
+    assert features["observation.state"]["names"] == [f"{m}.pos" for m in MOTORS]
+    assert features["action"]["names"] == [f"{m}.pos" for m in MOTORS]
+    assert features["observation.images.front"]["dtype"] == "video"
+    assert tuple(features["observation.images.wrist"]["shape"]) == (96, 128, 3)
+    assert "next.reward" not in features  # a rollout records no reward: the labels add it
+    frame = demos[3]
+    assert frame["observation.images.front"].shape == (3, 96, 128) and frame["task"] == TASK
+
     rewarded = LeRobotDataset("local/so100_sim_rewarded", root=work / "rewarded", video_backend="pyav")
     assert float(np.asarray(rewarded.hf_dataset.with_format("numpy")["next.reward"]).sum()) > 0
     assert (work / "train" / "checkpoints" / "last" / "pretrained_model" / "model.safetensors").is_file()
@@ -195,4 +184,5 @@ def test_sim_workflow_example_runs_end_to_end(tmp_path):
     assert len(episodes) == 1 and episodes[0]["decisions"] > 0
     jiti_rollout = LeRobotDataset("local/rollout_so100_sim_jiti", root=work / "jiti_rollout", video_backend="pyav")
     assert jiti_rollout.meta.total_episodes == 1 and "next.reward" not in jiti_rollout.meta.features
+    assert intended // 2 <= jiti_rollout.meta.episodes["length"][0] <= intended
     assert sorted(p.name for p in (work / "plots").iterdir())[-1] == "summary.png"

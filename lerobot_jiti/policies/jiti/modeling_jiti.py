@@ -29,7 +29,7 @@ from typing import Any
 
 import torch
 from huggingface_hub import ModelCard
-from huggingface_hub.constants import SAFETENSORS_SINGLE_FILE
+from huggingface_hub.constants import CONFIG_NAME, SAFETENSORS_SINGLE_FILE
 from lerobot.configs import PreTrainedConfig
 from lerobot.policies import PreTrainedPolicy
 from lerobot.utils.constants import ACTION
@@ -37,6 +37,7 @@ from safetensors import safe_open
 from safetensors.torch import load_file
 from torch import Tensor
 
+from lerobot_jiti.atomic import atomic_write_text
 from lerobot_jiti.critic.calql import CalQL, ChunkTransitions
 from lerobot_jiti.critic.feature_cache import CachedFeatures, cache_fingerprint, default_cache_dir, load_or_build
 from lerobot_jiti.critic.networks import EleganceCritic
@@ -561,6 +562,11 @@ class JitiPolicy(PreTrainedPolicy):
         postprocessor.save_pretrained(save_directory)
         if self.config.embed_base_policy:
             embed_base_checkpoint(base_folder, save_directory)
+            # the saved config names the embedded copy: this machine's path (or Hub revision) does not travel along
+            config_file = save_directory / CONFIG_NAME
+            saved = json.loads(config_file.read_text())
+            saved.update(base_policy_path=EMBEDDED_BASE_DIR, base_policy_revision=None)
+            atomic_write_text(config_file, json.dumps(saved, indent=4))
 
     def generate_model_card(
         self,
