@@ -180,9 +180,14 @@ def test_critic_path_loads_weights_and_checks_the_base(tiny_smolvla, tiny_smolvl
     with torch.no_grad():
         for param in trained.critic.parameters():
             param.add_(0.5)
+        for param in trained.calql.parameters():  # the training state: target critic, actor, multiplier
+            param.add_(0.25)
     trained.save_pretrained(tmp_path / "critic")
     loaded = make_policy(tiny_smolvla, critic_path=str(tmp_path / "critic"), mode="full", num_candidates=2)
     for a, b in zip(trained.critic.state_dict().values(), loaded.critic.state_dict().values(), strict=True):
+        torch.testing.assert_close(a, b)
+    # the checkpoint's Cal-QL state comes along (training continues from it), not a fresh one
+    for a, b in zip(trained.calql.state_dict().values(), loaded.calql.state_dict().values(), strict=True):
         torch.testing.assert_close(a, b)
     with pytest.raises(ValueError, match="critic_action_dim: critic 7 vs this policy 6"):
         make_policy(tiny_smolvla_6d, critic_path=str(tmp_path / "critic"), mode="full", num_candidates=2)

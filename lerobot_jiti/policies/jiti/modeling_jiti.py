@@ -107,8 +107,6 @@ class JitiPolicy(PreTrainedPolicy):
             refinement_model=config.critic_refinement_model,
             refinement_tokens=config.critic_refinement_tokens,
         )
-        if config.critic_path:
-            self._load_critic_weights(config.critic_path)
         # Cal-QL's training-only state (target critic, auxiliary actor, action box): saved, never used to act.
         self.calql = CalQL(
             self.critic,
@@ -116,6 +114,8 @@ class JitiPolicy(PreTrainedPolicy):
             actor_hidden_dims=tuple(config.actor_hidden_dims),
             initial_temperature=config.actor_initial_temperature,
         )
+        if config.critic_path:  # after Cal-QL exists, so that the checkpoint's training state is loaded too
+            self._load_critic_weights(config.critic_path)
         # Critic training state, prepared only when lerobot-train hands over the dataset.
         self._frame_table: FrameTable | None = None
         self._feature_cache: CachedFeatures | None = None
@@ -207,15 +207,12 @@ class JitiPolicy(PreTrainedPolicy):
             self.critic.load_state_dict(critic_state, strict=True)
         except RuntimeError as err:
             raise ValueError(f"critic weights in {weights} do not fit the critic this config builds: {err}") from err
-        calql = getattr(self, "calql", None)
-        if calql is None:
-            return
         training_state = {k.removeprefix("calql."): v for k, v in state.items() if k.startswith("calql.")}
         try:
-            calql.load_state_dict(training_state, strict=True)
+            self.calql.load_state_dict(training_state, strict=True)
         except RuntimeError:
             logger.info("No matching Cal-QL training state in %s: the target critic restarts from the critic", weights)
-            calql.target_critic.load_state_dict(self.critic.state_dict())
+            self.calql.target_critic.load_state_dict(self.critic.state_dict())
 
     # --- nn.Module plumbing --------------------------------------------------------------------------
     def _apply(self, fn, recurse: bool = True):
