@@ -155,6 +155,28 @@ def test_actor_source_uses_importance_weights_and_trains_actor_and_temperature()
     assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in calql.actor.net.parameters())
 
 
+def test_actor_source_weights_each_ood_sample_by_its_density():
+    """With Q = 0 everywhere the CQL difference is the logsumexp of the negative log-densities alone: >= log M -
+    log U from the M uniform chunks (U = 0.5^(K*D) on the [-1, 1] box), where the unweighted logsumexp over the
+    same 3 M samples would be log 3M."""
+    num_samples, k, action_dim = 4, 2, 2
+    settings = CalQLSettings(discount=0.9, chunk_length=k, num_samples=num_samples, policy_samples="actor")
+    critic = _constant_critic(0.0, action_dim=action_dim, k=k)
+    calql = CalQL(critic, settings, actor_hidden_dims=(8,))
+    batch = ChunkTransitions(
+        features=torch.randn(5, 3),
+        next_features=torch.randn(5, 3),
+        actions=torch.zeros(5, k, action_dim),
+        chunk_reward=torch.zeros(5),
+        has_next=torch.ones(5, dtype=torch.bool),
+        mc_return=torch.full((5,), -10.0),  # below every Q: the calibration lifts nothing
+    )
+    _, info = calql.loss(critic, batch, torch.Generator().manual_seed(0))
+    assert calql.box.log_density().item() == pytest.approx(-k * action_dim * math.log(2))
+    assert info["cql_diff"] >= math.log(num_samples) + k * action_dim * math.log(2) - 1e-5
+    assert info["cql_diff"] > math.log(3 * num_samples) + 1.0
+
+
 def test_actor_loss_does_not_train_the_critic():
     settings = CalQLSettings(discount=0.9, chunk_length=2, num_samples=2, cql_alpha=0.0)
     critic = EleganceCritic(3, 2, 2, hidden_dims=(8,))
@@ -211,8 +233,8 @@ def test_critic_learns_to_rank_held_out_chunks(policy_samples):
             chunk_reward=rewards[idx],
             has_next=torch.rand(128, generator=generator) < 0.5,
             mc_return=rewards[idx],
-            base_candidates=behaviour(features[idx]).unsqueeze(1).expand(-1, 4, -1, -1).contiguous(),
-            next_base_candidates=behaviour(features[next_idx]).unsqueeze(1).expand(-1, 4, -1, -1).contiguous(),
+            base_candidates=torch.stack([behaviour(features[idx]) for _ in range(4)], dim=1),  # 4 distinct draws
+            next_base_candidates=torch.stack([behaviour(features[next_idx]) for _ in range(4)], dim=1),
         )
         loss, _ = calql.loss(critic, batch, generator)
         optimizer.zero_grad()

@@ -53,8 +53,12 @@ def test_cached_features_equal_live_features(tiny_smolvla, reward_dataset, tmp_p
     torch.testing.assert_close(next_live[has_next], cached_next, atol=1e-5, rtol=1e-5)
 
 
-def test_forward_trains_only_the_critic_side(tiny_smolvla, reward_dataset, tmp_path):
-    policy = make_policy(tiny_smolvla, reward_dataset, tmp_path / "cache")
+@pytest.mark.parametrize("cached", [True, False], ids=["feature-cache", "live-base"])
+def test_forward_trains_only_the_critic_side(cached, tiny_smolvla, reward_dataset, tmp_path):
+    """The base gets no gradient: trivially with the cache (it does not run), and on the live path, where its
+    forward pass builds the features of every step."""
+    policy = (make_policy(tiny_smolvla, reward_dataset, tmp_path / "cache") if cached
+              else make_policy(tiny_smolvla, reward_dataset, feature_cache=False))
     policy.train()
     loss, info = policy.forward(training_batch(policy, reward_dataset))
     loss.backward()
@@ -93,11 +97,25 @@ def test_base_candidate_source_is_cached(tiny_smolvla, reward_dataset, tmp_path)
     assert torch.isfinite(loss) and "actor_entropy" not in info
 
 
-def test_uncached_training_matches_cached_shapes(tiny_smolvla, reward_dataset):
-    policy = make_policy(tiny_smolvla, reward_dataset, feature_cache=False)
-    assert policy._feature_cache is None
-    loss, info = policy.forward(training_batch(policy, reward_dataset))
-    assert torch.isfinite(loss) and info["td_loss"] >= 0
+def test_uncached_training_gives_the_cached_loss(tiny_smolvla, reward_dataset, tmp_path):
+    """The live-base path (feature_cache=False) and the cache give one loss on one batch: the same features,
+    the same s' where there is no next state (s_t in both), the same OOD draws (same RNG state)."""
+    cached = make_policy(tiny_smolvla, reward_dataset, tmp_path / "cache")
+    uncached = make_policy(tiny_smolvla, reward_dataset, feature_cache=False)
+    assert uncached._feature_cache is None and cached._feature_cache is not None
+    uncached.load_state_dict(cached.state_dict())
+    batch = training_batch(cached, reward_dataset, batch_size=16)
+    assert bool(batch["observation.state_is_pad"][:, 1].any()), "the batch should hold a frame with no next state"
+    losses = []
+    for policy in (cached, uncached):
+        torch.manual_seed(7)
+        loss, info = policy.forward({k: v.clone() if torch.is_tensor(v) else v for k, v in batch.items()})
+        losses.append((loss, info))
+    (cached_loss, cached_info), (live_loss, live_info) = losses
+    assert torch.isfinite(cached_loss)
+    torch.testing.assert_close(live_loss, cached_loss, atol=1e-4, rtol=1e-4)
+    for key in ("td_loss", "cql_diff", "q_data", "td_target", "mc_return", "bound_rate"):
+        assert abs(live_info[key] - cached_info[key]) <= 1e-4 * max(1.0, abs(cached_info[key])), key
 
 
 def test_stale_cache_is_rebuilt_not_read(tiny_smolvla, reward_dataset, tmp_path, caplog):
