@@ -46,7 +46,7 @@ def _build_checkpoint(folder: Path, base_size: str, num_candidates: int, device:
     base = build_tiny_smolvla(folder / "base", state_dim=6, action_dim=6, camera_names=("front", "wrist"),
                               image_size=128, vlm_size="tiny" if base_size == "tiny" else "smolvla")
     config = JitiConfig(base_policy_path=str(base), device=device, push_to_hub=False, seed=0,
-                        num_candidates=num_candidates)
+                        num_candidates=num_candidates, critic_errors="raise")  # a fault is no timing
     JitiPolicy(config).save_pretrained(folder / "jiti")
     return folder / "jiti"
 

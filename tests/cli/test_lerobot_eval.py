@@ -25,6 +25,7 @@ def lerobot_eval(output_dir: Path, *policy_args: str, seed: int = 1000, in_proce
     args = [
         *policy_args,
         "--policy.device=cpu",
+        "--policy.critic_errors=raise",  # a critic fault fails the test instead of running the base
         f"--policy.stats_dir={output_dir}",
         "--env.type=jiti_reach",
         "--env.episode_length=20",

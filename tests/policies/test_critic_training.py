@@ -23,7 +23,7 @@ REPO_ID = "local/jiti_synthetic"
 
 
 def make_policy(base: Path, dataset: Path | None, cache_dir: Path | None = None, **overrides) -> JitiPolicy:
-    settings = {"critic_chunk_length": 3, "device": "cpu", "seed": 0, **overrides}
+    settings = {"critic_chunk_length": 3, "device": "cpu", "seed": 0, "critic_errors": "raise", **overrides}
     if cache_dir is not None:
         settings["feature_cache_dir"] = str(cache_dir)
     config = JitiConfig(base_policy_path=str(base), **settings)

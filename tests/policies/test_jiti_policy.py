@@ -14,7 +14,8 @@ from tests.sampling.test_samplers import smolvla_batch
 
 
 def make_policy(base, **overrides) -> JitiPolicy:
-    settings = dict(base_policy_path=str(base), device="cpu", push_to_hub=False, seed=0)
+    # a critic fault fails the test instead of passing for the base (the fall-back has its own test)
+    settings = dict(base_policy_path=str(base), device="cpu", push_to_hub=False, seed=0, critic_errors="raise")
     settings.update(overrides)
     return JitiPolicy(JitiConfig(**settings))
 
@@ -124,17 +125,22 @@ def test_nan_critic_falls_back_to_the_base_chunk(tiny_smolvla, caplog):
 
 
 def test_critic_exception_falls_back_and_logs_once(tiny_smolvla, caplog, monkeypatch):
-    policy = make_policy(tiny_smolvla, mode="jiti", threshold=0.0)
-
     def broken(*args, **kwargs):
         raise RuntimeError("boom")
 
+    policy = make_policy(tiny_smolvla, mode="jiti", threshold=0.0, critic_errors="fall_back")  # the default
     monkeypatch.setattr(policy.critic, "score", broken)
     batch = smolvla_batch(tiny_smolvla)
     with caplog.at_level("WARNING"):
         run_decisions(policy, batch, 30)
     assert caplog.text.count("critic failed") == 1
     assert all(s["interventions"] == 0 and s["critic_failures"] == 3 for s in policy.episode_statistics)
+    strict = make_policy(tiny_smolvla, mode="jiti", threshold=0.0, critic_errors="raise")
+    monkeypatch.setattr(strict.critic, "score", broken)
+    with pytest.raises(RuntimeError, match="boom"):
+        run_decisions(strict, batch, 1)
+    with pytest.raises(JitiSettingsError, match="critic_errors"):
+        JitiConfig(base_policy_path="x", device="cpu", critic_errors="ignore")
 
 
 def test_train_mode_keeps_the_base_frozen(tiny_smolvla):

@@ -39,7 +39,8 @@ def so100_jiti(tmp_path_factory) -> Path:
 
     root = tmp_path_factory.mktemp("so100_jiti")
     base = build_tiny_smolvla(root / "base", state_dim=6, action_dim=6, camera_names=("front", "wrist"))
-    JitiPolicy(JitiConfig(base_policy_path=str(base), device="cpu", push_to_hub=False, seed=0)).save_pretrained(
+    JitiPolicy(JitiConfig(base_policy_path=str(base), device="cpu", push_to_hub=False, seed=0,
+                          critic_errors="raise")).save_pretrained(
         root / "jiti")
     return root / "jiti"
 

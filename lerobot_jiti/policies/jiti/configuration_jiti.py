@@ -30,6 +30,7 @@ SAMPLER_CHOICES = ("auto", "shared_prefix", "naive", "diffusion", "perturbation"
 FEATURE_SOURCES = ("auto", "base", "observation")
 REFINEMENT_HEADS = ("mlp", "vlm")
 REWARD_SCHEMES = ("segment", "binary")
+CRITIC_ERROR_HANDLING = ("fall_back", "raise")
 
 
 class JitiSettingsError(Exception):
@@ -159,6 +160,10 @@ class JitiConfig(PreTrainedConfig):
     # Which candidate to execute when intervening: "best" (argmax Q), "median", "worst" (case study) or
     # "random" (uniform, ignores Q: the random-choice baseline).
     selection: str = "best"
+    # What a critic exception at a decision does: "fall_back" executes the base's own chunk and warns once (a
+    # robot never stops for a critic fault; the episode statistics count it), "raise" stops with the error
+    # (tests, benchmarks, debugging: a broken critic never passes for the base policy).
+    critic_errors: str = "fall_back"
     # Seed of the sampling noise and of random selection: every episode gets private streams seeded from
     # (seed, task, episode number of that task), independent of batch size and other RNG use
     # (`sampling/noise_streams.py`). None: torch's seed when the policy is built, i.e. `lerobot-eval --seed`.
@@ -288,6 +293,10 @@ class JitiConfig(PreTrainedConfig):
         if self.selection not in SelectionRule._value2member_map_:
             raise JitiSettingsError(
                 f"--policy.selection={self.selection!r} is not one of {[s.value for s in SelectionRule]}"
+            )
+        if self.critic_errors not in CRITIC_ERROR_HANDLING:
+            raise JitiSettingsError(
+                f"--policy.critic_errors={self.critic_errors!r} is not one of {list(CRITIC_ERROR_HANDLING)}"
             )
         if self.sampler not in SAMPLER_CHOICES:
             raise JitiSettingsError(f"--policy.sampler={self.sampler!r} is not one of {list(SAMPLER_CHOICES)}")

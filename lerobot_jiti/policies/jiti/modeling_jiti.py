@@ -371,10 +371,13 @@ class JitiPolicy(PreTrainedPolicy):
         return encoding.features
 
     def _score(self, features: Tensor, candidates: Tensor) -> Tensor | None:
-        """(B, N) min-ensemble critic values, or None if the critic raised (logged once)."""
+        """(B, N) min-ensemble critic values, or None if the critic raised (logged once; with
+        `critic_errors="raise"` the error propagates)."""
         try:
             scores = self.critic.score(features, candidates)
         except Exception as err:  # a critic failure must never stop the robot: fall back to the base chunk
+            if self.config.critic_errors == "raise":
+                raise
             self._warn_once("critic_error", f"critic failed ({type(err).__name__}: {err}); executing base chunks")
             return None
         if not bool(torch.isfinite(scores).all()):
