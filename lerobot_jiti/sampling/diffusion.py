@@ -3,11 +3,15 @@
 The global conditioning vector (image features + state over `n_obs_steps`) is computed once per decision,
 repeated N times, and fed to the U-Net sampling loop; it doubles as the critic's state features.
 DDPM adds per-step noise from torch's RNG inside the scheduler: with the same RNG state, candidate 0 equals
-the base's own chunk because the default chunk is always decoded alone, before the other candidates.
+the base's own chunk because the default chunk is always decoded alone, before the other candidates. That noise
+is not drawn from jiti's per-episode streams (the scheduler takes one generator for the whole batch), so a DDPM
+base's episodes are the same across runs only with the same batch layout and RNG history; a warning says so.
+DDIM (`noise_scheduler_type=DDIM`) is deterministic given the initial noise, which the streams do give.
 """
 
 from __future__ import annotations
 
+import logging
 from collections import deque
 from typing import Any
 
@@ -19,6 +23,8 @@ from torch import Tensor
 
 from lerobot_jiti.sampling.base import CandidateSampler, Encoding
 
+logger = logging.getLogger(__name__)
+
 
 class DiffusionSampler(CandidateSampler):
     """Shared observation encoding for LeRobot's DiffusionPolicy."""
@@ -28,6 +34,13 @@ class DiffusionSampler(CandidateSampler):
 
     def __init__(self, base: DiffusionPolicy):
         super().__init__(base)
+        if base.config.noise_scheduler_type == "DDPM":
+            logger.warning(
+                "This diffusion base samples with DDPM, whose per-step noise comes from torch's global RNG, not from "
+                "jiti's per-episode noise streams: an episode's candidates (and paired comparisons between runs) "
+                "repeat only with the same batch layout and RNG history. A DDIM base (noise_scheduler_type=DDIM) "
+                "is deterministic given the streams' initial noise."
+            )
         self.reset()
 
     @property

@@ -22,8 +22,10 @@ def build_tiny_state_policy(
     action_dim: int = 7,
     n_action_steps: int = 8,
     seed: int = 0,
+    noise_scheduler_type: str = "DDPM",
 ) -> Path:
-    """Write a tiny `diffusion` or `act` checkpoint to `output_dir` and return it."""
+    """Write a tiny `diffusion` (DDPM by default, LeRobot's default; or DDIM) or `act` checkpoint to `output_dir`
+    and return it."""
     input_features = {
         "observation.state": PolicyFeature(type=FeatureType.STATE, shape=(state_dim,)),
         "observation.environment_state": PolicyFeature(type=FeatureType.ENV, shape=(env_dim,)),
@@ -41,6 +43,7 @@ def build_tiny_state_policy(
             down_dims=(16, 32),
             diffusion_step_embed_dim=16,
             num_inference_steps=5,
+            noise_scheduler_type=noise_scheduler_type,
             **common,
         )
     elif policy_type == "act":

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import logging
+
 import pytest
 import torch
 
@@ -101,6 +103,18 @@ def test_deterministic_base_without_fallback_is_refused(tiny_act):
     base = load_base_policy(str(tiny_act), None, "cpu")
     with pytest.raises(ValueError, match="no candidate sampler.*allow_fallback_sampler"):
         make_sampler(base, "auto", allow_fallback=False, perturbation_scale=0.1)
+
+
+def test_a_ddpm_base_is_warned_about_a_ddim_one_is_not(tiny_diffusion, tmp_path, caplog):
+    from lerobot_jiti.sampling.diffusion import DiffusionSampler
+    from lerobot_jiti.testing.tiny_policies import build_tiny_state_policy
+
+    ddim = build_tiny_state_policy("diffusion", tmp_path / "ddim", noise_scheduler_type="DDIM")
+    with caplog.at_level(logging.WARNING, logger="lerobot_jiti.sampling.diffusion"):
+        DiffusionSampler(load_base_policy(str(ddim), None, "cpu"))
+        assert "DDPM" not in caplog.text
+        DiffusionSampler(load_base_policy(str(tiny_diffusion), None, "cpu"))
+    assert "samples with DDPM" in caplog.text and "noise_scheduler_type=DDIM" in caplog.text
 
 
 def test_sampler_choice_must_fit_the_base(tiny_diffusion):
