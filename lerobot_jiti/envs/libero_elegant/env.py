@@ -62,8 +62,13 @@ from lerobot_jiti.envs.libero_elegant.tasks import (  # noqa: E402
     ENV_STATE_DIM,
     HAND_TO_OBJECT_SLICE,
     MAX_NEIGHBOURS,
+    OBJECT_POSITION_SLICE,
+    OBJECT_QUAT_SLICE,
     OBJECT_TO_TARGET_SLICE,
     STATE_DIM,
+    TARGET_CENTRE_SLICE,
+    neighbour_position_slice,
+    neighbour_quat_slice,
     ElegantTask,
     get_task,
 )
@@ -183,8 +188,10 @@ class LiberoElegantEnv(LiberoEnv):
         image = np.full((size, size, 3), 235, dtype=np.uint8)
         eef = np.array(self._env.env.robots[0].controller.ee_pos)
         state = self._environment_state(eef)
-        points = [(state[7:10], (40, 160, 60)), (state[:3], (210, 40, 40)), (eef, (0, 0, 0))]
-        points += [(state[10 + 7 * i : 13 + 7 * i], (50, 80, 200)) for i in range(len(self.elegant_task.neighbours[:MAX_NEIGHBOURS]))]
+        points = [(state[TARGET_CENTRE_SLICE], (40, 160, 60)), (state[OBJECT_POSITION_SLICE], (210, 40, 40)),
+                  (eef, (0, 0, 0))]
+        points += [(state[neighbour_position_slice(i)], (50, 80, 200))
+                   for i in range(len(self.elegant_task.neighbours[:MAX_NEIGHBOURS]))]
         for position, colour in points:
             col = int((position[1] / half_extent + 1) / 2 * (size - 1))
             row = int((1 - (position[0] / half_extent + 1) / 2) * (size - 1))
@@ -197,15 +204,14 @@ class LiberoElegantEnv(LiberoEnv):
         inner = self._env.env
         task = self.elegant_task
         state = np.zeros(ENV_STATE_DIM)
-        state[:3] = body_position(inner, task.manipulated)
-        state[3:7] = _body_quat(inner, task.manipulated)
-        state[7:10] = inner.object_states_dict[task.target].get_geom_state()["pos"]
+        state[OBJECT_POSITION_SLICE] = body_position(inner, task.manipulated)
+        state[OBJECT_QUAT_SLICE] = _body_quat(inner, task.manipulated)
+        state[TARGET_CENTRE_SLICE] = inner.object_states_dict[task.target].get_geom_state()["pos"]
         for i, name in enumerate(task.neighbours[:MAX_NEIGHBOURS]):
-            offset = 10 + 7 * i
-            state[offset : offset + 3] = body_position(inner, name)
-            state[offset + 3 : offset + 7] = _body_quat(inner, name)
-        state[HAND_TO_OBJECT_SLICE] = state[:3] - eef_position
-        state[OBJECT_TO_TARGET_SLICE] = state[7:10] - state[:3]
+            state[neighbour_position_slice(i)] = body_position(inner, name)
+            state[neighbour_quat_slice(i)] = _body_quat(inner, name)
+        state[HAND_TO_OBJECT_SLICE] = state[OBJECT_POSITION_SLICE] - eef_position
+        state[OBJECT_TO_TARGET_SLICE] = state[TARGET_CENTRE_SLICE] - state[OBJECT_POSITION_SLICE]
         return state
 
     # --- episode ---------------------------------------------------------------------------------------

@@ -20,10 +20,26 @@ BDDL_DIR = Path(__file__).parent / "bddl"
 #: 36 000-update diffusion base never did, see docs/results.md).
 STATE_DIM = 8
 MAX_NEIGHBOURS = 5
-POSES_DIM = 7 + 3 + 7 * MAX_NEIGHBOURS  # the absolute part: object pose, target centre, neighbour poses
+POSE_DIM = 7  # position 3, quaternion 4
+OBJECT_POSITION_SLICE = slice(0, 3)
+OBJECT_QUAT_SLICE = slice(3, POSE_DIM)
+TARGET_CENTRE_SLICE = slice(POSE_DIM, POSE_DIM + 3)
+POSES_DIM = TARGET_CENTRE_SLICE.stop + POSE_DIM * MAX_NEIGHBOURS  # the absolute part: object, target, neighbours
 HAND_TO_OBJECT_SLICE = slice(POSES_DIM, POSES_DIM + 3)
 OBJECT_TO_TARGET_SLICE = slice(HAND_TO_OBJECT_SLICE.stop, HAND_TO_OBJECT_SLICE.stop + 3)
 ENV_STATE_DIM = OBJECT_TO_TARGET_SLICE.stop
+
+
+def neighbour_position_slice(index: int) -> slice:
+    """Where neighbour `index`'s position sits in the environment state (its quaternion follows)."""
+    start = TARGET_CENTRE_SLICE.stop + POSE_DIM * index
+    return slice(start, start + 3)
+
+
+def neighbour_quat_slice(index: int) -> slice:
+    """Where neighbour `index`'s quaternion sits in the environment state."""
+    start = neighbour_position_slice(index).stop
+    return slice(start, start + 4)
 #: Object kinds that look the same turned about their up axis (bowls, plates, cans): IsOrientationAligned checks
 #: only their tilt, not their turn.
 TURN_SYMMETRIC_OBJECTS = ("akita_black_bowl", "plate", "alphabet_soup", "tomato_sauce")
