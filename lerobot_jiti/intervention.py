@@ -19,14 +19,11 @@ and a row whose scores are all non-finite falls back to candidate 0 (the base po
 
 from __future__ import annotations
 
-import logging
 from dataclasses import dataclass, field
 from enum import StrEnum
 
 import torch
 from torch import Tensor
-
-logger = logging.getLogger(__name__)
 
 
 class JitiMode(StrEnum):

@@ -24,8 +24,6 @@ from tqdm import tqdm
 
 from lerobot_jiti.cli_parser import FlagParser
 
-logger = logging.getLogger(__name__)
-
 #: The criterion each violation style breaks (what its episodes must flag).
 STYLE_CRITERION = {
     "premature_release": "task_sequence",

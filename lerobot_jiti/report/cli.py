@@ -26,7 +26,6 @@ from lerobot_jiti.cli_parser import FlagParser
 from lerobot_jiti.envs.libero_elegant.constraints import CRITERIA
 from lerobot_jiti.envs.libero_elegant.outcome import FAILURE_MODES
 
-logger = logging.getLogger(__name__)
 ENV_EPISODES = "libero_elegant_episodes.jsonl"  # the env's EPISODES_FILE (not imported: that loads LIBERO)
 JITI_EPISODES = "jiti_episodes.jsonl"
 STILL_AT_END_STEPS = 40  # a failure whose hand was still this many final steps (2 s) is counted as frozen

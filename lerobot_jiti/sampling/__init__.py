@@ -2,15 +2,11 @@
 
 from __future__ import annotations
 
-import logging
 from collections.abc import Callable
 
 from lerobot.policies import PreTrainedPolicy
 
 from lerobot_jiti.sampling.base import CandidateSampler, Encoding
-
-logger = logging.getLogger(__name__)
-
 
 
 def _make_shared_prefix(base: PreTrainedPolicy) -> CandidateSampler:

@@ -12,15 +12,12 @@ the chunk the base policy's own ``predict_action_chunk(batch, noise=noise)`` ret
 from __future__ import annotations
 
 import abc
-import logging
 from dataclasses import dataclass
 from typing import Any
 
 import torch
 from lerobot.policies import PreTrainedPolicy
 from torch import Tensor
-
-logger = logging.getLogger(__name__)
 
 
 @dataclass
