@@ -145,6 +145,14 @@ def test_dataset_without_rewards_names_the_annotation_tool(tiny_smolvla, unrewar
         make_policy(tiny_smolvla, unrewarded_dataset, tmp_path / "cache")
 
 
+def test_a_dataset_of_another_action_size_than_the_base_is_refused_by_name(tiny_smolvla_6d, reward_dataset, tmp_path):
+    """A 7-D dataset for a 6-D base: one message naming the feature and both sizes, before any tensor meets the
+    base (it was a tensor-size RuntimeError from inside the base)."""
+    with pytest.raises(ValueError, match=r"has 7 values of `action` per frame, the base policy 6: train the critic"):
+        make_policy(tiny_smolvla_6d, reward_dataset, tmp_path / "cache")
+    assert not (tmp_path / "cache").exists()  # refused before the feature cache was built
+
+
 def test_k_longer_than_episodes_is_refused(tiny_smolvla, reward_dataset, tmp_path):
     from lerobot_jiti.testing.tiny_smolvla import build_tiny_smolvla
 

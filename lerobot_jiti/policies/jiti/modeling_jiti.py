@@ -57,6 +57,7 @@ from lerobot_jiti.policies.jiti.training import (
     batch_frame_index,
     batch_rewards,
     check_dataset,
+    check_dataset_fits_base,
     chunk_action_box,
     next_state_mask,
     read_frame_table,
@@ -396,6 +397,7 @@ class JitiPolicy(PreTrainedPolicy):
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
         check_dataset(dataset_meta, config.reward_scheme, config.binary_success_key, config.critic_chunk_length)
+        check_dataset_fits_base(dataset_meta, self._base.config)
         dataset = LeRobotDataset(dataset_meta.repo_id, root=dataset_meta.root)  # opened once, read twice
         table = read_frame_table(dataset, config.reward_scheme, config.binary_success_key, config.discount)
         self._frame_table = table

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from lerobot.configs.types import FeatureType
 from lerobot.utils.constants import ACTION, REWARD
 from torch import Tensor
 
@@ -73,6 +74,25 @@ def check_dataset(dataset_meta: Any, reward_scheme: str, binary_success_key: str
             f"transition: use a smaller --policy.critic_chunk_length, or remove those episodes "
             "(lerobot-edit-dataset --operation.type=delete_episodes)"
         )
+
+
+def check_dataset_fits_base(dataset_meta: Any, base_config: Any) -> None:
+    """Refuse a dataset whose action or non-image observations differ in size from what the base reads and
+    writes: the frozen base could not encode its frames, nor the critic score its chunks (a tensor-size error
+    from deep inside the base otherwise)."""
+    features = dataset_meta.features
+    where = f"dataset {dataset_meta.repo_id!r} ({dataset_meta.root})"
+    expected = {**base_config.input_features, **base_config.output_features}
+    for key, feature in expected.items():
+        if feature.type is FeatureType.VISUAL:  # stored as (H, W, C) and resized by the processors: not compared
+            continue
+        if key not in features:
+            raise ValueError(f"{where} has no `{key}`, which the base policy reads: record it, or wrap a base "
+                             "trained on this dataset's features")
+        size, base_size = int(np.prod(features[key]["shape"])), int(np.prod(feature.shape))
+        if size != base_size:
+            raise ValueError(f"{where} has {size} values of `{key}` per frame, the base policy {base_size}: train the "
+                             "critic on data with the base's robot and features, or wrap a base trained on this dataset")
 
 
 def read_frame_table(dataset: Any, reward_scheme: str, binary_success_key: str | None, discount: float) -> FrameTable:
