@@ -120,6 +120,7 @@ def write_calibrated_checkpoint(checkpoint: Path, window: dict, output: Path, em
     from lerobot_jiti.policies.jiti.base_loading import (
         EMBEDDED_BASE_DIR,
         embed_base_checkpoint,
+        refer_to_embedded_base,
         resolve_checkpoint_folder,
     )
     from lerobot_jiti.policies.jiti.configuration_jiti import JitiConfig
@@ -145,8 +146,8 @@ def write_calibrated_checkpoint(checkpoint: Path, window: dict, output: Path, em
             base = resolve_checkpoint_folder(config["base_policy_path"], config.get("base_policy_revision"),
                                              what="base policy")
             embed_base_checkpoint(base, partial)
-        if embed_base:  # loading prefers the embedded copy; the trainer's local path must not travel along
-            config.update(embed_base_policy=True, base_policy_path=EMBEDDED_BASE_DIR, base_policy_revision=None)
+        if embed_base:  # loading prefers the embedded copy
+            refer_to_embedded_base(config)
         (partial / "config.json").write_text(json.dumps(config, indent=4) + "\n")
         PreTrainedConfig.from_pretrained(partial)  # the edited config must still validate
     except Exception:

@@ -61,15 +61,15 @@ def wrap_checkpoint(output_dir: Path, critic_path: str | None, overrides: Sequen
     from draccus.utils import ParsingError
     from lerobot.configs.policies import PreTrainedConfig
 
-    from lerobot_jiti.policies.jiti.base_loading import resolve_checkpoint_folder
+    from lerobot_jiti.policies.jiti.base_loading import EMBEDDED_BASE_DIR, resolve_checkpoint_folder
     from lerobot_jiti.policies.jiti.configuration_jiti import JitiConfig
     from lerobot_jiti.policies.jiti.modeling_jiti import JitiPolicy
 
     output_dir = Path(output_dir).expanduser().resolve()
     if output_dir.exists():
         raise WrapError(f"--output_dir {output_dir} already exists; choose a new folder (nothing was written)")
-    given = {override.split("=", 1)[0] for override in overrides}
-    if any(o.split("=", 1)[0] == "--push_to_hub" and o.split("=", 1)[1].lower() == "true" for o in overrides):
+    given = dict(override.split("=", 1) for override in overrides)  # --field -> value
+    if given.get("--push_to_hub", "").lower() == "true":
         raise WrapError("lerobot-jiti-wrap writes a folder and pushes nothing: upload it afterwards with "
                         "`hf upload <repo_id> <--output_dir>` (its README.md is the model card)")
     if critic_path is None and "--base_policy_path" not in given:
@@ -85,8 +85,8 @@ def wrap_checkpoint(output_dir: Path, critic_path: str | None, overrides: Sequen
             if not isinstance(config, JitiConfig):
                 raise WrapError(f"--policy.critic_path {critic_path} holds a {config.type!r} policy, not a jiti "
                                 "checkpoint: pass it as --policy.base_policy_path to wrap it with a new critic")
-            if "--base_policy_path" in given and (folder / "base_policy").is_dir():
-                raise WrapError(f"{critic_path} embeds its base (base_policy/), which its critic was trained on; "
+            if "--base_policy_path" in given and (folder / EMBEDDED_BASE_DIR).is_dir():
+                raise WrapError(f"{critic_path} embeds its base ({EMBEDDED_BASE_DIR}/), which its critic was trained on; "
                                 "it is always the one loaded, so --policy.base_policy_path would be ignored")
             policy = JitiPolicy.from_pretrained(folder, config=config)
     except ParsingError as err:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import shutil
 from pathlib import Path
+from typing import Any
 
 from huggingface_hub import snapshot_download
 from huggingface_hub.errors import HFValidationError, HfHubHTTPError, LocalEntryNotFoundError
@@ -43,6 +44,12 @@ def resolve_checkpoint_folder(path_or_repo_id: str, revision: str | None = None,
             f"Hub ({type(err).__name__}: {err}). Pass an existing checkpoint folder (the one holding "
             "config.json and model.safetensors) or a Hub repo id you can reach."
         ) from err
+
+
+def refer_to_embedded_base(config: dict[str, Any]) -> None:
+    """Point a saved jiti config (its config.json as a dict) at the embedded `base_policy/` copy: the local path
+    or Hub revision it was built from does not travel along with the checkpoint."""
+    config.update(embed_base_policy=True, base_policy_path=EMBEDDED_BASE_DIR, base_policy_revision=None)
 
 
 def embed_base_checkpoint(base_folder: Path, checkpoint_folder: Path) -> Path:

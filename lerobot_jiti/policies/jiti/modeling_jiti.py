@@ -45,6 +45,7 @@ from lerobot_jiti.intervention import InterventionController, JitiMode, Selectio
 from lerobot_jiti.policies.jiti.base_loading import (
     EMBEDDED_BASE_DIR,
     embed_base_checkpoint,
+    refer_to_embedded_base,
     load_base_policy,
     load_processors,
     resolve_checkpoint_folder,
@@ -564,10 +565,9 @@ class JitiPolicy(PreTrainedPolicy):
         postprocessor.save_pretrained(save_directory)
         if self.config.embed_base_policy:
             embed_base_checkpoint(base_folder, save_directory)
-            # the saved config names the embedded copy: this machine's path (or Hub revision) does not travel along
             config_file = save_directory / CONFIG_NAME
             saved = json.loads(config_file.read_text())
-            saved.update(base_policy_path=EMBEDDED_BASE_DIR, base_policy_revision=None)
+            refer_to_embedded_base(saved)
             atomic_write_text(config_file, json.dumps(saved, indent=4))
 
     def generate_model_card(
