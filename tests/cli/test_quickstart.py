@@ -33,25 +33,18 @@ def test_shipped_checkpoint_is_small_self_contained_and_calibrated():
 
 
 def test_shipped_checkpoint_runs_in_lerobot_eval_on_libero_elegant(tmp_path):
-    """The quickstart's evaluation, lighter: the shipped checkpoint, JITI on, one shortened T-0 episode."""
-    from lerobot.scripts.lerobot_eval import main as lerobot_eval_main
-
+    """The quickstart's evaluation, lighter: the shipped checkpoint, JITI on, one shortened T-0 episode; its verdict
+    and decisions are the recorded golden ones (tests/policies/test_golden_decisions.py)."""
     from lerobot_jiti.policies.jiti.base_loading import EMBEDDED_BASE_DIR
-    from tests.cli_calls import call_lerobot_script
+    from tests.policies.test_golden_decisions import assert_same_eval, golden_record, shipped_checkpoint_eval
 
-    result = call_lerobot_script(
-        lerobot_eval_main, f"--policy.path={CHECKPOINT}", f"--policy.stats_dir={tmp_path}",
-        "--env.type=libero_elegant", "--env.task=libero_elegant_seen", "--env.task_ids=[1]", "--env.obs_type=state",
-        "--env.episode_length=40", f"--env.stats_dir={tmp_path}", "--eval.n_episodes=1", "--eval.batch_size=1",
-        "--eval.use_async_envs=false", "--seed=1000", f"--output_dir={tmp_path}",
-    )
-    assert result.returncode == 0, result.stderr[-4000:]
-    episodes = [json.loads(line) for line in (tmp_path / "libero_elegant_episodes.jsonl").read_text().splitlines()]
-    assert [(e["task"], e["steps"]) for e in episodes] == [("T-0", 40)]
-    jiti = [json.loads(line) for line in (tmp_path / "jiti_episodes.jsonl").read_text().splitlines()]
+    run = shipped_checkpoint_eval(tmp_path)
+    assert [(e["task"], e["steps"]) for e in run["env_episodes"]] == [("T-0", 40)]
+    jiti = run["jiti_episodes"]
     chunk = json.loads((CHECKPOINT / EMBEDDED_BASE_DIR / "config.json").read_text())["n_action_steps"]
-    assert len(jiti) == 1 and jiti[0]["decisions"] == math.ceil(40 / chunk)
+    assert len(jiti) == 1 and len(jiti[0]["steps"]) == math.ceil(40 / chunk)
     assert all(math.isfinite(q) for q in jiti[0]["q"])  # the critic scored every decision
+    assert_same_eval(run, golden_record()["shipped_checkpoint_eval"])
 
 
 @pytest.mark.long  # the README's whole main job (~4.5 min); the default run has its lighter twin above
