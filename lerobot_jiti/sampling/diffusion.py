@@ -21,6 +21,7 @@ from lerobot.policies.utils import populate_queues
 from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
 from torch import Tensor
 
+from lerobot_jiti.lerobot_compat import diffusion_global_conditioning, diffusion_global_conditioning_dim
 from lerobot_jiti.sampling.base import CandidateSampler, Encoding
 
 logger = logging.getLogger(__name__)
@@ -49,9 +50,8 @@ class DiffusionSampler(CandidateSampler):
 
     @property
     def feature_dim(self) -> int:
-        """Size of the U-Net's global conditioning (what `_prepare_global_conditioning` returns)."""
-        unet = self.base.diffusion.unet
-        return int(unet.mid_modules[0].cond_encoder[-1].in_features - self.base.config.diffusion_step_embed_dim)
+        """Size of the U-Net's global conditioning (what `encode` returns as features)."""
+        return diffusion_global_conditioning_dim(self.base)
 
     def reset(self) -> None:
         super().reset()
@@ -81,7 +81,7 @@ class DiffusionSampler(CandidateSampler):
         return self.encode(stacked)
 
     def encode(self, batch: dict[str, Any]) -> Encoding:
-        global_cond = self.base.diffusion._prepare_global_conditioning(batch)
+        global_cond = diffusion_global_conditioning(self.base, batch)
         return Encoding(batch_size=global_cond.shape[0], features=global_cond.float(), state={})
 
     def decode(self, encoding: Encoding, noise: Tensor) -> Tensor:

@@ -21,6 +21,7 @@ from lerobot.policies.smolvla.modeling_smolvla import SmolVLAPolicy, make_att_2d
 from lerobot.utils.constants import OBS_LANGUAGE_ATTENTION_MASK, OBS_LANGUAGE_TOKENS
 from torch import Tensor
 
+from lerobot_jiti.lerobot_compat import smolvla_encode_pi_aloha_actions, smolvla_prepare_batch
 from lerobot_jiti.sampling.base import CandidateSampler, Encoding, repeat_batch
 
 
@@ -72,7 +73,7 @@ class SmolVLASharedPrefixSampler(CandidateSampler):
     def encode(self, batch: dict[str, Any]) -> Encoding:
         policy: SmolVLAPolicy = self.base
         model = policy.model
-        batch = policy._prepare_batch(dict(batch))
+        batch = smolvla_prepare_batch(policy, dict(batch))
         images, img_masks = policy.prepare_images(batch)
         state = policy.prepare_state(batch)
         lang_tokens = batch[OBS_LANGUAGE_TOKENS]
@@ -121,7 +122,7 @@ class SmolVLASharedPrefixSampler(CandidateSampler):
             cache.crop(prefix_len)
         actions = actions[:, : self.n_action_steps, : self.action_dim]
         if policy.config.adapt_to_pi_aloha:
-            actions = policy._pi_aloha_encode_actions(actions)
+            actions = smolvla_encode_pi_aloha_actions(policy, actions)
         return actions.reshape(batch_size, num, *actions.shape[1:])
 
 

@@ -83,7 +83,9 @@ class LiberoElegantEnvConfig(LiberoEnv):
         return kwargs
 
     def create_envs(self, n_envs: int, use_async_envs: bool = False) -> dict[str, dict[int, gym.vector.VectorEnv]]:
-        from lerobot.envs.utils import _LazyAsyncVectorEnv, freeze_after_episode_end
+        from lerobot.envs.utils import freeze_after_episode_end
+
+        from lerobot_jiti.lerobot_compat import lazy_async_vector_env
 
         from lerobot_jiti.envs.libero_elegant.env import make_libero_elegant_env
 
@@ -107,7 +109,7 @@ class LiberoElegantEnvConfig(LiberoEnv):
                 for episode_index in range(n_envs)
             ]
             if env_cls is gym.vector.AsyncVectorEnv:
-                out[task_id] = _LazyAsyncVectorEnv(fns)
+                out[task_id] = lazy_async_vector_env(fns)
             else:
                 # frozen after its episode, like LeRobot's async envs: exactly one episode per sub-env and rollout
                 out[task_id] = gym.vector.SyncVectorEnv(
