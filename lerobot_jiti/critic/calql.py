@@ -14,8 +14,17 @@ For a batch of chunk transitions (s, A, R, s', V_mu(s)) and an ensemble of E Q h
           lse_e = temp * logsumexp([Q_rand - log U, Q_next - log pi, Q_cur - log pi] / temp)  (importance-sampled)
                or temp * logsumexp([Q_rand, Q_e(s, A), Q_next, Q_cur] / temp)                (no densities)
           diff_e = mean_b (lse_e - Q_e(s, A))                                              ("CQL diff")
+          gap_e  = diff_e - c,  c = temp * log n + log|box| (importance-sampled) or temp * log n (plain)  ("CQL gap")
           L_cql = alpha * sum_e diff_e                      (fixed alpha, the paper's 5.0), or Lagrange:
-          L_cql = alpha' * alpha * sum_e (diff_e - gap),  L_alpha' = -alpha' * alpha * mean_e (diff_e - gap)
+          L_cql = alpha' * alpha * sum_e (gap_e - target),  L_alpha' = -alpha' * alpha * mean_e (gap_e - target)
+
+The constant c is what the logsumexp adds for a critic that values every chunk alike: the log of the n samples
+it sums over and, with densities, the log-volume of the action box (-log U; K x D x log 2 = 48.5 for a [-1, 1]
+box at K = 10, D = 7). It does not change any gradient, so the fixed-alpha loss is CQL's; but the Lagrange form
+compares the difference with a target, and with c inside it the multiplier would grow from the first step (a
+difference of ~ +50 against a target of 0.5) whatever the critic does. gap_e is the soft maximum of Q over the
+OOD chunks minus Q of the data chunk, in Q's own units, 0 for a critic that cannot tell them apart; the target
+(`cql_target_action_gap`, the paper's 0.5) bounds how much more the critic may value OOD chunks than data.
     Actor (only supplies OOD samples, never acts): L_pi = mean(temperature * log pi(A~|s) - min_e Q_e(s, A~)),
           L_temperature = -mean(log temperature * (log pi + target_entropy)).
 
@@ -27,6 +36,7 @@ the plain form with the data chunk inside the logsumexp).
 from __future__ import annotations
 
 import copy
+import math
 from dataclasses import dataclass
 
 import torch
@@ -132,16 +142,24 @@ def cql_difference(q_data: Tensor, ood_groups: list[Tensor], temperature: float 
     return (lse - q_data).mean(dim=1)
 
 
+def logsumexp_constant(num_samples: int, temperature: float, log_box_volume: float | Tensor | None) -> float:
+    """c, what the CQL logsumexp over `num_samples` chunks adds for a critic that values every chunk alike:
+    temp * log n, plus the box's log-volume (-log U) when the samples are importance-weighted (None: plain form)."""
+    volume = 0.0 if log_box_volume is None else float(log_box_volume)
+    return temperature * math.log(num_samples) + volume
+
+
 def lagrange_terms(
-    cql_diff: Tensor, log_alpha_prime: Tensor, cql_alpha: float, target_action_gap: float
+    cql_gap: Tensor, log_alpha_prime: Tensor, cql_alpha: float, target_action_gap: float
 ) -> tuple[Tensor, Tensor, Tensor]:
     """The Lagrange form: critic penalty, multiplier loss, and the multiplier alpha' itself.
 
-    alpha' = exp(log_alpha_prime) (clamped to [0, 1e6]) grows while the CQL difference exceeds the target gap
-    and shrinks below it; the critic sees alpha' as a constant and the multiplier sees the difference as one.
+    alpha' = exp(log_alpha_prime) (clamped to [0, 1e6]) grows while the CQL gap (the difference less its
+    logsumexp constant, see the module docstring) exceeds the target and shrinks below it; the critic sees alpha'
+    as a constant and the multiplier sees the gap as one.
     """
     alpha_prime = log_alpha_prime.exp().clamp(0.0, 1e6)
-    gap = cql_diff - target_action_gap
+    gap = cql_gap - target_action_gap
     critic_penalty = (alpha_prime.detach() * cql_alpha * gap).sum()
     multiplier_loss = -(alpha_prime * cql_alpha * gap.detach()).mean()
     return critic_penalty, multiplier_loss, alpha_prime
@@ -225,6 +243,7 @@ class CalQL(nn.Module):
         q_current = critic.q_from_embedding(embedding, current_chunks)
         q_next = critic.q_from_embedding(embedding, next_chunks)
         q_policy_mean = torch.cat([q_current, q_next], dim=-1).mean()
+        q_current_raw, q_next_raw = q_current.detach(), q_next.detach()  # before the calibration lifts them
         bound_rate = torch.zeros(())
         if s.calibration:
             q_current, rate_current = calibrate(q_current, batch.mc_return)
@@ -236,13 +255,18 @@ class CalQL(nn.Module):
                 q_next - next_log_prob.unsqueeze(0),
                 q_current - current_log_prob.unsqueeze(0),
             ]
+            log_box_volume = -self.box.log_density()
         else:
             groups = [q_random, q_data.unsqueeze(-1), q_next, q_current]
+            log_box_volume = None
         cql_diff = cql_difference(q_data, groups, s.cql_temperature)  # (E,)
+        num_ood = sum(group.shape[-1] for group in groups)
+        cql_gap = cql_diff - logsumexp_constant(num_ood, s.cql_temperature, log_box_volume)  # (E,)
+        ood_values = torch.cat(groups, dim=-1)
 
         if self.log_alpha_prime is not None:
             cql_penalty, multiplier_loss, alpha_prime = lagrange_terms(
-                cql_diff, self.log_alpha_prime, s.cql_alpha, s.target_action_gap
+                cql_gap, self.log_alpha_prime, s.cql_alpha, s.target_action_gap
             )
             effective_alpha = s.cql_alpha * alpha_prime.detach()
         else:
@@ -253,15 +277,23 @@ class CalQL(nn.Module):
         info = {
             "td_loss": td_loss.item(),
             "cql_diff": cql_diff.mean().item(),
+            "cql_gap": cql_gap.mean().item(),
+            "cql_std": ood_values.std().item(),
             "cql_penalty": cql_penalty.item(),
             "bound_rate": bound_rate.item(),
             "q_data": q_data.mean().item(),
+            "q_data_std": q_data.std().item(),
             "q_ood_random": q_random.mean().item(),
             "q_policy": q_policy_mean.item(),
+            "q_current": q_current_raw.mean().item(),
+            "q_next": q_next_raw.mean().item(),
             "td_target": target.mean().item(),
             "mc_return": batch.mc_return.mean().item(),
             "cql_alpha": float(effective_alpha),
         }
+        for head, (head_diff, head_gap) in enumerate(zip(cql_diff.tolist(), cql_gap.tolist(), strict=True)):
+            info[f"cql_diff_head{head}"] = head_diff
+            info[f"cql_gap_head{head}"] = head_gap
         if self.actor is not None:
             actor_loss, temperature_loss, actor_info = self._actor_losses(critic, embedding, batch.features, generator)
             loss = loss + actor_loss + temperature_loss

@@ -251,3 +251,53 @@ def test_critic_learns_to_rank_held_out_chunks(policy_samples):
     accuracy = ((q[:, 0] > q[:, 1]) == (true[:, 0] > true[:, 1]))[distinct].float().mean().item()
     print(f"pairwise accuracy ({policy_samples}): {accuracy:.3f}")
     assert accuracy > 0.9, accuracy
+
+
+@pytest.mark.parametrize("policy_samples", ["actor", "base"])
+def test_cql_gap_is_the_difference_less_its_logsumexp_constant(policy_samples):
+    """The logged gap is the CQL difference less c = log n (+ the box's log-volume with densities): for a critic
+    that values every chunk alike it is ~0 (exactly 0 in the plain form), while the difference carries c, ~ +50
+    with densities at K = 10, D = 7."""
+    k, action_dim, num_samples = 10, 7, 4
+    settings = CalQLSettings(chunk_length=k, num_samples=num_samples, policy_samples=policy_samples)
+    critic = _constant_critic(0.3, action_dim=action_dim, k=k)
+    calql = CalQL(critic, settings, actor_hidden_dims=(8,))
+    batch = ChunkTransitions(
+        features=torch.randn(6, 3),
+        next_features=torch.randn(6, 3),
+        actions=torch.zeros(6, k, action_dim),
+        chunk_reward=torch.zeros(6),
+        has_next=torch.ones(6, dtype=torch.bool),
+        mc_return=torch.full((6,), -10.0),
+        base_candidates=torch.rand(6, num_samples, k, action_dim) * 2 - 1,
+        next_base_candidates=torch.rand(6, num_samples, k, action_dim) * 2 - 1,
+    )
+    _, info = calql.loss(critic, batch, torch.Generator().manual_seed(0))
+    if policy_samples == "base":
+        constant = math.log(3 * num_samples + 1)
+        assert info["cql_gap"] == pytest.approx(0.0, abs=1e-5)
+    else:
+        constant = math.log(3 * num_samples) + k * action_dim * math.log(2)
+        assert info["cql_diff"] > 40
+        # the actor's samples are denser than uniform, so their importance weights add little: gap ~ -log 3
+        assert -math.log(3) - 1e-4 <= info["cql_gap"] < 1.0
+    assert info["cql_gap"] == pytest.approx(info["cql_diff"] - constant, abs=1e-4)
+    assert {"cql_std", "q_current", "q_next", "q_data_std", "cql_gap_head0", "cql_diff_head1"} <= info.keys()
+
+
+def test_lagrange_multiplier_does_not_grow_for_a_critic_that_cannot_tell_chunks_apart():
+    """At initialisation (Q alike everywhere) the gap is below the paper's 0.5, so alpha' shrinks; with the raw
+    difference (~ +50 at K = 10, D = 7) it would grow from the first step whatever the critic learns."""
+    k, action_dim = 10, 7
+    settings = CalQLSettings(chunk_length=k, num_samples=4, policy_samples="actor", lagrange=True)
+    critic = _constant_critic(0.0, action_dim=action_dim, k=k)
+    calql = CalQL(critic, settings, actor_hidden_dims=(8,))
+    batch = ChunkTransitions(
+        features=torch.randn(6, 3), next_features=torch.randn(6, 3), actions=torch.zeros(6, k, action_dim),
+        chunk_reward=torch.zeros(6), has_next=torch.ones(6, dtype=torch.bool), mc_return=torch.full((6,), -10.0),
+    )
+    loss, info = calql.loss(critic, batch, torch.Generator().manual_seed(0))
+    loss.backward()
+    assert info["cql_gap"] < settings.target_action_gap < info["cql_diff"]
+    # d(multiplier loss)/d(log alpha') = -alpha' * alpha * (gap - target) > 0: gradient descent lowers alpha'
+    assert calql.log_alpha_prime.grad.item() > 0

@@ -131,6 +131,10 @@ class JitiConfig(PreTrainedConfig):
     critic_feature_dim: int | None = None
     # Action dimension D the critic was built for, filled in from the base; leave unset.
     critic_action_dim: int | None = None
+    # Rows H of every chunk jiti decides on and executes (`predict_action_chunk` returns (B, H, D)): the base's
+    # own n_action_steps, filled in from the base at construction; a value given must equal the base's (jiti
+    # re-decides exactly when the base would re-plan). Leave unset.
+    n_action_steps: int | None = None
     # The base policy's normalization modes, mirrored at construction (with its input/output features) so
     # that LeRobot rebuilds the base's normalizer when resuming training; leave unset.
     normalization_mapping: dict[str, NormalizationMode] = field(default_factory=dict)
@@ -206,7 +210,9 @@ class JitiConfig(PreTrainedConfig):
     # Learn the CQL weight with a Lagrange multiplier that keeps the CQL difference near
     # `cql_target_action_gap` (Cal-QL's Lagrange form) instead of the fixed alpha.
     cql_lagrange: bool = False
-    # Target of the CQL difference for the Lagrange form (the paper: 0.5); only used with `cql_lagrange`.
+    # Target of the Lagrange form (the paper: 0.5), only used with `cql_lagrange`: how far the soft maximum of Q over
+    # out-of-distribution chunks may exceed Q of the data chunk, in Q's units (the CQL difference less the constant
+    # its logsumexp adds, log of the sample count and the action box's log-volume; see critic/calql.py).
     cql_target_action_gap: float = 0.5
     # Samples per state for each out-of-distribution source (uniform in the action box, policy at s, policy
     # at s') and for the max-target backup over next chunks.
