@@ -92,7 +92,7 @@ def _time_mode(checkpoint: Path, mode: str, decisions: int, device: str, camera_
                 continue
             if tick % steps == 0:
                 decision_ms["all"].append(elapsed)
-                intervened = policy.last_scores is not None  # scores are kept only when it intervened
+                intervened = bool(policy.last_decision.intervene.any())
                 decision_ms["intervening" if intervened else "not_intervening"].append(elapsed)
             else:
                 queued_ms.append(elapsed)

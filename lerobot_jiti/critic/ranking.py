@@ -8,7 +8,7 @@ a violation. This measures exactly that on episodes written by `lerobot-jiti-col
   task-successful, every criterion met); episodes with neither are left out;
 - the recorded chunks starting in the `window` frames before that moment (each `critic_chunk_length` long,
   inside the episode) are scored by the critic on the frozen base's features of their first frame, exactly as
-  at training (`JitiPolicy.critic_features`, the critic's min-ensemble);
+  at training (`JitiPolicy.features.of_frame`, the critic's min-ensemble);
 - per task, the AUC is the probability that an elegant episode's mean Q over its window exceeds a violation
   episode's (Mann-Whitney, ties count half): 1.0 ranks every elegant episode first, 0.5 is chance. The same
   over single chunks (`auc_chunks`) and per violated criterion are reported too.
@@ -85,7 +85,7 @@ def critic_values(policy, preprocessor, dataset, starts: list[int], batch_size: 
     """Q of the recorded chunk starting at each global frame index in `starts` (the critic's min-ensemble)."""
     from torch.utils.data import default_collate
 
-    from lerobot_jiti.policies.jiti.modeling_jiti import normalize_actions
+    from lerobot_jiti.lerobot_compat import normalize_actions
 
     chunk_length = policy.config.critic_chunk_length
     actions = torch.as_tensor(np.asarray(dataset.hf_dataset.with_format("numpy")["action"]), dtype=torch.float32)
@@ -93,7 +93,7 @@ def critic_values(policy, preprocessor, dataset, starts: list[int], batch_size: 
     values: dict[int, float] = {}
     for chunk_starts in _batches(sorted(set(starts)), batch_size):
         batch = preprocessor(default_collate([dataset[i] for i in chunk_starts]))
-        features = policy.critic_features(batch)  # (B, F)
+        features = policy.features.of_frame(batch)  # (B, F)
         chunks = torch.stack([normalized[i : i + chunk_length] for i in chunk_starts]).unsqueeze(1)  # (B, 1, K, D)
         scores = policy.critic.score(features, chunks.to(features.device))[:, 0]
         values.update(zip(chunk_starts, scores.cpu().tolist(), strict=True))

@@ -71,7 +71,8 @@ def test_rank_cli_on_the_shipped_critic_agrees_with_a_direct_computation(tmp_pat
     from torch.utils.data import default_collate
 
     from lerobot_jiti.policies.jiti.base_loading import load_processors
-    from lerobot_jiti.policies.jiti.modeling_jiti import JitiPolicy, normalize_actions
+    from lerobot_jiti.lerobot_compat import normalize_actions
+    from lerobot_jiti.policies.jiti.modeling_jiti import JitiPolicy
 
     policy = JitiPolicy.from_pretrained(JITI).eval()
     preprocessor, _ = load_processors(JITI / "base_policy", device="cpu")
@@ -86,7 +87,7 @@ def test_rank_cli_on_the_shipped_critic_agrees_with_a_direct_computation(tmp_pat
         assert all(int(dataset[frame + i]["episode_index"]) == 2 for i in range(k))
         chunk = normalize_actions(preprocessor, chunk)[None, None]
         with torch.no_grad():
-            values.append(float(policy.critic.score(policy.critic_features(batch), chunk)[0, 0]))
+            values.append(float(policy.critic.score(policy.features.of_frame(batch), chunk)[0, 0]))
     assert episodes[2]["mean_q"] == pytest.approx(np.mean(values), abs=1e-5)
 
 

@@ -43,13 +43,13 @@ def training_batch(policy: JitiPolicy, dataset: Path, batch_size: int = 8, seed:
 def test_cached_features_equal_live_features(tiny_smolvla, reward_dataset, tmp_path):
     policy = make_policy(tiny_smolvla, reward_dataset, tmp_path / "cache")
     batch = training_batch(policy, reward_dataset)
-    live, _ = policy._training_features(split_time(batch, 0), None)
-    cached = policy._feature_cache.features[batch["index"].long()]
+    live, _ = policy.features.with_base_candidates(split_time(batch, 0), 0, 3, None)
+    cached = policy.training_data.feature_cache.features[batch["index"].long()]
     torch.testing.assert_close(live, cached, atol=1e-5, rtol=1e-5)
-    next_live, _ = policy._training_features(split_time(batch, 1), None)
+    next_live, _ = policy.features.with_base_candidates(split_time(batch, 1), 0, 3, None)
     has_next = ~batch["observation.state_is_pad"][:, 1]
     assert has_next.any()
-    cached_next = policy._feature_cache.features[batch["index"].long()[has_next] + 3]
+    cached_next = policy.training_data.feature_cache.features[batch["index"].long()[has_next] + 3]
     torch.testing.assert_close(next_live[has_next], cached_next, atol=1e-5, rtol=1e-5)
 
 
@@ -71,7 +71,7 @@ def test_forward_trains_only_the_critic_side(cached, tiny_smolvla, reward_datase
 
 def test_segment_rewards_and_mc_returns_come_from_the_dataset(tiny_smolvla, reward_dataset, tmp_path):
     policy = make_policy(tiny_smolvla, reward_dataset, tmp_path / "cache", discount=0.5)
-    table = policy._frame_table
+    table = policy.training_data.frame_table
     assert int((table.rewards > 0).sum()) == 2 * 5  # two elegant episodes, one 5-frame window each
     window_start = 24 - 5 - 2  # see build_reward_dataset
     assert table.mc_returns[window_start].item() == pytest.approx(sum(0.5**i for i in range(5)))
@@ -81,7 +81,7 @@ def test_segment_rewards_and_mc_returns_come_from_the_dataset(tiny_smolvla, rewa
 
 def test_binary_scheme_rewards_only_the_last_frame_of_successful_episodes(tiny_smolvla, reward_dataset, tmp_path):
     policy = make_policy(tiny_smolvla, reward_dataset, tmp_path / "cache", reward_scheme="binary")
-    rewards = policy._frame_table.rewards
+    rewards = policy.training_data.frame_table.rewards
     assert torch.nonzero(rewards).flatten().tolist() == [23, 71]  # last frames of episodes 0 and 2
     batch = training_batch(policy, reward_dataset, batch_size=96)
     loss, _ = policy.forward(batch)
@@ -90,7 +90,7 @@ def test_binary_scheme_rewards_only_the_last_frame_of_successful_episodes(tiny_s
 
 def test_base_candidate_source_is_cached(tiny_smolvla, reward_dataset, tmp_path):
     policy = make_policy(tiny_smolvla, reward_dataset, tmp_path / "cache", policy_samples="base", cql_num_samples=2)
-    candidates = policy._feature_cache.candidates
+    candidates = policy.training_data.feature_cache.candidates
     assert candidates.shape == (96, 2, 3, 7)
     assert policy.calql.actor is None
     loss, info = policy.forward(training_batch(policy, reward_dataset))
@@ -102,7 +102,7 @@ def test_uncached_training_gives_the_cached_loss(tiny_smolvla, reward_dataset, t
     the same s' where there is no next state (s_t in both), the same OOD draws (same RNG state)."""
     cached = make_policy(tiny_smolvla, reward_dataset, tmp_path / "cache")
     uncached = make_policy(tiny_smolvla, reward_dataset, feature_cache=False)
-    assert uncached._feature_cache is None and cached._feature_cache is not None
+    assert uncached.training_data.feature_cache is None and cached.training_data.feature_cache is not None
     uncached.load_state_dict(cached.state_dict())
     batch = training_batch(cached, reward_dataset, batch_size=16)
     assert bool(batch["observation.state_is_pad"][:, 1].any()), "the batch should hold a frame with no next state"
@@ -124,20 +124,20 @@ def test_stale_cache_is_rebuilt_not_read(tiny_smolvla, reward_dataset, tmp_path,
     base = tmp_path / "base"
     shutil.copytree(tiny_smolvla, base)
     first = make_policy(base, reward_dataset, tmp_path / "cache")
-    old = first._feature_cache
+    old = first.training_data.feature_cache
     build_tiny_smolvla(tmp_path / "retrained", seed=1)  # same architecture, other weights
     shutil.copy(tmp_path / "retrained" / "model.safetensors", base / "model.safetensors")
     with caplog.at_level(logging.WARNING):
         second = make_policy(base, reward_dataset, tmp_path / "cache")
     assert "stale" in caplog.text
-    assert second._feature_cache.fingerprint != old.fingerprint
-    assert not torch.allclose(second._feature_cache.features, old.features)
+    assert second.training_data.feature_cache.fingerprint != old.fingerprint
+    assert not torch.allclose(second.training_data.feature_cache.features, old.features)
     meta = json.loads(old.path.with_suffix(".json").read_text())
-    assert meta["fingerprint"] == second._feature_cache.fingerprint
+    assert meta["fingerprint"] == second.training_data.feature_cache.fingerprint
     with caplog.at_level(logging.INFO):
         third = make_policy(base, reward_dataset, tmp_path / "cache")
     assert "Using the feature cache" in caplog.text
-    torch.testing.assert_close(third._feature_cache.features, second._feature_cache.features)
+    torch.testing.assert_close(third.training_data.feature_cache.features, second.training_data.feature_cache.features)
 
 
 def test_dataset_without_rewards_names_the_annotation_tool(tiny_smolvla, unrewarded_dataset, tmp_path):
@@ -316,7 +316,7 @@ def test_cached_and_live_training_give_the_same_loss(tiny_smolvla, reward_datase
     assert (~batch["observation.state_is_pad"][:, 1]).any() and batch["observation.state_is_pad"][:, 1].any()
     torch.manual_seed(0)
     cached_loss, cached_info = policy.forward(batch)
-    policy._feature_cache = None
+    policy.training_data.feature_cache = None
     torch.manual_seed(0)
     live_loss, live_info = policy.forward(batch)
     torch.testing.assert_close(live_loss, cached_loss, atol=1e-4, rtol=1e-4)

@@ -41,7 +41,7 @@ def test_full_mode_executes_the_best_scored_candidate(tiny_smolvla):
     policy = make_policy(tiny_smolvla, mode="full", num_candidates=6)
     batch = smolvla_batch(tiny_smolvla)
     chunk = policy.predict_action_chunk(dict(batch))
-    candidates, scores = policy.last_candidates, policy.last_scores
+    candidates, scores = policy.last_decision.candidates, policy.last_decision.scores
     assert candidates.shape == (2, 6, 10, 7) and scores.shape == (2, 6)
     encoding = policy.sampler.encode(batch)
     torch.testing.assert_close(scores, policy.critic.score(encoding.features, candidates))
@@ -60,7 +60,7 @@ def test_default_chunk_is_paired_across_modes(tiny_smolvla):
         per_decision = []
         for _ in range(3):
             policy.predict_action_chunk(dict(batch))
-            per_decision.append(policy.last_candidates[:, 0])
+            per_decision.append(policy.last_decision.candidates[:, 0])
         defaults.append(torch.stack(per_decision))
     torch.testing.assert_close(defaults[0], defaults[1])
     torch.testing.assert_close(defaults[0], defaults[2])

@@ -58,7 +58,7 @@ def test_rollout_on_so100_follower_sends_the_chosen_chunks_to_the_bus(so100_jiti
 
     def spy(self, batch):
         chosen = original(self, batch)
-        decisions.append((chosen.clone(), self.last_candidates.clone()))
+        decisions.append((chosen.clone(), self.last_decision.candidates.clone()))
         return chosen
 
     monkeypatch.setattr(JitiPolicy, "_decide", spy)

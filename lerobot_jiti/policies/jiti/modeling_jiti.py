@@ -3,23 +3,19 @@
 Paper: "Beyond Success: Refining Elegant Robot Manipulation from Mixed-Quality Data via Just-in-Time
 Intervention" (CVPR 2026).
 
-At every new-chunk decision (the base's action queue is empty):
-
-    encoding = sampler.encode(obs)                       # VLM prefix / observation encoding, ONCE
-    A_0      = sampler.decode(encoding, noise[:, :1])    # the base's own chunk (B, 1, H, D)
-    q_0      = critic(features, A_0[:, :, :K])           # jiti mode only
-    intervene = controller.decide(q_0)                   # |q_0 - mean(last k)| > tau, or always (full)
-    if any(intervene): A_1..A_{N-1} = sampler.decode(encoding, noise[:, 1:]); pick by `selection`
-
-then the chosen chunk's H = n_action_steps rows are queued and executed one per `select_action`, exactly
-like the base would. The base is never part of this module's parameters or state dict: it is loaded from
+At every new-chunk decision (the base's action queue is empty) the policy encodes the observation once, draws
+the decision's noise from per-episode streams and hands both to `decision.decide_chunk`, which scores the base's
+own chunk, asks the trigger (|q_0 - mean(last k)| > tau, or always in full mode) and, where it fires, samples
+N - 1 more candidates and picks one by `selection`. The `Decision` is recorded once in the episode statistics and
+kept as `last_decision`; its chunk's H = n_action_steps rows are queued and executed one per `select_action`,
+exactly like the base would. The base is never part of this module's parameters or state dict: it is loaded from
 `base_policy_path`, frozen, kept in eval mode, and moved with the wrapper by `_apply`.
+
+Who does what: `critic_features.py` (the critic's state features), `decision.py` (one decision),
+`training_data.py` (lerobot-train batches -> chunk transitions), `checkpoint_io.py` (config and weights files),
+`episode_log.py` (per-episode statistics on disk).
 """
 
-from __future__ import annotations
-
-import hashlib
-import json
 import logging
 import time
 import weakref
@@ -29,45 +25,31 @@ from typing import Any
 
 import torch
 from huggingface_hub import ModelCard
-from huggingface_hub.constants import CONFIG_NAME, SAFETENSORS_SINGLE_FILE
+from huggingface_hub.constants import SAFETENSORS_SINGLE_FILE
 from lerobot.configs import PreTrainedConfig
 from lerobot.policies import PreTrainedPolicy
 from lerobot.utils.constants import ACTION
-from safetensors import safe_open
-from safetensors.torch import load_file
 from torch import Tensor
 
-from lerobot_jiti.atomic import atomic_write_text
-from lerobot_jiti.critic.calql import CalQL, ChunkTransitions
-from lerobot_jiti.critic.feature_cache import CachedFeatures, cache_fingerprint, default_cache_dir, load_or_build
+from lerobot_jiti.critic.calql import CalQL
 from lerobot_jiti.critic.networks import EleganceCritic
-from lerobot_jiti.intervention import InterventionController, JitiMode, SelectionRule, select_candidates
-from lerobot_jiti.policies.jiti.base_loading import (
-    EMBEDDED_BASE_DIR,
-    embed_base_checkpoint,
-    refer_to_embedded_base,
-    load_base_policy,
-    load_processors,
-    resolve_checkpoint_folder,
+from lerobot_jiti.intervention import InterventionController, JitiMode, SelectionRule
+from lerobot_jiti.policies.jiti.base_loading import EMBEDDED_BASE_DIR, load_base_policy, resolve_checkpoint_folder
+from lerobot_jiti.policies.jiti.checkpoint_io import (
+    check_safetensors,
+    critic_checkpoint_weights,
+    load_critic_state,
+    read_jiti_config,
+    save_checkpoint_extras,
 )
 from lerobot_jiti.policies.jiti.configuration_jiti import JitiConfig
+from lerobot_jiti.policies.jiti.critic_features import CriticFeatures
+from lerobot_jiti.policies.jiti.decision import Decision, DecisionNoise, decide_chunk
 from lerobot_jiti.policies.jiti.episode_log import EpisodeLog
 from lerobot_jiti.policies.jiti.model_card import build_model_card, find_eval_results
-from lerobot_jiti.policies.jiti.training import (
-    FrameTable,
-    batch_frame_index,
-    batch_rewards,
-    check_dataset,
-    check_dataset_fits_base,
-    chunk_action_box,
-    next_state_mask,
-    read_frame_table,
-    split_time,
-    without_next_state,
-)
+from lerobot_jiti.policies.jiti.training_data import CriticTrainingData
 from lerobot_jiti.sampling import CandidateSampler, make_sampler
 from lerobot_jiti.sampling.noise_streams import EpisodeNoiseStreams
-from lerobot_jiti.sampling.observation_features import ObservationSummary
 
 logger = logging.getLogger(__name__)
 
@@ -88,17 +70,10 @@ class JitiPolicy(PreTrainedPolicy):
         self.sampler: CandidateSampler = make_sampler(
             base, config.sampler, config.allow_fallback_sampler, config.perturbation_scale
         )
-        self._observation_summary = self._make_observation_summary(base)
-        feature_dim = self.sampler.feature_dim if self._observation_summary is None else self._observation_summary.feature_dim
-        self._check_compatible(feature_dim, self.sampler.action_dim)
-        config.critic_feature_dim = feature_dim
-        config.critic_action_dim = self.sampler.action_dim
-        # The wrapper consumes and produces exactly what the base does.
-        config.input_features = dict(base.config.input_features)
-        config.output_features = dict(base.config.output_features)
-        config.normalization_mapping = dict(getattr(base.config, "normalization_mapping", {}))
+        self.features = CriticFeatures(base, self.sampler, config.critic_feature_source)
+        self._fill_in_from_base()
         self.critic = EleganceCritic(
-            feature_dim=feature_dim,
+            feature_dim=self.features.dim,
             action_dim=self.sampler.action_dim,
             chunk_length=config.critic_chunk_length,
             hidden_dims=config.critic_hidden_dims,
@@ -117,28 +92,25 @@ class JitiPolicy(PreTrainedPolicy):
             initial_temperature=config.actor_initial_temperature,
         )
         if config.critic_path:  # after Cal-QL exists, so that the checkpoint's training state is loaded too
-            self._load_critic_weights(config.critic_path)
-        # Critic training state, prepared only when lerobot-train hands over the dataset.
-        self._frame_table: FrameTable | None = None
-        self._feature_cache: CachedFeatures | None = None
+            load_critic_state(self.critic, self.calql, critic_checkpoint_weights(config.critic_path, config))
+        # Critic training data, prepared only when lerobot-train hands over the dataset.
+        self.training_data: CriticTrainingData | None = None
         if dataset_meta is not None:
-            self._prepare_training(dataset_meta)
+            self.training_data = CriticTrainingData(config, base.config, self.features, dataset_meta, self.calql.box)
+            self._warn_on_degenerate_box()
         untrained = not config.critic_path and config.pretrained_path is None and dataset_meta is None
         if untrained and config.mode != JitiMode.OFF and config.selection != SelectionRule.RANDOM:
             logger.warning(
                 "No --policy.critic_path and no --policy.path: the Elegance Critic is randomly initialised, so "
                 "its choices are no better than chance. Train one with `lerobot-train --policy.type=jiti`."
             )
-        self.controller = InterventionController(
-            JitiMode(config.mode), config.history_window, config.threshold
-        )
+        self.controller = InterventionController(JitiMode(config.mode), config.history_window, config.threshold)
         # Per-episode noise streams (see `sampling/noise_streams.py`), seeded by --policy.seed or, when unset,
         # by torch's seed at construction (what `lerobot-eval --seed` sets before building the policy).
         self._noise = EpisodeNoiseStreams(
             torch.initial_seed() if config.seed is None else config.seed, self.sampler.noise_shape
         )
-        self.last_candidates: Tensor | None = None  # (B, N, H, D) of the latest decision, for inspection
-        self.last_scores: Tensor | None = None  # (B, N) critic values of those candidates (None: not scored)
+        self.last_decision: Decision | None = None  # the latest decision, for inspection
         self._episode_log = EpisodeLog(config.stats_dir)
         self._warned: set[str] = set()
         self.reset()
@@ -153,18 +125,9 @@ class JitiPolicy(PreTrainedPolicy):
         """The frozen base policy."""
         return self._base
 
-    def _make_observation_summary(self, base: PreTrainedPolicy) -> ObservationSummary | None:
-        source = self.config.critic_feature_source
-        if source == "base" and not self.sampler.provides_features:
-            raise ValueError(
-                f"--policy.critic_feature_source=base, but the {self.sampler.name} sampler of a "
-                f"{base.config.type} base exposes no features; use critic_feature_source=observation or auto"
-            )
-        if source == "observation" or (source == "auto" and not self.sampler.provides_features):
-            return ObservationSummary(base.config.input_features)
-        return None
-
-    def _check_compatible(self, feature_dim: int, action_dim: int) -> None:
+    def _fill_in_from_base(self) -> None:
+        """Fill the config's base-derived fields in, refusing values that contradict this base (a critic
+        checkpoint trained on another base, a chunk length the base never executes)."""
         config = self.config
         n_action_steps = self.sampler.n_action_steps
         if config.critic_chunk_length > n_action_steps:
@@ -173,48 +136,42 @@ class JitiPolicy(PreTrainedPolicy):
                 f"n_action_steps ({n_action_steps}): the critic would score rows that never execute. Use "
                 f"K <= {n_action_steps}, or a base with n_action_steps >= K."
             )
-        for name, expected, actual in (
-            ("critic_action_dim", config.critic_action_dim, action_dim),
-            ("critic_feature_dim", config.critic_feature_dim, feature_dim),
+        for name, actual in (
+            ("critic_action_dim", self.sampler.action_dim),
+            ("critic_feature_dim", self.features.dim),
+            ("n_action_steps", n_action_steps),
         ):
+            expected = getattr(config, name)
             if expected is not None and expected != actual:
                 raise ValueError(
-                    f"this jiti checkpoint's critic was built for {name}={expected}, but the base policy "
-                    f"{config.base_policy_path!r} gives {actual}: the critic was trained on another base. "
-                    "Use the base it was trained with, or train a critic for this base."
+                    f"this jiti config has {name}={expected}, but the base policy {config.base_policy_path!r} gives "
+                    f"{actual}: the critic was trained on another base, or the value was set by hand. Use the base "
+                    "it was trained with, train a critic for this base, or leave the field unset."
                 )
+            setattr(config, name, actual)
+        # The wrapper consumes and produces exactly what the base does.
+        base_config = self._base.config
+        config.input_features = dict(base_config.input_features)
+        config.output_features = dict(base_config.output_features)
+        config.normalization_mapping = dict(getattr(base_config, "normalization_mapping", {}))
 
-    def _load_critic_weights(self, critic_path: str) -> None:
-        """Load the critic of another jiti checkpoint, after checking it fits this base."""
-        folder = resolve_checkpoint_folder(critic_path, what="critic checkpoint")
-        critic_config = _read_jiti_config(folder)
-        mismatches = [
-            f"{field}: critic {getattr(critic_config, field)} vs this policy {getattr(self.config, field)}"
-            for field in ("critic_chunk_length", "critic_action_dim", "critic_feature_dim", "critic_refinement")
-            if getattr(critic_config, field) != getattr(self.config, field)
-        ]
-        if mismatches:
-            raise ValueError(
-                f"critic checkpoint {critic_path!r} does not match this base policy ({'; '.join(mismatches)}). "
-                "Train a critic for this base, or use the base and K it was trained with."
+    def _warn_on_degenerate_box(self) -> None:
+        """Say when constant action dimensions make the actor's importance weights meaningless.
+
+        A dimension the dataset never varies gets a 2e-3-wide box, so the uniform density of random chunks
+        becomes huge (log U = +6.2 per such entry) and the squashed actor collapses into it: the importance-
+        sampled logsumexp is then dominated by these constants, not by Q. Measured on the LIBERO-Elegant
+        demos (two constant rotation axes, K = 8): log U = +71.7, actor entropy -72, CQL difference -66.
+        """
+        constant_entries = self.calql.box.constant_entries()
+        constant = int(constant_entries.sum())
+        if constant and self.config.policy_samples == "actor":
+            logger.warning(
+                "%d of %d action-chunk entries never vary in the dataset (constant action dimensions); the "
+                "actor's importance-sampled CQL term is degenerate there (log density of random chunks %+.1f). "
+                "Consider --policy.policy_samples=base (the frozen base's candidates, no densities).",
+                constant, constant_entries.numel(), float(self.calql.box.log_density()),
             )
-        self._load_critic_state(folder / SAFETENSORS_SINGLE_FILE)
-
-    def _load_critic_state(self, weights: Path) -> None:
-        """Load the `critic.*` tensors of a jiti weights file into the critic, and the Cal-QL training state
-        (`calql.*`: target critic, actor, action box, multiplier) when present and built the same way."""
-        state = _read_safetensors(weights)
-        critic_state = {k.removeprefix("critic."): v for k, v in state.items() if k.startswith("critic.")}
-        try:
-            self.critic.load_state_dict(critic_state, strict=True)
-        except RuntimeError as err:
-            raise ValueError(f"critic weights in {weights} do not fit the critic this config builds: {err}") from err
-        training_state = {k.removeprefix("calql."): v for k, v in state.items() if k.startswith("calql.")}
-        try:
-            self.calql.load_state_dict(training_state, strict=True)
-        except RuntimeError:
-            logger.info("No matching Cal-QL training state in %s: the target critic restarts from the critic", weights)
-            self.calql.target_critic.load_state_dict(self.critic.state_dict())
 
     # --- nn.Module plumbing --------------------------------------------------------------------------
     def _apply(self, fn, recurse: bool = True):
@@ -223,7 +180,7 @@ class JitiPolicy(PreTrainedPolicy):
         self._base._apply(fn, recurse)
         return self
 
-    def train(self, mode: bool = True) -> JitiPolicy:
+    def train(self, mode: bool = True) -> "JitiPolicy":
         """Only the critic trains; the base stays in eval mode (lerobot-train calls .train() every step)."""
         super().train(mode)
         self._base.eval()
@@ -272,7 +229,10 @@ class JitiPolicy(PreTrainedPolicy):
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Any], **kwargs: Any) -> Tensor:
-        """The chunk JITI would execute now: (B, H, D) normalized actions (makes one decision)."""
+        """The chunk JITI would execute now: (B, H, D) normalized actions, H = `config.n_action_steps` (the base's
+        n_action_steps, not its longer chunk_size: the rows past H are never executed, so never scored or chosen
+        among). Makes one decision. LeRobot's async policy server slices this to `actions_per_chunk`: with a jiti
+        policy use actions_per_chunk <= H (a larger value gets H rows)."""
         return self._decide(self._observe(batch, kwargs))
 
     def _observe(self, batch: dict[str, Any], kwargs: dict) -> dict[str, Any]:
@@ -312,65 +272,40 @@ class JitiPolicy(PreTrainedPolicy):
             )
 
     def _decide(self, batch: dict[str, Any]) -> Tensor:
-        """One new-chunk decision for every batch row: (B, H, D) chunk to execute.
+        """One new-chunk decision for every batch row: (B, H, D) chunk to execute, recorded once.
 
         The noise comes from per-episode streams (`sampling/noise_streams.py`): the default chunk of every
         decision is the same whatever the mode, N, the interventions so far or the batch it runs in, so
         variants evaluated with one seed are paired in their noise as well as their initial states.
         """
-        config = self.config
         started = time.perf_counter()
         encoding = self.sampler.encode(batch)
-        batch_size = encoding.batch_size
-        device = torch.device(config.device)
-        if self._noise.batch_size != batch_size:  # the first decision after a reset (or a new batch)
-            self._noise.start_episodes(_episode_tasks(batch, batch_size))
-        default_noise = self._noise.default_noise(device)  # (B, H_model, D_model)
-        default = self.sampler.decode_default(encoding, default_noise).unsqueeze(1)  # (B, 1, H, D)
-        # Drawn at every decision so each row's stream advances alike, intervening or not.
-        candidate_noise = self._noise.candidate_noise(config.num_candidates - 1, device)
-        selection = SelectionRule(config.selection)
-        random_indices = (
-            self._noise.random_indices(config.num_candidates, device) if selection is SelectionRule.RANDOM else None
+        features = None if self.controller.mode is JitiMode.OFF else self.features.of_encoding(encoding, batch)
+        decision = decide_chunk(
+            self.sampler, encoding, features, self._decision_noise(batch, encoding.batch_size), self.controller,
+            self._score, SelectionRule(self.config.selection),
         )
-        mode = self.controller.mode
-        features = None if mode is JitiMode.OFF else self._features(encoding, batch)
+        if bool(decision.fell_back.any()):
+            self._warn_once("nonfinite", "critic scores were all non-finite for some rows; executing the base "
+                            "policy's own chunk")
+        self.controller.record(self._step, decision.q_default, decision.dq, decision.intervene, decision.chosen_index,
+                               decision.chosen_q, decision_ms=(time.perf_counter() - started) * 1000.0)
+        self.last_decision = decision
+        return decision.chunk
 
-        q_default = None
-        if self.controller.needs_critic:
-            scores_default = self._score(features, default)
-            q_default = torch.full((batch_size,), torch.nan) if scores_default is None else scores_default[:, 0]
-        intervene, dq = self.controller.decide(q_default, batch_size)
-        chosen = default[:, 0]
-        chosen_index = torch.zeros(batch_size, dtype=torch.long)
-        chosen_q = q_default
-        self.last_candidates, self.last_scores = default, None
-        if bool(intervene.any()):
-            candidates = torch.cat([default, self.sampler.decode(encoding, candidate_noise)], dim=1)  # (B, N, H, D)
-            scores = self._score(features, candidates)
-            if scores is None:
-                scores = torch.full((batch_size, candidates.shape[1]), torch.nan, device=candidates.device)
-            index, fell_back = select_candidates(scores, selection, random_indices)
-            if bool(fell_back[intervene.to(fell_back.device)].any()):
-                self._warn_once(
-                    "nonfinite",
-                    "critic scores were all non-finite for some rows; executing the base policy's own chunk",
-                )
-            index = torch.where(intervene.to(index.device), index, torch.zeros_like(index))
-            chosen = candidates[torch.arange(batch_size, device=candidates.device), index]
-            chosen_index = index.cpu()
-            chosen_q = scores.gather(1, index.unsqueeze(1)).squeeze(1)
-            if q_default is None:
-                q_default = scores[:, 0]
-            self.last_candidates, self.last_scores = candidates, scores
-        self.controller.record(self._step, q_default, dq, intervene, chosen_index, chosen_q,
-                               decision_ms=(time.perf_counter() - started) * 1000.0)
-        return chosen
-
-    def _features(self, encoding, batch: dict[str, Any]) -> Tensor:
-        if self._observation_summary is not None:
-            return self._observation_summary(batch)
-        return encoding.features
+    def _decision_noise(self, batch: dict[str, Any], batch_size: int) -> DecisionNoise:
+        """This decision's noise from every row's stream (started at the first decision after a reset)."""
+        device = torch.device(self.config.device)
+        if self._noise.batch_size != batch_size:
+            self._noise.start_episodes(_episode_tasks(batch, batch_size))
+        num_candidates = self.config.num_candidates
+        default = self._noise.default_noise(device)  # (B, H_model, D_model)
+        candidates = self._noise.candidate_noise(num_candidates - 1, device)  # drawn at every decision
+        random_indices = (
+            self._noise.random_indices(num_candidates, device)
+            if SelectionRule(self.config.selection) is SelectionRule.RANDOM else None
+        )
+        return DecisionNoise(default, candidates, random_indices)
 
     def _score(self, features: Tensor, candidates: Tensor) -> Tensor | None:
         """(B, N) min-ensemble critic values, or None if the critic raised (logged once; with
@@ -392,117 +327,6 @@ class JitiPolicy(PreTrainedPolicy):
             logger.warning(message)
 
     # --- training (the critic's Cal-QL loss) -----------------------------------------------------------
-    def _prepare_training(self, dataset_meta: Any) -> None:
-        """Check the dataset, read its per-frame rewards/returns, set the action box, build the feature cache."""
-        config = self.config
-        from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-        check_dataset(dataset_meta, config.reward_scheme, config.binary_success_key, config.critic_chunk_length)
-        check_dataset_fits_base(dataset_meta, self._base.config)
-        dataset = LeRobotDataset(dataset_meta.repo_id, root=dataset_meta.root)  # opened once, read twice
-        table = read_frame_table(dataset, config.reward_scheme, config.binary_success_key, config.discount)
-        self._frame_table = table
-        base_folder = resolve_checkpoint_folder(config.base_policy_path, config.base_policy_revision)
-        preprocessor, _ = load_processors(base_folder, device=str(config.device))
-        normalized = normalize_actions(preprocessor, table.actions)
-        self.calql.box.set(*chunk_action_box(normalized, config.critic_chunk_length))
-        self._warn_on_degenerate_box()
-        logger.info(
-            "Critic training data: %d frames, reward scheme %s, %d rewarded frames, mean MC return %.4f",
-            table.num_frames, config.reward_scheme, int((table.rewards > 0).sum()), float(table.mc_returns.mean()),
-        )
-        if config.feature_cache:
-            self._feature_cache = self._load_feature_cache(dataset, base_folder, preprocessor)
-
-    def _warn_on_degenerate_box(self) -> None:
-        """Say when constant action dimensions make the actor's importance weights meaningless.
-
-        A dimension the dataset never varies gets a 2e-3-wide box, so the uniform density of random chunks
-        becomes huge (log U = +6.2 per such entry) and the squashed actor collapses into it: the importance-
-        sampled logsumexp is then dominated by these constants, not by Q. Measured on the LIBERO-Elegant
-        demos (two constant rotation axes, K = 8): log U = +71.7, actor entropy -72, CQL difference -66.
-        """
-        constant_entries = self.calql.box.constant_entries()
-        constant = int(constant_entries.sum())
-        if constant and self.config.policy_samples == "actor":
-            logger.warning(
-                "%d of %d action-chunk entries never vary in the dataset (constant action dimensions); the "
-                "actor's importance-sampled CQL term is degenerate there (log density of random chunks %+.1f). "
-                "Consider --policy.policy_samples=base (the frozen base's candidates, no densities).",
-                constant, constant_entries.numel(), float(self.calql.box.log_density()),
-            )
-
-    @property
-    def _uses_base_candidates(self) -> bool:
-        return self.config.policy_samples == "base"
-
-    def _load_feature_cache(self, dataset: Any, base_folder: Path, preprocessor: Any) -> CachedFeatures:
-        config = self.config
-        settings = {
-            "feature_source": "observation" if self._observation_summary is not None else self.sampler.name,
-            "feature_dim": config.critic_feature_dim,
-            "candidates": config.cql_num_samples if self._uses_base_candidates else 0,
-            "chunk_length": config.critic_chunk_length,
-            "seed": config.seed,
-        }
-        root = Path(dataset.root)
-        cache_dir = Path(config.feature_cache_dir) if config.feature_cache_dir else default_cache_dir(root)
-        settings_hash = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:12]
-        name = f"features_{Path(config.base_policy_path).name}_{settings_hash}"  # one file per base + settings
-
-        def build() -> tuple[Tensor, Tensor | None]:
-            return self._extract_dataset_features(dataset, preprocessor)
-
-        return load_or_build(
-            cache_dir,
-            name,
-            cache_fingerprint(base_folder, root, settings),
-            self._frame_table.num_frames,
-            build,
-            {"base_policy_path": config.base_policy_path, "dataset": str(root), "settings": settings},
-        )
-
-    @torch.no_grad()
-    def _extract_dataset_features(self, dataset: Any, preprocessor: Any) -> tuple[Tensor, Tensor | None]:
-        """Frozen features (T, F) [and base candidates (T, M, K, D)] of every frame, in frame order."""
-        from torch.utils.data import DataLoader
-        from tqdm import tqdm
-
-        loader = DataLoader(dataset, batch_size=self.config.feature_cache_batch_size, shuffle=False, num_workers=0)
-        generator = torch.Generator().manual_seed(self.config.seed or 0)
-        features, candidates = [], []
-        for batch in tqdm(loader, desc="jiti feature cache", unit="batch"):
-            state_features, state_candidates = self._training_features(preprocessor(batch), generator)
-            features.append(state_features.cpu())
-            if state_candidates is not None:
-                candidates.append(state_candidates.cpu())
-        return torch.cat(features), torch.cat(candidates) if candidates else None
-
-    @torch.no_grad()
-    def critic_features(self, batch: dict[str, Any], encoding: Any = None) -> Tensor:
-        """The critic's state features (B, F) of a preprocessed one-time-step batch, as training computes them
-        (the frozen base's encoding of the frame, or the observation summary); `encoding` reuses one already made."""
-        self._base.eval()
-        if encoding is None and self._observation_summary is None:
-            encoding = self.sampler.encode_frame(batch)
-        return self._features(encoding, batch).float()
-
-    @torch.no_grad()
-    def _training_features(
-        self, batch: dict[str, Any], generator: torch.Generator | None
-    ) -> tuple[Tensor, Tensor | None]:
-        """Frozen features (B, F) of a one-time-step batch, and (B, M, K, D) base candidates if configured."""
-        self._base.eval()
-        encoding = self.sampler.encode_frame(batch) if self._uses_base_candidates else None
-        features = self.critic_features(batch, encoding)
-        if not self._uses_base_candidates:
-            return features, None
-        noise = self.sampler.draw_noise(
-            features.shape[0], self.config.cql_num_samples, features.device, generator
-        )
-        candidates = self.sampler.decode(encoding, noise)[:, :, : self.config.critic_chunk_length]
-        return features, candidates.float()
-
     def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict]:
         """Cal-QL loss of the critic (and of the auxiliary actor) on a batch of chunk transitions.
 
@@ -514,40 +338,12 @@ class JitiPolicy(PreTrainedPolicy):
                 "the jiti critic's Cal-QL loss is not per-sample: per-sample weighting (--sample_weighting) "
                 "is not supported"
             )
-        if self._frame_table is None:
+        if self.training_data is None:
             raise RuntimeError(
                 "this jiti policy was built without a dataset, so it cannot compute the critic loss: train with "
                 "`lerobot-train --policy.type=jiti --dataset.repo_id=...`, which passes the dataset metadata"
             )
-        config = self.config
-        k = config.critic_chunk_length
-        device = batch[ACTION].device
-        index = batch_frame_index(batch, self._frame_table)
-        has_next = next_state_mask(batch)
-        next_index = torch.where(has_next.cpu(), index + k, index)
-        if self._feature_cache is not None:
-            cache = self._feature_cache
-            features, next_features = cache.features[index].to(device), cache.features[next_index].to(device)
-            candidates = next_candidates = None
-            if cache.candidates is not None:
-                candidates, next_candidates = cache.candidates[index].to(device), cache.candidates[next_index].to(device)
-        else:  # s_{t+K} past the episode's end is LeRobot's padding (its clamped last frame): use s_t, as cached
-            features, candidates = self._training_features(split_time(batch, 0), None)
-            next_features, next_candidates = self._training_features(split_time(batch, 1), None)
-            next_features = without_next_state(has_next, features, next_features)
-            if candidates is not None and next_candidates is not None:
-                next_candidates = without_next_state(has_next, candidates, next_candidates)
-        transitions = ChunkTransitions(
-            features=features,
-            next_features=next_features,
-            actions=batch[ACTION][:, :k],
-            chunk_reward=batch_rewards(batch, self._frame_table, config.reward_scheme, config.discount, k).to(device),
-            has_next=has_next.to(device),
-            mc_return=self._frame_table.mc_returns[index].to(device),
-            base_candidates=candidates,
-            next_base_candidates=next_candidates,
-        )
-        return self.calql.loss(self.critic, transitions)
+        return self.calql.loss(self.critic, self.training_data.transitions(batch))
 
     def update(self) -> None:
         """Soft-update the target critic (lerobot-train calls this after every optimizer step)."""
@@ -555,20 +351,9 @@ class JitiPolicy(PreTrainedPolicy):
 
     # --- save / load -----------------------------------------------------------------------------------
     def _save_pretrained(self, save_directory: Path, state_dict: dict[str, Tensor] | None = None) -> None:
-        """Config + critic weights + the base's processors + the model card (README.md, readable offline; a Hub
-        push replaces it by one naming the training dataset); with `embed_base_policy`, the base too."""
+        """LeRobot's config + weights, then the jiti extras (`checkpoint_io.save_checkpoint_extras`)."""
         super()._save_pretrained(save_directory, state_dict=state_dict)
-        build_model_card(self.config, None, None, None, None).save(save_directory / "README.md")
-        base_folder = resolve_checkpoint_folder(self.config.base_policy_path, self.config.base_policy_revision)
-        preprocessor, postprocessor = load_processors(base_folder, device=None)
-        preprocessor.save_pretrained(save_directory)
-        postprocessor.save_pretrained(save_directory)
-        if self.config.embed_base_policy:
-            embed_base_checkpoint(base_folder, save_directory)
-            config_file = save_directory / CONFIG_NAME
-            saved = json.loads(config_file.read_text())
-            refer_to_embedded_base(saved)
-            atomic_write_text(config_file, json.dumps(saved, indent=4))
+        save_checkpoint_extras(self.config, save_directory)
 
     def generate_model_card(
         self,
@@ -589,9 +374,8 @@ class JitiPolicy(PreTrainedPolicy):
         revision = kwargs.get("revision")
         folder = resolve_checkpoint_folder(str(pretrained_name_or_path), revision, what="jiti checkpoint")
         if config is None:
-            config = _read_jiti_config(folder)
-        weights = folder / SAFETENSORS_SINGLE_FILE
-        _check_safetensors(weights)  # a clear error for missing/corrupt weights before building anything
+            config = read_jiti_config(folder)
+        check_safetensors(folder / SAFETENSORS_SINGLE_FILE)  # a clear error for bad weights before building anything
         if (folder / EMBEDDED_BASE_DIR).is_dir():
             config.base_policy_path = str(folder / EMBEDDED_BASE_DIR)
         kwargs = {k: v for k, v in kwargs.items() if k not in ("revision", "pretrained_name_or_path")}
@@ -599,20 +383,8 @@ class JitiPolicy(PreTrainedPolicy):
 
     @classmethod
     def _load_as_safetensor(cls, model, model_file: str, map_location: str, strict: bool):
-        model._load_critic_state(Path(model_file))
+        load_critic_state(model.critic, model.calql, Path(model_file))
         return model
-
-
-def normalize_actions(preprocessor: Any, actions: Tensor) -> Tensor:
-    """Raw dataset actions (T, D) in the base's normalized action space (its preprocessor's normalizer)."""
-    from lerobot.processor.normalize_processor import NormalizerProcessorStep
-
-    for step in preprocessor.steps:
-        if isinstance(step, NormalizerProcessorStep):
-            stats = [t for per_key in step._tensor_stats.values() for t in per_key.values()]
-            device = stats[0].device if stats else actions.device
-            return step._normalize_action(actions.to(device), inverse=False).cpu()
-    return actions
 
 
 def _without_action(batch: dict[str, Any]) -> dict[str, Any]:
@@ -623,43 +395,6 @@ def _absolute_if_local(path: str | None) -> str | None:
     if path is not None and Path(path).expanduser().exists():
         return str(Path(path).expanduser().resolve())
     return path
-
-
-def _read_jiti_config(folder: Path) -> JitiConfig:
-    if not (folder / "config.json").is_file():
-        raise FileNotFoundError(f"{folder} has no config.json: not a jiti checkpoint folder")
-    try:
-        config = PreTrainedConfig.from_pretrained(folder)
-    except (ValueError, json.JSONDecodeError) as err:
-        raise ValueError(f"cannot read the jiti config in {folder}: {err}") from err
-    if not isinstance(config, JitiConfig):
-        raise ValueError(f"{folder} holds a {config.type!r} policy, not a jiti checkpoint")
-    return config
-
-
-def _check_safetensors(path: Path) -> None:
-    """Fail clearly on a missing or unreadable weights file (reads the header only)."""
-    if not path.is_file():
-        raise FileNotFoundError(f"{path} is missing: the checkpoint has no weights file")
-    try:
-        with safe_open(str(path), framework="pt"):
-            pass
-    except Exception as err:  # safetensors raises its own opaque error types
-        raise ValueError(
-            f"cannot read {path} ({type(err).__name__}: {err}); the file is corrupt or truncated: "
-            "re-download or re-save the checkpoint"
-        ) from err
-
-
-def _read_safetensors(path: Path) -> dict[str, Tensor]:
-    _check_safetensors(path)
-    try:
-        return load_file(str(path))
-    except Exception as err:  # a valid header with truncated data fails only here
-        raise ValueError(
-            f"cannot read {path} ({type(err).__name__}: {err}); the file is corrupt or truncated: "
-            "re-download or re-save the checkpoint"
-        ) from err
 
 
 def _episode_tasks(batch: dict[str, Any], batch_size: int) -> list[str]:
