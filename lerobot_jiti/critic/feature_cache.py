@@ -50,7 +50,6 @@ class CachedFeatures:
     features: Tensor
     candidates: Tensor | None
     fingerprint: str
-    path: Path
 
 
 def default_cache_dir(dataset_root: Path) -> Path:
@@ -146,7 +145,7 @@ def load_or_build(
         }
         atomic_write_text(meta_path, json.dumps(meta, indent=2))
         logger.info("Feature cache written to %s (%d frames x %d features)", tensors_path, *features.shape)
-        return CachedFeatures(features, candidates, fingerprint, tensors_path)
+        return CachedFeatures(features, candidates, fingerprint)
 
 
 def _read_if_current(tensors_path: Path, meta_path: Path, fingerprint: str, num_frames: int) -> CachedFeatures | None:
@@ -171,5 +170,5 @@ def _read_if_current(tensors_path: Path, meta_path: Path, fingerprint: str, num_
     if tensors["features"].shape[0] != num_frames:
         logger.warning("Feature cache %s has the wrong number of rows: rebuilding it", tensors_path)
         return None
-    return CachedFeatures(tensors["features"], tensors.get("candidates"), fingerprint, tensors_path)
+    return CachedFeatures(tensors["features"], tensors.get("candidates"), fingerprint)
 
