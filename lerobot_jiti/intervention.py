@@ -120,6 +120,15 @@ class EpisodeStatistics:
         }
 
 
+def check_trigger_settings(history_window: int, threshold: float) -> None:
+    """The trigger's settings rule, stated once: the controller and `JitiConfig.validate_settings` both apply it
+    (the config names the flag, `--policy.<message>`)."""
+    if history_window < 1:
+        raise ValueError(f"history_window (k) must be >= 1, got {history_window}")
+    if not threshold >= 0:  # NaN fails too
+        raise ValueError(f"threshold (tau) must be >= 0, got {threshold}")
+
+
 class InterventionController:
     """Per-row q history, the fluctuation trigger, and per-episode statistics.
 
@@ -130,10 +139,7 @@ class InterventionController:
     """
 
     def __init__(self, mode: JitiMode, history_window: int, threshold: float):
-        if history_window < 1:
-            raise ValueError(f"history_window (k) must be >= 1, got {history_window}")
-        if threshold < 0:
-            raise ValueError(f"threshold (tau) must be >= 0, got {threshold}")
+        check_trigger_settings(history_window, threshold)
         self.mode = JitiMode(mode)
         self.history_window = history_window
         self.threshold = threshold

@@ -48,26 +48,34 @@ from lerobot_jiti.critic.networks import EleganceCritic
 POLICY_SAMPLE_SOURCES = ("actor", "base")
 
 
+def check_policy_samples(source: str) -> None:
+    """The rule for `policy_samples`, stated once (CalQL and `JitiConfig.validate_settings` apply it)."""
+    if source not in POLICY_SAMPLE_SOURCES:
+        raise ValueError(f"policy_samples={source!r} is not one of {list(POLICY_SAMPLE_SOURCES)}")
+
+
 @dataclass
 class CalQLSettings:
-    """Hyper-parameters of the loss (the `JitiConfig` fields of the same meaning are documented there)."""
+    """Hyper-parameters of the loss. Each field is the `JitiConfig` field of the same name, documented there (and in
+    `lerobot-train --policy.type=jiti --help`); `JitiConfig.calql_settings()` copies them by name, and
+    tests/critic/test_calql.py checks that names and defaults agree."""
 
     discount: float = 0.98
-    chunk_length: int = 10
+    critic_chunk_length: int = 10
     cql_alpha: float = 5.0
-    lagrange: bool = False
-    target_action_gap: float = 0.5
-    num_samples: int = 4
+    cql_lagrange: bool = False
+    cql_target_action_gap: float = 0.5
+    cql_num_samples: int = 4
     cql_temperature: float = 1.0
-    calibration: bool = True
+    calql_calibration: bool = True
     max_target_backup: bool = True
     policy_samples: str = "actor"
-    target_entropy: float | None = None
+    actor_target_entropy: float | None = None
 
     @property
     def chunk_discount(self) -> float:
         """gamma^K, the discount across one chunk transition."""
-        return self.discount**self.chunk_length
+        return self.discount**self.critic_chunk_length
 
 
 @dataclass
@@ -185,8 +193,7 @@ class CalQL(nn.Module):
         initial_temperature: float = 1.0,
     ):
         super().__init__()
-        if settings.policy_samples not in POLICY_SAMPLE_SOURCES:
-            raise ValueError(f"policy_samples must be one of {POLICY_SAMPLE_SOURCES}, got {settings.policy_samples!r}")
+        check_policy_samples(settings.policy_samples)
         self.settings = settings
         self.target_critic = copy.deepcopy(critic).requires_grad_(False)
         self.box = ActionBox(critic.chunk_length, critic.action_dim)
@@ -197,10 +204,10 @@ class CalQL(nn.Module):
             if settings.policy_samples == "actor"
             else None
         )
-        self.log_alpha_prime = nn.Parameter(torch.zeros(())) if settings.lagrange else None
+        self.log_alpha_prime = nn.Parameter(torch.zeros(())) if settings.cql_lagrange else None
         self.target_entropy = (
-            settings.target_entropy
-            if settings.target_entropy is not None
+            settings.actor_target_entropy
+            if settings.actor_target_entropy is not None
             else -float(critic.chunk_length * critic.action_dim)
         )
 
@@ -217,7 +224,7 @@ class CalQL(nn.Module):
     ) -> tuple[Tensor, Tensor | None]:
         """(B, M, K, D) policy chunks at a state and their log-probabilities (None for base candidates)."""
         if self.actor is not None:
-            return self.actor(features, self.settings.num_samples, self.box, generator)
+            return self.actor(features, self.settings.cql_num_samples, self.box, generator)
         if base_candidates is None:
             raise ValueError("policy_samples='base' needs base_candidates in the transitions")
         return base_candidates, None
@@ -238,14 +245,14 @@ class CalQL(nn.Module):
             current_chunks, current_log_prob = self._policy_samples(batch.features, batch.base_candidates, generator)
         td_loss = (q_data - target.unsqueeze(0)).pow(2).mean(dim=1).sum()
 
-        random_chunks = self.box.sample_uniform(batch_size, s.num_samples, generator)
+        random_chunks = self.box.sample_uniform(batch_size, s.cql_num_samples, generator)
         q_random = critic.q_from_embedding(embedding, random_chunks)  # (E, B, M), all scored at s
         q_current = critic.q_from_embedding(embedding, current_chunks)
         q_next = critic.q_from_embedding(embedding, next_chunks)
         q_policy_mean = torch.cat([q_current, q_next], dim=-1).mean()
         q_current_raw, q_next_raw = q_current.detach(), q_next.detach()  # before the calibration lifts them
         bound_rate = torch.zeros(())
-        if s.calibration:
+        if s.calql_calibration:
             q_current, rate_current = calibrate(q_current, batch.mc_return)
             q_next, rate_next = calibrate(q_next, batch.mc_return)
             bound_rate = (rate_current + rate_next) / 2
@@ -266,7 +273,7 @@ class CalQL(nn.Module):
 
         if self.log_alpha_prime is not None:
             cql_penalty, multiplier_loss, alpha_prime = lagrange_terms(
-                cql_gap, self.log_alpha_prime, s.cql_alpha, s.target_action_gap
+                cql_gap, self.log_alpha_prime, s.cql_alpha, s.cql_target_action_gap
             )
             effective_alpha = s.cql_alpha * alpha_prime.detach()
         else:

@@ -18,6 +18,12 @@ from lerobot_jiti.sampling.base import CandidateSampler, Encoding
 logger = logging.getLogger(__name__)
 
 
+def check_perturbation_scale(scale: float) -> None:
+    """The rule for the perturbation scale, stated once (the sampler and `JitiConfig.validate_settings` apply it)."""
+    if not scale > 0:
+        raise ValueError(f"perturbation_scale must be > 0, got {scale}")
+
+
 class PerturbationSampler(CandidateSampler):
     """Candidates = base chunk + Gaussian perturbation (candidate 0 unperturbed)."""
 
@@ -25,8 +31,7 @@ class PerturbationSampler(CandidateSampler):
 
     def __init__(self, base, scale: float):
         super().__init__(base)
-        if scale <= 0:
-            raise ValueError(f"perturbation scale must be > 0, got {scale}")
+        check_perturbation_scale(scale)
         self.scale = scale
         logger.warning(
             "Base policy type %r has no stochastic sampler: jiti candidates are the base chunk plus Gaussian "

@@ -59,7 +59,7 @@ def test_td_target_uses_gamma_to_the_k_and_the_max_backup():
     assert td_target(reward, next_q, has_next, chunk_discount, max_backup=False).tolist() == pytest.approx(
         [1 + 0.81 * 0.5, 2.0]
     )
-    assert CalQLSettings(discount=0.9, chunk_length=2).chunk_discount == pytest.approx(0.81)
+    assert CalQLSettings(discount=0.9, critic_chunk_length=2).chunk_discount == pytest.approx(0.81)
 
 
 def test_calibration_lifts_policy_values_to_the_mc_return():
@@ -105,7 +105,7 @@ def _constant_critic(value: float, feature_dim: int = 3, action_dim: int = 2, k:
 
 def test_full_loss_on_a_fixed_batch_matches_hand_computation():
     """Constant critics make every term computable by hand: Q = 0 online, Q' = 2 target."""
-    settings = CalQLSettings(discount=0.9, chunk_length=2, cql_alpha=5.0, num_samples=3, policy_samples="base")
+    settings = CalQLSettings(discount=0.9, critic_chunk_length=2, cql_alpha=5.0, cql_num_samples=3, policy_samples="base")
     critic = _constant_critic(0.0)
     calql = CalQL(critic, settings)
     with torch.no_grad():
@@ -135,7 +135,7 @@ def test_full_loss_on_a_fixed_batch_matches_hand_computation():
 
 
 def test_actor_source_uses_importance_weights_and_trains_actor_and_temperature():
-    settings = CalQLSettings(discount=0.9, chunk_length=2, num_samples=4, policy_samples="actor", lagrange=True)
+    settings = CalQLSettings(discount=0.9, critic_chunk_length=2, cql_num_samples=4, policy_samples="actor", cql_lagrange=True)
     critic = EleganceCritic(3, 2, 2, hidden_dims=(8,))
     calql = CalQL(critic, settings, actor_hidden_dims=(8,))
     batch = ChunkTransitions(
@@ -160,7 +160,7 @@ def test_actor_source_weights_each_ood_sample_by_its_density():
     log U from the M uniform chunks (U = 0.5^(K*D) on the [-1, 1] box), where the unweighted logsumexp over the
     same 3 M samples would be log 3M."""
     num_samples, k, action_dim = 4, 2, 2
-    settings = CalQLSettings(discount=0.9, chunk_length=k, num_samples=num_samples, policy_samples="actor")
+    settings = CalQLSettings(discount=0.9, critic_chunk_length=k, cql_num_samples=num_samples, policy_samples="actor")
     critic = _constant_critic(0.0, action_dim=action_dim, k=k)
     calql = CalQL(critic, settings, actor_hidden_dims=(8,))
     batch = ChunkTransitions(
@@ -178,7 +178,7 @@ def test_actor_source_weights_each_ood_sample_by_its_density():
 
 
 def test_actor_loss_does_not_train_the_critic():
-    settings = CalQLSettings(discount=0.9, chunk_length=2, num_samples=2, cql_alpha=0.0)
+    settings = CalQLSettings(discount=0.9, critic_chunk_length=2, cql_num_samples=2, cql_alpha=0.0)
     critic = EleganceCritic(3, 2, 2, hidden_dims=(8,))
     calql = CalQL(critic, settings, actor_hidden_dims=(8,))
     embedding = critic.encode_state(torch.randn(4, 3))
@@ -189,7 +189,7 @@ def test_actor_loss_does_not_train_the_critic():
 
 def test_soft_update_moves_the_target_by_rho():
     critic = _constant_critic(1.0)
-    calql = CalQL(critic, CalQLSettings(chunk_length=2, policy_samples="base"))
+    calql = CalQL(critic, CalQLSettings(critic_chunk_length=2, policy_samples="base"))
     with torch.no_grad():
         critic.q_heads[0][-1].bias.fill_(3.0)
     calql.soft_update(critic, 0.25)
@@ -218,7 +218,7 @@ def test_critic_learns_to_rank_held_out_chunks(policy_samples):
     actions = behaviour(features)
     rewards = reward(features, actions)
     critic = EleganceCritic(feature_dim, action_dim, k, hidden_dims=(64, 64), state_embedding_dim=64)
-    settings = CalQLSettings(discount=0.9, chunk_length=k, cql_alpha=0.5, num_samples=4, policy_samples=policy_samples)
+    settings = CalQLSettings(discount=0.9, critic_chunk_length=k, cql_alpha=0.5, cql_num_samples=4, policy_samples=policy_samples)
     calql = CalQL(critic, settings, actor_hidden_dims=(64,))
     calql.box.set(actions.amin(dim=0), actions.amax(dim=0))
     optimizer = torch.optim.Adam([*critic.parameters(), *calql.parameters()], lr=1e-3)
@@ -259,7 +259,7 @@ def test_cql_gap_is_the_difference_less_its_logsumexp_constant(policy_samples):
     that values every chunk alike it is ~0 (exactly 0 in the plain form), while the difference carries c, ~ +50
     with densities at K = 10, D = 7."""
     k, action_dim, num_samples = 10, 7, 4
-    settings = CalQLSettings(chunk_length=k, num_samples=num_samples, policy_samples=policy_samples)
+    settings = CalQLSettings(critic_chunk_length=k, cql_num_samples=num_samples, policy_samples=policy_samples)
     critic = _constant_critic(0.3, action_dim=action_dim, k=k)
     calql = CalQL(critic, settings, actor_hidden_dims=(8,))
     batch = ChunkTransitions(
@@ -289,7 +289,7 @@ def test_lagrange_multiplier_does_not_grow_for_a_critic_that_cannot_tell_chunks_
     """At initialisation (Q alike everywhere) the gap is below the paper's 0.5, so alpha' shrinks; with the raw
     difference (~ +50 at K = 10, D = 7) it would grow from the first step whatever the critic learns."""
     k, action_dim = 10, 7
-    settings = CalQLSettings(chunk_length=k, num_samples=4, policy_samples="actor", lagrange=True)
+    settings = CalQLSettings(critic_chunk_length=k, cql_num_samples=4, policy_samples="actor", cql_lagrange=True)
     critic = _constant_critic(0.0, action_dim=action_dim, k=k)
     calql = CalQL(critic, settings, actor_hidden_dims=(8,))
     batch = ChunkTransitions(
@@ -298,6 +298,22 @@ def test_lagrange_multiplier_does_not_grow_for_a_critic_that_cannot_tell_chunks_
     )
     loss, info = calql.loss(critic, batch, torch.Generator().manual_seed(0))
     loss.backward()
-    assert info["cql_gap"] < settings.target_action_gap < info["cql_diff"]
+    assert info["cql_gap"] < settings.cql_target_action_gap < info["cql_diff"]
     # d(multiplier loss)/d(log alpha') = -alpha' * alpha * (gap - target) > 0: gradient descent lowers alpha'
     assert calql.log_alpha_prime.grad.item() > 0
+
+
+def test_calql_settings_are_the_config_fields_of_the_same_names():
+    """One source of truth: every loss setting is the JitiConfig field of its name, with the same default, and
+    `calql_settings()` copies each one (a changed config value reaches the loss)."""
+    from dataclasses import fields
+
+    from lerobot_jiti.policies.jiti.configuration_jiti import JitiConfig
+
+    config_defaults = {field.name: field.default for field in fields(JitiConfig)}
+    for setting in fields(CalQLSettings):
+        assert setting.name in config_defaults, f"CalQLSettings.{setting.name} is no JitiConfig field"
+        assert setting.default == config_defaults[setting.name], setting.name
+    config = JitiConfig(base_policy_path="unused", critic_chunk_length=3, cql_num_samples=7, cql_temperature=2.0)
+    settings = config.calql_settings()
+    assert (settings.critic_chunk_length, settings.cql_num_samples, settings.cql_temperature) == (3, 7, 2.0)

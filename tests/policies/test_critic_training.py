@@ -186,7 +186,11 @@ def test_optimizer_groups_carry_the_papers_learning_rates(tiny_smolvla):
         ({"binary_success_key": "next.success"}, "only used with --policy.reward_scheme=binary"),
         ({"policy_samples": "base", "optimizer_actor_lr": 1e-4}, "trains no actor"),
         ({"cql_target_action_gap": 1.0}, "cql_lagrange"),
-        ({"policy_samples": "medoid"}, "policy_samples"),
+        ({"policy_samples": "medoid"}, r"^--policy\.policy_samples='medoid' is not one of \['actor', 'base'\]$"),
+        # the components' own rules, stated once beside their code, reported with the flag's name
+        ({"history_window": 0}, r"^--policy\.history_window \(k\) must be >= 1, got 0$"),
+        ({"threshold": float("nan")}, r"^--policy\.threshold \(tau\) must be >= 0, got nan$"),
+        ({"perturbation_scale": 0.0}, r"^--policy\.perturbation_scale must be > 0, got 0\.0$"),
     ],
 )
 def test_contradictory_training_settings_are_refused(settings, message):

@@ -22,9 +22,10 @@ from lerobot.configs import PreTrainedConfig, parser
 from lerobot.configs.types import NormalizationMode
 from lerobot.optim import AdamWConfig
 
-from lerobot_jiti.critic.calql import POLICY_SAMPLE_SOURCES, CalQLSettings
+from lerobot_jiti.critic.calql import CalQLSettings, check_policy_samples
 from lerobot_jiti.critic.returns import DEFAULT_DISCOUNT
-from lerobot_jiti.intervention import JitiMode, SelectionRule
+from lerobot_jiti.intervention import JitiMode, SelectionRule, check_trigger_settings
+from lerobot_jiti.sampling.fallback import check_perturbation_scale
 
 SAMPLER_CHOICES = ("auto", "shared_prefix", "naive", "diffusion", "perturbation")
 FEATURE_SOURCES = ("auto", "base", "observation")
@@ -42,6 +43,15 @@ def typed_policy_fields(argv: list[str] | None = None) -> set[str]:
     LeRobot's parser finds them (`--policy.type` / `--policy.path` excluded)."""
     overrides = parser.get_cli_overrides("policy", argv) or []
     return {arg.removeprefix("--").split("=", 1)[0] for arg in overrides if arg.startswith("--")}
+
+
+def _as_settings_error(rule, *values) -> None:
+    """Apply a component's own settings rule (one statement of it, beside the code it protects) and report a
+    breach as the refused flag, `--policy.<the rule's message>`."""
+    try:
+        rule(*values)
+    except ValueError as err:
+        raise JitiSettingsError(f"--policy.{err}") from None
 
 
 def _looks_like_hub_repo_id(reference: str) -> bool:
@@ -334,16 +344,12 @@ class JitiConfig(PreTrainedConfig):
             )
         if self.critic_chunk_length < 1:
             raise JitiSettingsError(f"--policy.critic_chunk_length (K) must be >= 1, got {self.critic_chunk_length}")
-        if self.history_window < 1:
-            raise JitiSettingsError(f"--policy.history_window (k) must be >= 1, got {self.history_window}")
-        if self.threshold < 0:
-            raise JitiSettingsError(f"--policy.threshold (tau) must be >= 0, got {self.threshold}")
+        _as_settings_error(check_trigger_settings, self.history_window, self.threshold)
         if self.critic_ensemble_size < 1:
             raise JitiSettingsError(f"--policy.critic_ensemble_size must be >= 1, got {self.critic_ensemble_size}")
         if not self.critic_hidden_dims or any(d < 1 for d in self.critic_hidden_dims):
             raise JitiSettingsError(f"--policy.critic_hidden_dims must be positive sizes, got {self.critic_hidden_dims}")
-        if self.perturbation_scale <= 0:
-            raise JitiSettingsError(f"--policy.perturbation_scale must be > 0, got {self.perturbation_scale}")
+        _as_settings_error(check_perturbation_scale, self.perturbation_scale)
         if self.sampler == "perturbation" and not self.allow_fallback_sampler:
             raise JitiSettingsError(
                 "--policy.sampler=perturbation contradicts --policy.allow_fallback_sampler=false"
@@ -359,10 +365,7 @@ class JitiConfig(PreTrainedConfig):
             raise JitiSettingsError(
                 "--policy.binary_success_key is only used with --policy.reward_scheme=binary; set both or neither"
             )
-        if self.policy_samples not in POLICY_SAMPLE_SOURCES:
-            raise JitiSettingsError(
-                f"--policy.policy_samples={self.policy_samples!r} is not one of {list(POLICY_SAMPLE_SOURCES)}"
-            )
+        _as_settings_error(check_policy_samples, self.policy_samples)
         if self.cql_alpha < 0:
             raise JitiSettingsError(f"--policy.cql_alpha must be >= 0, got {self.cql_alpha}")
         if self.cql_num_samples < 1:
@@ -401,20 +404,8 @@ class JitiConfig(PreTrainedConfig):
             )
 
     def calql_settings(self) -> CalQLSettings:
-        """The loss hyper-parameters of `lerobot_jiti.critic.calql`, from the fields above."""
-        return CalQLSettings(
-            discount=self.discount,
-            chunk_length=self.critic_chunk_length,
-            cql_alpha=self.cql_alpha,
-            lagrange=self.cql_lagrange,
-            target_action_gap=self.cql_target_action_gap,
-            num_samples=self.cql_num_samples,
-            cql_temperature=self.cql_temperature,
-            calibration=self.calql_calibration,
-            max_target_backup=self.max_target_backup,
-            policy_samples=self.policy_samples,
-            target_entropy=self.actor_target_entropy,
-        )
+        """The loss hyper-parameters of `lerobot_jiti.critic.calql`: the fields above of the same names."""
+        return CalQLSettings(**{setting.name: getattr(self, setting.name) for setting in fields(CalQLSettings)})
 
     # [LeRobot PreTrainedConfig interface]
     @property
