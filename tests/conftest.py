@@ -17,8 +17,10 @@ os.environ["LEROBOT_JITI_DATA"] = tempfile.mkdtemp(prefix="lerobot-jiti-data-")
 # Under pytest-xdist the workers share the cores: each gets its share of intra-op threads (torch, MKL, OpenMP, in
 # the test process and in the CLIs it starts), set before anything imports torch, so that two workers on two
 # cores do not each start a thread per core.
+#: the cores this process may use (CI's 2-core machine: 2)
+USABLE_CORES = len(os.sched_getaffinity(0))
 if os.environ.get("PYTEST_XDIST_WORKER_COUNT"):
-    _threads = str(max(1, len(os.sched_getaffinity(0)) // int(os.environ["PYTEST_XDIST_WORKER_COUNT"])))
+    _threads = str(max(1, USABLE_CORES // int(os.environ["PYTEST_XDIST_WORKER_COUNT"])))
     for _variable in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
         os.environ.setdefault(_variable, _threads)
 
@@ -50,7 +52,7 @@ MAX_WORKERS = 4
 
 def pytest_xdist_auto_num_workers(config: pytest.Config) -> int:
     """How many workers `-n auto` starts: the usable cores, capped by MAX_WORKERS (2 on CI's 2-core machine)."""
-    return max(1, min(len(os.sched_getaffinity(0)), MAX_WORKERS))
+    return max(1, min(USABLE_CORES, MAX_WORKERS))
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:

@@ -305,3 +305,22 @@ def test_noise_and_rtc_kwargs_are_refused(tiny_smolvla):
         policy.predict_action_chunk(dict(batch), noise=torch.zeros(1))
     with pytest.raises(ValueError, match="real-time chunking"):
         policy.predict_action_chunk(dict(batch), inference_delay=2)
+
+
+@pytest.mark.parametrize(
+    ("argv", "expected"),
+    [
+        (["lerobot-eval", "--policy.path=p", "--output_dir=out/a"], "out/a"),
+        (["lerobot-eval", "--output_dir", "out/b", "--seed=1"], "out/b"),
+        (["lerobot-eval", "--policy.path=p"], None),
+    ],
+)
+def test_the_episode_log_finds_lerobot_evals_output_folder(argv, expected):
+    """Without --policy.stats_dir, lerobot-eval's episodes go beside its eval_info.json: the folder is read from its
+    command line (both flag forms) the way LeRobot's parser reads a plain option."""
+    from pathlib import Path
+
+    from lerobot_jiti.policies.jiti.episode_log import lerobot_eval_output_dir, running_lerobot_eval
+
+    assert running_lerobot_eval(argv)
+    assert lerobot_eval_output_dir(argv) == (Path(expected) if expected else None)

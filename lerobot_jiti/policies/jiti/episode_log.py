@@ -41,13 +41,12 @@ def running_lerobot_eval(argv: list[str]) -> bool:
 
 
 def lerobot_eval_output_dir(argv: list[str]) -> Path | None:
-    """The `--output_dir` given to lerobot-eval on its command line, or None when it was not given."""
-    for index, argument in enumerate(argv[1:], start=1):
-        if argument.startswith("--output_dir="):
-            return Path(argument.split("=", 1)[1])
-        if argument == "--output_dir" and index + 1 < len(argv):
-            return Path(argv[index + 1])
-    return None
+    """The `--output_dir` given to lerobot-eval on its command line (read by LeRobot's own parser helper), or None
+    when it was not given."""
+    from lerobot.configs.parser import parse_arg
+
+    value = parse_arg("output_dir", argv[1:])
+    return Path(value) if value else None
 
 
 def summarize(episodes: list[dict]) -> dict:
