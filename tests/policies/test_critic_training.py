@@ -132,7 +132,8 @@ def test_stale_cache_is_rebuilt_not_read(tiny_smolvla, reward_dataset, tmp_path,
     assert "stale" in caplog.text
     assert second.training_data.feature_cache.fingerprint != old.fingerprint
     assert not torch.allclose(second.training_data.feature_cache.features, old.features)
-    meta = json.loads(old.path.with_suffix(".json").read_text())
+    (meta_file,) = (tmp_path / "cache").glob("*.json")  # one base + settings: one cache, rewritten in place
+    meta = json.loads(meta_file.read_text())
     assert meta["fingerprint"] == second.training_data.feature_cache.fingerprint
     with caplog.at_level(logging.INFO):
         third = make_policy(base, reward_dataset, tmp_path / "cache")
