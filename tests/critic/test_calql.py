@@ -199,56 +199,25 @@ def test_soft_update_moves_the_target_by_rho():
 @pytest.mark.parametrize("policy_samples", ["actor", "base"])
 def test_critic_learns_to_rank_held_out_chunks(policy_samples):
     """Mixed-quality data whose chunk reward is exp(-|A - A*(s)|^2): the critic must rank unseen pairs."""
+    from lerobot_jiti.testing.ranking_task import SyntheticRankingTask
+
     torch.manual_seed(0)
-    feature_dim, action_dim, k = 6, 2, 3
-    projection = torch.randn(feature_dim, k * action_dim) / feature_dim**0.5
-
-    def expert(features):
-        return torch.tanh(features @ projection).view(-1, k, action_dim)
-
-    def reward(features, chunks):
-        return torch.exp(-((chunks - expert(features)) ** 2).sum(dim=(-1, -2)))
-
-    def behaviour(features):  # mixed quality: per-sample noise level from expert-like to very sloppy
-        scale = torch.rand(features.shape[0], 1, 1) * 1.2
-        return (expert(features) + scale * torch.randn(features.shape[0], k, action_dim)).clamp(-2, 2)
-
-    num = 4096
-    features = torch.randn(num, feature_dim)
-    actions = behaviour(features)
-    rewards = reward(features, actions)
-    critic = EleganceCritic(feature_dim, action_dim, k, hidden_dims=(64, 64), state_embedding_dim=64)
-    settings = CalQLSettings(discount=0.9, critic_chunk_length=k, cql_alpha=0.5, cql_num_samples=4, policy_samples=policy_samples)
+    task = SyntheticRankingTask()
+    critic = EleganceCritic(task.feature_dim, task.action_dim, task.chunk_length, hidden_dims=(64, 64),
+                            state_embedding_dim=64)
+    settings = CalQLSettings(discount=0.9, critic_chunk_length=task.chunk_length, cql_alpha=0.5, cql_num_samples=4,
+                             policy_samples=policy_samples)
     calql = CalQL(critic, settings, actor_hidden_dims=(64,))
-    calql.box.set(actions.amin(dim=0), actions.amax(dim=0))
+    calql.box.set(task.actions.amin(dim=0), task.actions.amax(dim=0))
     optimizer = torch.optim.Adam([*critic.parameters(), *calql.parameters()], lr=1e-3)
     generator = torch.Generator().manual_seed(0)
     for _ in range(600):  # pairwise accuracy 0.94 for both sample sources (0.92-0.94 after 400)
-        idx = torch.randint(0, num, (128,), generator=generator)
-        next_idx = torch.randint(0, num, (128,), generator=generator)
-        batch = ChunkTransitions(
-            features=features[idx],
-            next_features=features[next_idx],
-            actions=actions[idx],
-            chunk_reward=rewards[idx],
-            has_next=torch.rand(128, generator=generator) < 0.5,
-            mc_return=rewards[idx],
-            base_candidates=torch.stack([behaviour(features[idx]) for _ in range(4)], dim=1),  # 4 distinct draws
-            next_base_candidates=torch.stack([behaviour(features[next_idx]) for _ in range(4)], dim=1),
-        )
-        loss, _ = calql.loss(critic, batch, generator)
+        loss, _ = calql.loss(critic, task.batch(generator), generator)  # 4 distinct base candidates per state
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
         calql.soft_update(critic, 5e-3)
-
-    test_features = torch.randn(500, feature_dim)
-    pair = torch.stack([behaviour(test_features), behaviour(test_features)], dim=1)  # (500, 2, K, D)
-    true = torch.stack([reward(test_features, pair[:, 0]), reward(test_features, pair[:, 1])], dim=1)
-    with torch.no_grad():
-        q = critic.score(test_features, pair)
-    distinct = (true[:, 0] - true[:, 1]).abs() > 0.05
-    accuracy = ((q[:, 0] > q[:, 1]) == (true[:, 0] > true[:, 1]))[distinct].float().mean().item()
+    accuracy = task.pairwise_accuracy(critic)
     print(f"pairwise accuracy ({policy_samples}): {accuracy:.3f}")
     assert accuracy > 0.9, accuracy
 
