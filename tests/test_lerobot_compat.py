@@ -38,8 +38,7 @@ def test_no_private_lerobot_name_is_reached_outside_the_compat_module():
     from pathlib import Path
 
     package = Path(lerobot_compat.__file__).parent
-    names = ("_prepare_batch", "_pi_aloha_encode_actions", "_prepare_global_conditioning", "mid_modules",
-             "_normalize_action", "_tensor_stats", "_LazyAsyncVectorEnv")
+    names = {path.split(":")[-1].split(".")[-1] for _, path, _ in lerobot_compat.INTERNALS}  # each's own name
     reached = re.compile(r"\.(" + "|".join(names) + r")\b")
     offenders = [f"{path.relative_to(package)}: {match.group(0)}" for path in package.rglob("*.py")
                  if path.name != "lerobot_compat.py" for match in reached.finditer(path.read_text())]

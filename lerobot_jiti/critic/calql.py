@@ -266,10 +266,9 @@ class CalQL(nn.Module):
         else:
             groups = [q_random, q_data.unsqueeze(-1), q_next, q_current]
             log_box_volume = None
-        cql_diff = cql_difference(q_data, groups, s.cql_temperature)  # (E,)
-        num_ood = sum(group.shape[-1] for group in groups)
-        cql_gap = cql_diff - logsumexp_constant(num_ood, s.cql_temperature, log_box_volume)  # (E,)
-        ood_values = torch.cat(groups, dim=-1)
+        ood_values = torch.cat(groups, dim=-1)  # (E, B, n)
+        cql_diff = cql_difference(q_data, [ood_values], s.cql_temperature)  # (E,)
+        cql_gap = cql_diff - logsumexp_constant(ood_values.shape[-1], s.cql_temperature, log_box_volume)  # (E,)
 
         if self.log_alpha_prime is not None:
             cql_penalty, multiplier_loss, alpha_prime = lagrange_terms(

@@ -103,6 +103,25 @@ def _constant_critic(value: float, feature_dim: int = 3, action_dim: int = 2, k:
     return critic
 
 
+def _zero_transitions(size: int, k: int, action_dim: int, base_candidates: int = 0) -> ChunkTransitions:
+    """`size` transitions of zero chunks and rewards whose V_mu (-10) lies below every Q, so the calibration lifts
+    nothing; with `base_candidates` > 0, that many random chunks in [-1, 1] per state as the base's."""
+    candidates = next_candidates = None
+    if base_candidates:
+        candidates = torch.rand(size, base_candidates, k, action_dim) * 2 - 1
+        next_candidates = torch.rand(size, base_candidates, k, action_dim) * 2 - 1
+    return ChunkTransitions(
+        features=torch.randn(size, 3),
+        next_features=torch.randn(size, 3),
+        actions=torch.zeros(size, k, action_dim),
+        chunk_reward=torch.zeros(size),
+        has_next=torch.ones(size, dtype=torch.bool),
+        mc_return=torch.full((size,), -10.0),
+        base_candidates=candidates,
+        next_base_candidates=next_candidates,
+    )
+
+
 def test_full_loss_on_a_fixed_batch_matches_hand_computation():
     """Constant critics make every term computable by hand: Q = 0 online, Q' = 2 target."""
     settings = CalQLSettings(discount=0.9, critic_chunk_length=2, cql_alpha=5.0, cql_num_samples=3, policy_samples="base")
@@ -163,14 +182,7 @@ def test_actor_source_weights_each_ood_sample_by_its_density():
     settings = CalQLSettings(discount=0.9, critic_chunk_length=k, cql_num_samples=num_samples, policy_samples="actor")
     critic = _constant_critic(0.0, action_dim=action_dim, k=k)
     calql = CalQL(critic, settings, actor_hidden_dims=(8,))
-    batch = ChunkTransitions(
-        features=torch.randn(5, 3),
-        next_features=torch.randn(5, 3),
-        actions=torch.zeros(5, k, action_dim),
-        chunk_reward=torch.zeros(5),
-        has_next=torch.ones(5, dtype=torch.bool),
-        mc_return=torch.full((5,), -10.0),  # below every Q: the calibration lifts nothing
-    )
+    batch = _zero_transitions(5, k, action_dim)
     _, info = calql.loss(critic, batch, torch.Generator().manual_seed(0))
     assert calql.box.log_density().item() == pytest.approx(-k * action_dim * math.log(2))
     assert info["cql_diff"] >= math.log(num_samples) + k * action_dim * math.log(2) - 1e-5
@@ -231,16 +243,7 @@ def test_cql_gap_is_the_difference_less_its_logsumexp_constant(policy_samples):
     settings = CalQLSettings(critic_chunk_length=k, cql_num_samples=num_samples, policy_samples=policy_samples)
     critic = _constant_critic(0.3, action_dim=action_dim, k=k)
     calql = CalQL(critic, settings, actor_hidden_dims=(8,))
-    batch = ChunkTransitions(
-        features=torch.randn(6, 3),
-        next_features=torch.randn(6, 3),
-        actions=torch.zeros(6, k, action_dim),
-        chunk_reward=torch.zeros(6),
-        has_next=torch.ones(6, dtype=torch.bool),
-        mc_return=torch.full((6,), -10.0),
-        base_candidates=torch.rand(6, num_samples, k, action_dim) * 2 - 1,
-        next_base_candidates=torch.rand(6, num_samples, k, action_dim) * 2 - 1,
-    )
+    batch = _zero_transitions(6, k, action_dim, base_candidates=num_samples)
     _, info = calql.loss(critic, batch, torch.Generator().manual_seed(0))
     if policy_samples == "base":
         constant = math.log(3 * num_samples + 1)
@@ -261,10 +264,7 @@ def test_lagrange_multiplier_does_not_grow_for_a_critic_that_cannot_tell_chunks_
     settings = CalQLSettings(critic_chunk_length=k, cql_num_samples=4, policy_samples="actor", cql_lagrange=True)
     critic = _constant_critic(0.0, action_dim=action_dim, k=k)
     calql = CalQL(critic, settings, actor_hidden_dims=(8,))
-    batch = ChunkTransitions(
-        features=torch.randn(6, 3), next_features=torch.randn(6, 3), actions=torch.zeros(6, k, action_dim),
-        chunk_reward=torch.zeros(6), has_next=torch.ones(6, dtype=torch.bool), mc_return=torch.full((6,), -10.0),
-    )
+    batch = _zero_transitions(6, k, action_dim)
     loss, info = calql.loss(critic, batch, torch.Generator().manual_seed(0))
     loss.backward()
     assert info["cql_gap"] < settings.cql_target_action_gap < info["cql_diff"]

@@ -281,10 +281,9 @@ class JitiPolicy(PreTrainedPolicy):
         started = time.perf_counter()
         encoding = self.sampler.encode(batch)
         features = None if self.controller.mode is JitiMode.OFF else self.features.of_encoding(encoding, batch)
-        decision = decide_chunk(
-            self.sampler, encoding, features, self._decision_noise(batch, encoding.batch_size), self.controller,
-            self._score, SelectionRule(self.config.selection),
-        )
+        selection = SelectionRule(self.config.selection)
+        noise = self._decision_noise(batch, encoding.batch_size, selection)
+        decision = decide_chunk(self.sampler, encoding, features, noise, self.controller, self._score, selection)
         if bool(decision.fell_back.any()):
             self._warn_once("nonfinite", "critic scores were all non-finite for some rows; executing the base "
                             "policy's own chunk")
@@ -293,7 +292,7 @@ class JitiPolicy(PreTrainedPolicy):
         self.last_decision = decision
         return decision.chunk
 
-    def _decision_noise(self, batch: dict[str, Any], batch_size: int) -> DecisionNoise:
+    def _decision_noise(self, batch: dict[str, Any], batch_size: int, selection: SelectionRule) -> DecisionNoise:
         """This decision's noise from every row's stream (started at the first decision after a reset)."""
         device = torch.device(self.config.device)
         if self._noise.batch_size != batch_size:
@@ -303,7 +302,7 @@ class JitiPolicy(PreTrainedPolicy):
         candidates = self._noise.candidate_noise(num_candidates - 1, device)  # drawn at every decision
         random_indices = (
             self._noise.random_indices(num_candidates, device)
-            if SelectionRule(self.config.selection) is SelectionRule.RANDOM else None
+            if selection is SelectionRule.RANDOM else None
         )
         return DecisionNoise(default, candidates, random_indices)
 
