@@ -3,7 +3,9 @@
 The plugin wraps LeRobot's policies without retraining or forking them, and a few things it needs are not public
 in LeRobot 0.6: SmolVLA's batch preparation and pi-aloha action encoding (the shared-prefix sampler re-runs
 SmolVLA's own steps), the diffusion model's global conditioning (encoded once, denoised N times) and its size, the
-normalizer's action normalization (the critic's action box), and LeRobot's lazy async vector env. Each is reached
+normalizer's action normalization (the critic's action box), LeRobot's lazy async vector env, pi0 / pi0.5's image
+preparation and eager-attention switch (their shared-prefix sampler re-runs `sample_actions`' prefix pass), and the
+size constants of their PaliGemma build and tokenizer loading (the offline tiny pi0 / pi0.5 of the tests). Each is reached
 only through a function here; `missing_internals()` checks all of them against the installed LeRobot, and
 tests/test_lerobot_compat.py fails loudly, naming what changed, when a LeRobot release moves one.
 """
@@ -12,6 +14,8 @@ from __future__ import annotations
 
 import importlib
 import inspect
+from collections.abc import Iterator
+from contextlib import contextmanager
 from importlib.metadata import version
 from typing import Any
 
@@ -38,6 +42,23 @@ INTERNALS: tuple[tuple[str, str, str], ...] = (
      "critic training finds the device of the normalizer's statistics"),
     ("lerobot.envs.utils", "_LazyAsyncVectorEnv",
      "libero_elegant builds async vector envs lazily, as LeRobot's own LIBERO env does"),
+    *(
+        entry
+        for module, policy in (("lerobot.policies.pi0.modeling_pi0", "PI0"), ("lerobot.policies.pi05.modeling_pi05", "PI05"))
+        for entry in (
+            (module, f"{policy}Policy._preprocess_images",
+             f"the {policy} shared-prefix sampler prepares images as predict_action_chunk does"),
+            (module, f"{policy}Pytorch.sample_actions:_attn_implementation",
+             f"the {policy} shared-prefix sampler selects eager attention as sample_actions does"),
+            (module, "get_gemma_config", f"the tiny {policy} sizes its PaliGemma and action expert"),
+            (module, "GemmaConfig", f"the tiny {policy} states those sizes"),
+            (module, "PaliGemmaForConditionalGenerationWithPiGemma",
+             f"the tiny {policy} sizes the vocabulary and SigLIP tower LeRobot hard-codes"),
+            (module, "PiGemmaForCausalLM", f"the tiny {policy} sizes its action expert's vocabulary"),
+        )
+    ),
+    ("lerobot.processor.tokenizer_processor", "AutoTokenizer",
+     "the tiny pi0 / pi0.5 processors are built offline (LeRobot's load google/paligemma-3b-pt-224)"),
 )
 
 
@@ -134,3 +155,93 @@ def lazy_async_vector_env(env_fns: list) -> Any:
     if not hasattr(utils, "_LazyAsyncVectorEnv"):
         raise _changed("lerobot.envs.utils._LazyAsyncVectorEnv")
     return utils._LazyAsyncVectorEnv(env_fns)
+
+
+def pi_preprocess_images(policy: Any, batch: dict[str, Any]) -> tuple[list[Tensor], list[Tensor]]:
+    """pi0 / pi0.5's own image preparation (`_preprocess_images`: resize with padding to [-1, 1], empty cameras
+    masked), the first step of their `predict_action_chunk`."""
+    if not hasattr(policy, "_preprocess_images"):
+        raise _changed(f"{type(policy).__name__}._preprocess_images")
+    return policy._preprocess_images(batch)
+
+
+def pi_use_eager_attention(model: Any) -> None:
+    """Select eager attention for the PaliGemma prefix pass, as pi0 / pi0.5's `sample_actions` does before it (the
+    4-D float masks it builds are meant for it; another kernel would change the numbers)."""
+    try:
+        model.paligemma_with_expert.paligemma.model.language_model.config._attn_implementation = "eager"
+    except AttributeError as err:
+        raise _changed("PaliGemmaWithExpertModel.paligemma.model.language_model.config") from err
+
+
+@contextmanager
+def pi_model_sizes(
+    modeling_module: Any, gemma_sizes: dict[str, dict[str, int]], vocab_size: int, vision_sizes: dict[str, int]
+) -> Iterator[None]:
+    """Within the block, LeRobot's pi0 / pi0.5 modeling module builds its PaliGemma and action expert at other sizes.
+
+    LeRobot 0.6 knows two Gemma variants (`get_gemma_config`: gemma_300m, gemma_2b) and sets the 257 152-token
+    vocabulary and SigLIP's So400m tower (intermediate 4304, projection 2048) inside `PaliGemmaWithExpertModel`; a
+    model of a few thousand parameters per layer needs all of them small. The block replaces, in that one module,
+    `get_gemma_config` by a lookup in `gemma_sizes` (variant -> GemmaConfig fields) and the two Hugging Face model
+    constructors by ones that first set `vocab_size` and the vision tower's `vision_sizes` on the config LeRobot
+    built. Everything else (the layers, masks, prefix / suffix passes) stays LeRobot's code. Restored on exit.
+    """
+    names = ("get_gemma_config", "GemmaConfig", "PaliGemmaForConditionalGenerationWithPiGemma", "PiGemmaForCausalLM")
+    for name in names:
+        if not hasattr(modeling_module, name):
+            raise _changed(f"{modeling_module.__name__}.{name}")
+    saved = {name: getattr(modeling_module, name) for name in names}
+    gemma_config_cls = saved["GemmaConfig"]
+    build_vlm = saved["PaliGemmaForConditionalGenerationWithPiGemma"]
+    build_expert = saved["PiGemmaForCausalLM"]
+
+    def get_gemma_config(variant: str) -> Any:
+        if variant not in gemma_sizes:
+            raise ValueError(f"no size is given for the Gemma variant {variant!r}; sized: {sorted(gemma_sizes)}")
+        return gemma_config_cls(**gemma_sizes[variant])
+
+    def sized_vlm(config: Any) -> Any:
+        config.text_config.vocab_size = vocab_size
+        config.image_token_index = vocab_size - 1
+        for field, value in vision_sizes.items():
+            setattr(config.vision_config, field, value)
+        return build_vlm(config=config)
+
+    def sized_expert(config: Any) -> Any:
+        config.vocab_size = vocab_size
+        return build_expert(config=config)
+
+    replacements = {"get_gemma_config": get_gemma_config,
+                    "PaliGemmaForConditionalGenerationWithPiGemma": sized_vlm, "PiGemmaForCausalLM": sized_expert}
+    try:
+        for name, replacement in replacements.items():
+            setattr(modeling_module, name, replacement)
+        yield
+    finally:
+        for name, original in saved.items():
+            setattr(modeling_module, name, original)
+
+
+@contextmanager
+def hub_tokenizer_from(tokenizer: Any) -> Iterator[None]:
+    """Within the block, LeRobot's `TokenizerProcessorStep(tokenizer_name=...)` loads `tokenizer` instead of the
+    named Hub tokenizer: pi0 / pi0.5's processor factories name google/paligemma-3b-pt-224, which an offline machine
+    cannot fetch. The caller then points the step's `tokenizer_name` at a local copy, so the saved processor loads
+    that copy."""
+    from lerobot.processor import tokenizer_processor
+
+    if not hasattr(tokenizer_processor, "AutoTokenizer"):
+        raise _changed("lerobot.processor.tokenizer_processor.AutoTokenizer")
+    original = tokenizer_processor.AutoTokenizer
+
+    class _GivenTokenizer:
+        @staticmethod
+        def from_pretrained(name: str, *args: Any, **kwargs: Any) -> Any:
+            return tokenizer
+
+    tokenizer_processor.AutoTokenizer = _GivenTokenizer
+    try:
+        yield
+    finally:
+        tokenizer_processor.AutoTokenizer = original

@@ -1,6 +1,6 @@
 """Register every LeRobot type the plugin provides: the `jiti` policy, the `libero_elegant` and `jiti_reach`
-envs and the `so100_sim` robot (each config class registers itself when its module is imported); and print a
-refused jiti setting as one line.
+envs, the `so100_sim` robot and the offline test bases `pi05_tiny` / `pi0_tiny` (each config class registers
+itself when its module is imported); and print a refused jiti setting as one line.
 
 Imported by the `lerobot_policy_jiti` plugin module, which LeRobot's plugin discovery imports at the start of
 lerobot-train, -eval, -record, -rollout, -replay and -teleoperate. A `JitiSettingsError` (a setting refused
@@ -18,8 +18,9 @@ from lerobot_jiti.envs.libero_elegant.configuration import LiberoElegantEnvConfi
 from lerobot_jiti.envs.reach.configuration_reach import JitiReachEnvConfig
 from lerobot_jiti.policies.jiti.configuration_jiti import JitiConfig, JitiSettingsError
 from lerobot_jiti.robots.so100_sim.config_so100_sim import SO100SimConfig
+from lerobot_jiti.testing.tiny_pi.configuration_tiny_pi import TinyPI0Config, TinyPI05Config
 
-__all__ = ["JitiConfig", "JitiReachEnvConfig", "LiberoElegantEnvConfig", "SO100SimConfig"]
+__all__ = ["JitiConfig", "JitiReachEnvConfig", "LiberoElegantEnvConfig", "SO100SimConfig", "TinyPI0Config", "TinyPI05Config"]
 
 
 def _print_settings_errors_as_one_line(previous_hook):  # noqa: ANN001, ANN202 (sys.excepthook's signature)

@@ -96,6 +96,39 @@ def tiny_smolvla_6d(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
+def tiny_pi05(tmp_path_factory) -> Path:
+    """LeRobot's pi0.5 at tiny sizes (`pi05_tiny`), LIBERO-shaped like `tiny_smolvla`: 8-D state, cameras image +
+    image2 at 64 px, 7-D action, chunks of 10."""
+    from lerobot_jiti.testing.tiny_pi.build import build_tiny_pi
+
+    return build_tiny_pi(tmp_path_factory.mktemp("tiny_pi05"), kind="pi05")
+
+
+@pytest.fixture(scope="session")
+def tiny_pi0(tmp_path_factory) -> Path:
+    """LeRobot's pi0 at tiny sizes (`pi0_tiny`), shaped like `tiny_pi05`."""
+    from lerobot_jiti.testing.tiny_pi.build import build_tiny_pi
+
+    return build_tiny_pi(tmp_path_factory.mktemp("tiny_pi0"), kind="pi0")
+
+
+@pytest.fixture(scope="session")
+def tiny_language_model(tmp_path_factory) -> Path:
+    """A 2-layer, 32-wide Llama: the local stand-in for the critic's refinement language model."""
+    import torch
+    from transformers import LlamaConfig, LlamaModel
+
+    config = LlamaConfig(
+        hidden_size=32, intermediate_size=64, num_hidden_layers=2, num_attention_heads=2,
+        num_key_value_heads=2, vocab_size=16, max_position_embeddings=64,
+    )
+    folder = tmp_path_factory.mktemp("tiny_lm")
+    torch.manual_seed(0)
+    LlamaModel(config).save_pretrained(folder)
+    return folder
+
+
+@pytest.fixture(scope="session")
 def tiny_diffusion(tmp_path_factory) -> Path:
     from lerobot_jiti.testing.tiny_policies import build_tiny_state_policy
 

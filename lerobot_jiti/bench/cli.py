@@ -1,6 +1,6 @@
 """`lerobot-jiti-bench`: benchmark figures as one JSON object per sub-command (keys say what they measure).
 
-    lerobot-jiti-bench sampling [--repeats R] [--output FILE]
+    lerobot-jiti-bench sampling [--base smolvla|pi05|pi0] [--size tiny|real] [--candidates 1,4,8,16] [--repeats R] [--output FILE]
     lerobot-jiti-bench env [--state_steps S] [--pixel_steps P] [--repeats R] [--output FILE]
     lerobot-jiti-bench training [--repeats R] [--batch_size B] [--base_size tiny|smolvla] [--device D] [--output FILE]
     lerobot-jiti-bench rollout [--decisions D] [--base_size tiny|smolvla] [--num_candidates N] [--device D] [--output FILE]
@@ -8,8 +8,9 @@
     lerobot-jiti-bench help [--repeats R] [--output FILE]
     lerobot-jiti-bench all [--output_dir DIR] [--reuse FILE ...] [--base_size tiny|smolvla] [--repeats R] [--decisions D]
 
-`sampling`: decision latency of naive replication vs the shared prefix for N = 1, 4, 8, 16 candidates, and the
-critic's overhead on a non-intervening decision (see `lerobot_jiti.bench.sampling`). `training`: critic update
+`sampling`: decision latency of naive replication vs the shared prefix for N = 1, 4, 8, 16 candidates, the
+critic's overhead on a non-intervening decision and an intervening N = 8 decision over the base's own, for a
+SmolVLA, pi0.5 or pi0 base, tiny or at the published sizes (see `lerobot_jiti.bench.sampling`). `training`: critic update
 steps per second with and without the feature cache (see `lerobot_jiti.bench.training`). `env`: LIBERO-Elegant
 step time with and without the constraint monitors (see `lerobot_jiti.bench.env`). `rollout`: decision latency
 of modes off / jiti / full in lerobot-rollout's synchronous loop on so100_sim (see `lerobot_jiti.bench.rollout`).
@@ -40,8 +41,16 @@ def main(argv: list[str] | None = None) -> None:
     sub = parser.add_subparsers(dest="command", required=True)
     sampling = sub.add_parser(
         "sampling",
-        help="decision latency for N = 1, 4, 8, 16: naive replication vs shared prefix, and critic overhead",
+        help="decision latency for N = 1, 4, 8, 16: naive replication vs shared prefix, critic overhead, and an "
+        "intervening N = 8 decision over the base decision",
     )
+    sampling.add_argument("--base", choices=("smolvla", "pi05", "pi0"), default="smolvla",
+                          help="random-weight base policy: SmolVLA, pi0.5 or pi0 (LeRobot's classes; default smolvla)")
+    sampling.add_argument("--size", choices=("tiny", "real"), default="tiny",
+                          help="tiny (seconds on a CPU) or real: the published sizes (SmolVLA ~0.45 B parameters; "
+                          "pi0 / pi0.5 ~3.5 B, ~14 GB of memory in fp32, minutes per decision on a laptop CPU)")
+    sampling.add_argument("--candidates", default="1,4,8,16",
+                          help="comma-separated candidate counts N to time (default 1,4,8,16; fewer for real sizes)")
     training = sub.add_parser(
         "training",
         help="critic update steps/s (forward + backward + optimizer + target update) with and without the "
@@ -117,7 +126,13 @@ def main(argv: list[str] | None = None) -> None:
     elif args.command == "sampling":
         from lerobot_jiti.bench.sampling import bench_sampling
 
-        result = bench_sampling(args.repeats)
+        try:
+            counts = tuple(int(n) for n in args.candidates.split(","))
+        except ValueError:
+            counts = ()
+        if not counts or min(counts) < 1:
+            parser.error(f"--candidates must be comma-separated counts >= 1, e.g. 1,8 (got {args.candidates!r})")
+        result = bench_sampling(args.repeats, args.base, args.size, counts)
     elif args.command == "dataloading":
         if args.samples < 1:
             parser.error("--samples must be >= 1")

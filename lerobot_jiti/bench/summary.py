@@ -65,8 +65,8 @@ def collect(runners: dict[tuple[str, str], Callable[[], dict]], reused: list[dic
 
 def _sampling_table(run: dict) -> list[str]:
     lines = [
-        f"**Candidate sampling** ({run['model']}, {run['cameras']} cameras x {run['image_tokens_per_camera']} image "
-        f"tokens, chunk {run['chunk_size']}, {run['flow_steps']} flow steps; {run['machine']}, "
+        f"**Candidate sampling** ({run['model']}, {run['cameras']} cameras, {_prefix(run)}, "
+        f"chunk {run['chunk_size']}, {run['flow_steps']} flow steps; {run['machine']}, "
         f"{run['torch_threads']} threads, median of {run['repeats']}):",
         "",
         "| N | naive replication (ms) | shared prefix (ms) | naive / shared |",
@@ -78,7 +78,16 @@ def _sampling_table(run: dict) -> list[str]:
     lines += ["", f"Critic overhead on a non-intervening decision: {run['critic_default_chunk_ms']:.2f} ms, "
               f"{100 * run['critic_overhead_fraction_of_base_decision']:.2f} % of the base decision "
               f"({run['base_decision_ms']:.1f} ms)."]
+    if "intervening_decision_ms" in run:
+        lines += ["", f"An intervening N = {run['intervening_n']} decision: {run['intervening_decision_ms']:.1f} ms, "
+                  f"{run['intervening_over_base_decision']:.2f} x the base decision."]
     return lines
+
+
+def _prefix(run: dict) -> str:
+    """The prefix size as the run recorded it (older runs: image tokens per camera only)."""
+    per_camera = f"{run['image_tokens_per_camera']} image tokens per camera"
+    return f"{per_camera}, {run['prefix_tokens']}-token prefix" if "prefix_tokens" in run else per_camera
 
 
 def _training_rows(runs: list[dict]) -> list[str]:

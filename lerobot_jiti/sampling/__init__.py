@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from lerobot.configs import PreTrainedConfig
 from lerobot.policies import PreTrainedPolicy
 
 from lerobot_jiti.sampling.base import CandidateSampler, Encoding
@@ -13,6 +14,12 @@ def _make_shared_prefix(base: PreTrainedPolicy) -> CandidateSampler:
     from lerobot_jiti.sampling.flow_matching import SmolVLASharedPrefixSampler
 
     return SmolVLASharedPrefixSampler(base)
+
+
+def _make_pi_shared_prefix(base: PreTrainedPolicy) -> CandidateSampler:
+    from lerobot_jiti.sampling.flow_matching import PiSharedPrefixSampler
+
+    return PiSharedPrefixSampler(base)
 
 
 def _make_naive(base: PreTrainedPolicy) -> CandidateSampler:
@@ -29,10 +36,25 @@ def _make_diffusion(base: PreTrainedPolicy) -> CandidateSampler:
 
 NATIVE_SAMPLERS: dict[str, dict[str, Callable[[PreTrainedPolicy], CandidateSampler]]] = {
     "smolvla": {"shared_prefix": _make_shared_prefix, "naive": _make_naive},
-    "pi0": {"naive": _make_naive},
-    "pi05": {"naive": _make_naive},
+    "pi0": {"shared_prefix": _make_pi_shared_prefix, "naive": _make_naive},
+    "pi05": {"shared_prefix": _make_pi_shared_prefix, "naive": _make_naive},
     "diffusion": {"diffusion": _make_diffusion},
 }
+
+
+def native_type(config: PreTrainedConfig) -> str:
+    """The policy type whose samplers fit `config`: its own registered type, or the nearest registered parent's
+    (a config subclassing PI05Config, e.g. the tiny `pi05_tiny` or a user's fine-tuning variant, samples as pi05)."""
+    for config_class in type(config).__mro__:
+        if not (isinstance(config_class, type) and issubclass(config_class, PreTrainedConfig)):
+            continue
+        try:
+            name = PreTrainedConfig.get_choice_name(config_class)
+        except (KeyError, ValueError):
+            continue
+        if name in NATIVE_SAMPLERS:
+            return name
+    return config.type
 
 
 def make_sampler(
@@ -41,7 +63,7 @@ def make_sampler(
     """Build the sampler for `base` (see `JitiConfig.sampler`), refusing combinations that cannot work."""
     from lerobot_jiti.sampling.fallback import PerturbationSampler
 
-    base_type = base.config.type
+    base_type = native_type(base.config)
     native = NATIVE_SAMPLERS.get(base_type, {})
     if choice == "perturbation":
         return PerturbationSampler(base, perturbation_scale)
@@ -63,4 +85,4 @@ def make_sampler(
     return native[choice](base)
 
 
-__all__ = ["CandidateSampler", "Encoding", "NATIVE_SAMPLERS", "make_sampler"]
+__all__ = ["CandidateSampler", "Encoding", "NATIVE_SAMPLERS", "make_sampler", "native_type"]

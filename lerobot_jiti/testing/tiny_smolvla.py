@@ -46,36 +46,19 @@ def build_tiny_smolvlm(
     """Write a SmolVLM folder (config, tokenizer, processor) usable as `vlm_model_name`; miniature by default.
 
     Unset head counts and intermediate sizes follow the miniature rule (16-wide heads, 2x MLP)."""
-    from tokenizers import Tokenizer, decoders, models, pre_tokenizers, trainers
-    from transformers import PreTrainedTokenizerFast, SmolVLMConfig
+    from transformers import SmolVLMConfig
     from transformers.models.smolvlm import SmolVLMImageProcessor, SmolVLMProcessor, SmolVLMVideoProcessor
+
+    from lerobot_jiti.testing.tiny_tokenizer import train_tiny_tokenizer
 
     output_dir = Path(output_dir)
     output_dir.mkdir(parents=True, exist_ok=True)
-
-    raw = Tokenizer(models.BPE(unk_token=None))
-    raw.pre_tokenizer = pre_tokenizers.ByteLevel(add_prefix_space=False)
-    raw.decoder = decoders.ByteLevel()
-    corpus = [
-        "pick up the ketchup and place it in the basket",
-        "put the bowl on the plate",
-        "reach the red target",
-        "push the plate to the front of the stove",
-    ]
-    special = ["<|endoftext|>", "<pad>", *SPECIAL_TOKENS.values(), "<end_of_utterance>"]
-    trainer = trainers.BpeTrainer(
-        vocab_size=512,
-        special_tokens=special,
-        initial_alphabet=pre_tokenizers.ByteLevel.alphabet(),
-        show_progress=False,
-    )
-    raw.train_from_iterator(corpus, trainer=trainer)
-    tokenizer = PreTrainedTokenizerFast(
-        tokenizer_object=raw,
+    tokenizer = train_tiny_tokenizer(
+        ["<|endoftext|>", "<pad>", *SPECIAL_TOKENS.values(), "<end_of_utterance>"],
         bos_token="<|endoftext|>",
         eos_token="<|endoftext|>",
         pad_token="<pad>",
-        extra_special_tokens=dict(SPECIAL_TOKENS),
+        extra_special_tokens=SPECIAL_TOKENS,
     )
     vocab_size = len(tokenizer)
 

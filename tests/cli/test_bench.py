@@ -35,6 +35,21 @@ def test_bench_sampling_prints_json(tmp_path):
         assert sorted(figures[key], key=int) == ["1", "4", "8", "16"]
         assert all(value > 0 for value in figures[key].values())
     assert 0 < figures["critic_overhead_fraction_of_base_decision"] < 1
+    assert figures["intervening_n"] == 8 and figures["intervening_over_base_decision"] > 0
+
+
+def test_bench_sampling_times_a_pi05_base(tmp_path):
+    """pi0.5 (LeRobot's class, tiny): the shared prefix holds both cameras' 64 image tokens and the prompt."""
+    figures = run_bench(tmp_path, "sampling", "--base", "pi05", "--candidates", "1,8", "--repeats", "1")
+    assert figures["base"] == "pi05" and figures["base_size"] == "tiny" and "pi0.5" in figures["model"]
+    assert figures["image_tokens_per_camera"] == 64 and figures["prefix_tokens"] == 2 * 64 + 64  # + 64 prompt tokens
+    assert sorted(figures["naive_over_shared"], key=int) == ["1", "8"]
+    assert figures["intervening_decision_ms"] > 0 and figures["base_decision_ms"] > 0
+
+
+def test_bench_sampling_refuses_bad_candidate_counts(tmp_path):
+    result = call_main(bench_main, "sampling", "--candidates", "1,x")
+    assert result.returncode == 2 and "--candidates must be comma-separated counts >= 1" in result.stderr
 
 
 def test_bench_training_prints_json(tmp_path):

@@ -8,20 +8,6 @@ import torch
 from lerobot_jiti.critic.networks import EleganceCritic
 
 
-@pytest.fixture(scope="module")
-def tiny_language_model(tmp_path_factory):
-    from transformers import LlamaConfig, LlamaModel
-
-    config = LlamaConfig(
-        hidden_size=32, intermediate_size=64, num_hidden_layers=2, num_attention_heads=2,
-        num_key_value_heads=2, vocab_size=16, max_position_embeddings=64,
-    )
-    folder = tmp_path_factory.mktemp("tiny_lm")
-    torch.manual_seed(0)
-    LlamaModel(config).save_pretrained(folder)
-    return folder
-
-
 def test_scores_only_the_first_k_rows_and_takes_the_ensemble_minimum():
     critic = EleganceCritic(feature_dim=12, action_dim=3, chunk_length=4, hidden_dims=(16,), ensemble_size=3)
     features = torch.randn(2, 12)

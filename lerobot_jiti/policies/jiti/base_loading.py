@@ -7,6 +7,7 @@ import shutil
 from pathlib import Path
 from typing import Any
 
+import torch
 from huggingface_hub import snapshot_download
 from huggingface_hub.errors import HFValidationError, HfHubHTTPError, LocalEntryNotFoundError
 from lerobot.configs import PreTrainedConfig
@@ -87,10 +88,40 @@ def load_base_policy(path_or_repo_id: str, revision: str | None, device: str) ->
         raise ValueError(
             f"cannot load the {base_config.type} base policy weights from {folder}: {type(err).__name__}: {err}"
         ) from err
+    check_weights_loaded(base, folder)
     base.eval()
     for param in base.parameters():
         param.requires_grad_(False)
     return base
+
+
+def check_weights_loaded(base: PreTrainedPolicy, folder: Path) -> None:
+    """Refuse a base whose weights are not the ones in `folder/model.safetensors`.
+
+    LeRobot's pi0 / pi0.5 `from_pretrained` prints a line and returns the randomly initialised model when it
+    cannot read the weights file; a jiti run would then wrap a random policy without a word. Three tensors of
+    the file (first, middle and last by name) are compared with the loaded parameters, read one at a time.
+    """
+    from safetensors import safe_open
+
+    weights_file = folder / "model.safetensors"
+    if not weights_file.is_file():
+        return
+    loaded = base.state_dict()
+    with safe_open(str(weights_file), framework="pt") as saved:
+        names = sorted(name for name in saved.keys() if name in loaded)  # noqa: SIM118 (safe_open has no __iter__)
+        if not names:
+            raise ValueError(
+                f"none of the tensors in {weights_file} matches a parameter of the {base.config.type} base policy: "
+                "the file was written for another model or size; re-save the base with its own class"
+            )
+        for name in sorted({names[0], names[len(names) // 2], names[-1]}):
+            if not torch.equal(saved.get_tensor(name).to(loaded[name].dtype), loaded[name].cpu()):
+                raise ValueError(
+                    f"the {base.config.type} base policy loaded from {folder} does not hold the weights of its "
+                    f"model.safetensors ({name} differs): its loader fell back to other weights, e.g. random ones. "
+                    "Check that the file is readable and was saved by this policy class"
+                )
 
 
 def load_processors(

@@ -1,0 +1,136 @@
+"""pi0 / pi0.5 bases through the user's entry points: `lerobot-eval` (jiti_reach, and libero_elegant with cameras)
+in every mode, `lerobot-train` (a critic on the PaliGemma prefix features, through the feature cache) and
+`lerobot-rollout` on `so100_sim`, all with LeRobot's unchanged scripts and the tiny offline pi bases."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+from lerobot.scripts.lerobot_eval import main as lerobot_eval_main
+from lerobot.scripts.lerobot_train import main as lerobot_train_main
+from safetensors.torch import load_file
+
+from lerobot_jiti.policies.jiti.configuration_jiti import JitiConfig
+from lerobot_jiti.policies.jiti.modeling_jiti import JitiPolicy
+from tests.cli.test_lerobot_eval import lerobot_eval
+from tests.cli.test_lerobot_train import jiti_train_args
+from tests.cli_calls import call_lerobot_script
+
+MODES = {
+    "off": ["--policy.mode=off"],
+    "full": ["--policy.mode=full", "--policy.num_candidates=4"],
+    "jiti": ["--policy.mode=jiti", "--policy.threshold=0.0", "--policy.num_candidates=4"],
+}
+
+
+def check_decisions(episodes: list[dict], mode: str, num_candidates: int = 4) -> None:
+    for episode in episodes:
+        if mode == "off":
+            assert episode["interventions"] == 0 and set(episode["chosen_index"]) == {0}
+        elif mode == "full":
+            assert episode["interventions"] == episode["decisions"]
+            assert all(0 <= i < num_candidates for i in episode["chosen_index"])
+        else:
+            assert episode["intervened"] == [dq > 0.0 for dq in episode["dq"]] and not episode["intervened"][0]
+
+
+@pytest.mark.parametrize("mode", list(MODES))
+def test_lerobot_eval_on_jiti_reach_with_pi05_in_every_mode(tiny_pi05, tmp_path, mode):
+    info, episodes = lerobot_eval(tmp_path, "--policy.type=jiti", f"--policy.base_policy_path={tiny_pi05}",
+                                  *MODES[mode])
+    assert info["overall"]["n_episodes"] == 2
+    assert [e["decisions"] for e in episodes] == [2, 2]  # 20 steps, chunks of 10
+    check_decisions(episodes, mode)
+
+
+def test_lerobot_eval_on_jiti_reach_with_pi0(tiny_pi0, tmp_path):
+    info, episodes = lerobot_eval(tmp_path, "--policy.type=jiti", f"--policy.base_policy_path={tiny_pi0}",
+                                  *MODES["full"])
+    assert info["overall"]["n_episodes"] == 2
+    check_decisions(episodes, "full")
+
+
+@pytest.mark.parametrize("mode", list(MODES))
+def test_lerobot_eval_on_libero_elegant_cameras_with_pi05(tiny_pi05, tmp_path, mode):
+    """One short LIBERO-Elegant episode: the two 64 px cameras, the 8-D state and the task prompt reach pi0.5."""
+    evaluated = call_lerobot_script(
+        lerobot_eval_main,
+        "--policy.type=jiti",
+        f"--policy.base_policy_path={tiny_pi05}",
+        *MODES[mode],
+        "--policy.device=cpu",
+        "--policy.critic_errors=raise",
+        f"--policy.stats_dir={tmp_path}",
+        "--env.type=libero_elegant",
+        "--env.task_ids=[0]",
+        "--env.episode_length=12",
+        "--env.observation_height=64",
+        "--env.observation_width=64",
+        f"--env.stats_dir={tmp_path}",
+        "--eval.n_episodes=1",
+        "--eval.batch_size=1",
+        "--eval.use_async_envs=false",
+        f"--output_dir={tmp_path}",
+    )
+    assert evaluated.returncode == 0, evaluated.stderr[-4000:]
+    assert json.loads((tmp_path / "eval_info.json").read_text())["overall"]["n_episodes"] == 1
+    episodes = [json.loads(line) for line in (tmp_path / "jiti_episodes.jsonl").read_text().splitlines()]
+    assert [e["decisions"] for e in episodes] == [2]  # 12 steps, chunks of 10
+    check_decisions(episodes, mode)
+
+
+def test_lerobot_train_trains_a_critic_on_pi05_prefix_features(tiny_pi05, reward_dataset, tmp_path):
+    output_dir = tmp_path / "train"
+    trained = call_lerobot_script(
+        lerobot_train_main,
+        "--policy.type=jiti",
+        *jiti_train_args(tiny_pi05, reward_dataset, tmp_path),
+        "--policy.critic_feature_source=base",
+        f"--output_dir={output_dir}",
+        "--batch_size=8",
+        "--steps=4",
+        "--save_freq=4",
+        "--log_freq=2",
+    )
+    assert trained.returncode == 0, trained.stderr[-4000:]
+    caches = list((tmp_path / "cache").glob("*.safetensors"))
+    assert len(caches) == 1, "the feature cache was not built"
+    features = load_file(caches[0])["features"]
+    assert features.shape == (96, 64), "not one PaliGemma prefix feature (width 64) per frame (4 x 24)"
+    assert features.std(dim=0).min() > 0, "a feature does not vary over the frames"
+    checkpoint = output_dir / "checkpoints" / "000004" / "pretrained_model"
+    policy = JitiPolicy.from_pretrained(checkpoint)
+    assert policy.features.source_name == "shared_prefix" and policy.features.dim == 64
+
+
+def test_lerobot_rollout_runs_jiti_over_pi05_on_so100_sim(tmp_path, monkeypatch):
+    import sys
+
+    from lerobot.scripts.lerobot_rollout import main
+
+    from lerobot_jiti.testing.tiny_pi.build import build_tiny_pi
+    from tests.robots.test_so100 import SIM_CAMERAS, TASK
+
+    base = build_tiny_pi(tmp_path / "base", kind="pi05", state_dim=6, action_dim=6, camera_names=("front", "wrist"))
+    JitiPolicy(JitiConfig(base_policy_path=str(base), device="cpu", push_to_hub=False, seed=0,
+                          critic_errors="raise")).save_pretrained(tmp_path / "jiti")
+    decisions: list[tuple[torch.Tensor, torch.Tensor]] = []
+    original = JitiPolicy._decide
+
+    def spy(self, batch):
+        chosen = original(self, batch)
+        decisions.append((chosen.clone(), self.last_decision.candidates.clone()))
+        return chosen
+
+    monkeypatch.setattr(JitiPolicy, "_decide", spy)
+    monkeypatch.setattr(sys, "argv", [
+        "lerobot-rollout", "--robot.type=so100_sim", f"--robot.cameras={SIM_CAMERAS}",
+        f"--policy.path={tmp_path / 'jiti'}", "--policy.mode=full", "--strategy.type=base", "--duration=2",
+        "--fps=10", f"--task={TASK}", "--device=cpu", "--play_sounds=false",
+    ])
+    main()
+    assert decisions and all(c.shape == (1, 8, 10, 6) for _, c in decisions)
+    for chosen, candidates in decisions:  # every executed chunk is one of pi0.5's candidates
+        assert any(torch.equal(chosen[0], candidates[0, i]) for i in range(candidates.shape[1]))
