@@ -2,7 +2,7 @@
 
     lerobot-jiti-bench sampling [--base smolvla|pi05|pi0] [--size tiny|real] [--candidates 1,4,8,16] [--repeats R] [--output FILE]
     lerobot-jiti-bench env [--state_steps S] [--pixel_steps P] [--repeats R] [--output FILE]
-    lerobot-jiti-bench training [--repeats R] [--batch_size B] [--base_size tiny|smolvla] [--device D] [--output FILE]
+    lerobot-jiti-bench training [--repeats R] [--batch_size B] [--base smolvla|pi05|pi0] [--base_size tiny|smolvla] [--device D] [--output FILE]
     lerobot-jiti-bench rollout [--decisions D] [--base_size tiny|smolvla] [--num_candidates N] [--device D] [--output FILE]
     lerobot-jiti-bench dataloading [--dataset.root DIR] [--samples S] [--repeats R] [--output FILE]
     lerobot-jiti-bench help [--repeats R] [--output FILE]
@@ -57,6 +57,9 @@ def main(argv: list[str] | None = None) -> None:
         "feature cache",
     )
     training.add_argument("--batch_size", type=int, default=32, help="training batch size (the paper: 32)")
+    training.add_argument("--base", choices=("smolvla", "pi05", "pi0"), default="smolvla",
+                          help="random-weight base whose frozen features the critic trains on (pi05 / pi0: LeRobot's "
+                          "classes at tiny sizes; default smolvla)")
     env = sub.add_parser(
         "env", help="LIBERO-Elegant step time with and without the constraint monitors, state-only steps/s"
     )
@@ -152,9 +155,12 @@ def main(argv: list[str] | None = None) -> None:
     else:
         if args.batch_size < 1:
             parser.error("--batch_size must be >= 1")
+        if args.base != "smolvla" and args.base_size != "tiny":
+            parser.error(f"--base {args.base} is benchmarked at tiny sizes only (--base_size tiny): one uncached update "
+                         "at its published size runs 2 x batch prefix passes of a 3.5 B model")
         from lerobot_jiti.bench.training import bench_training
 
-        result = bench_training(args.repeats, args.batch_size, args.base_size, args.device)
+        result = bench_training(args.repeats, args.batch_size, args.base_size, args.device, args.base)
     text = json.dumps(result, indent=2)
     if args.output is not None:
         args.output.parent.mkdir(parents=True, exist_ok=True)

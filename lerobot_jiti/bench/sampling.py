@@ -99,11 +99,14 @@ def bench_sampling(repeats: int, base: str = "smolvla", size: str = "tiny",
         "shared_prefix_ms": {},
         "naive_over_shared": {},
     }
+    # untimed calls before each figure; one at the published sizes, where a single pi0.5 call takes minutes on a CPU
+    warmup = 2 if size == "tiny" else 1
+    results["warmup_calls"] = warmup
     with torch.inference_mode():
         for num in candidate_counts:
             noise = torch.randn(1, num, *shared.noise_shape)
-            naive_ms = median_ms(lambda noise=noise: naive.decode(naive.encode(batch), noise), repeats)
-            shared_ms = median_ms(lambda noise=noise: shared.decode(shared.encode(batch), noise), repeats)
+            naive_ms = median_ms(lambda noise=noise: naive.decode(naive.encode(batch), noise), repeats, warmup)
+            shared_ms = median_ms(lambda noise=noise: shared.decode(shared.encode(batch), noise), repeats, warmup)
             results["naive_ms"][str(num)] = round(naive_ms, 3)
             results["shared_prefix_ms"][str(num)] = round(shared_ms, 3)
             results["naive_over_shared"][str(num)] = round(naive_ms / shared_ms, 3)
@@ -121,8 +124,8 @@ def bench_sampling(repeats: int, base: str = "smolvla", size: str = "tiny",
 
         encoding = shared.encode(batch)
         default = shared.decode_default(encoding, default_noise).unsqueeze(1)
-        base_ms = median_ms(base_decision, repeats)
-        intervening_ms = median_ms(intervening_decision, repeats)
+        base_ms = median_ms(base_decision, repeats, warmup)
+        intervening_ms = median_ms(intervening_decision, repeats, warmup)
         critic_ms = median_ms(lambda: critic.score(encoding.features, default), repeats * 5)
     results["base_decision_ms"] = round(base_ms, 3)
     results["critic_default_chunk_ms"] = round(critic_ms, 4)

@@ -9,6 +9,9 @@ Bases (random weights, built offline): `tiny`, the sampling benchmark's tiny Smo
 tokens at 128 px, 4-layer 64-wide LM), on 4 episodes x 40 frames; `smolvla`, the real SmolVLA's dimensions
 (SigLIP 768 x 12 layers at 512 px, a 960-wide 16-layer LM, ~356 M parameters without the vocabulary), on
 2 episodes x 12 frames, so the uncached cost is that of a real SmolVLA (slow on a CPU: ~3 s per frame).
+`--base pi05` / `pi0`: LeRobot's pi0.5 / pi0 at tiny sizes (2 cameras x 64 image tokens at 128 px), on 4 x 40
+frames; their published sizes are not offered here: one uncached update runs 2 x batch prefix passes of a 3.5 B
+model, an hour on a laptop CPU.
 """
 
 from __future__ import annotations
@@ -30,7 +33,8 @@ BASE_SIZES = {
 }
 
 
-def bench_training(repeats: int, batch_size: int, base_size: str = "tiny", device: str = "cpu") -> dict:
+def bench_training(repeats: int, batch_size: int, base_size: str = "tiny", device: str = "cpu",
+                   base: str = "smolvla") -> dict:
     from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
     from lerobot.datasets.factory import resolve_delta_timestamps
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
@@ -40,14 +44,19 @@ def bench_training(repeats: int, batch_size: int, base_size: str = "tiny", devic
     from lerobot_jiti.policies.jiti.modeling_jiti import JitiPolicy
     from lerobot_jiti.policies.jiti.processor_jiti import make_jiti_pre_post_processors
     from lerobot_jiti.testing.synthetic_dataset import build_reward_dataset
+    from lerobot_jiti.testing.tiny_pi.build import build_tiny_pi
     from lerobot_jiti.testing.tiny_smolvla import build_tiny_smolvla
 
+    if base != "smolvla" and base_size != "tiny":
+        raise ValueError(f"the training benchmark builds {base} at tiny sizes only (got base_size={base_size!r})")
     torch.manual_seed(0)
     base_kwargs, episodes, frames, image_size = BASE_SIZES[base_size]
+    name = {"smolvla": "SmolVLA", "pi05": "pi0.5", "pi0": "pi0"}[base]
     results: dict = {
         "benchmark": "training",
+        "base": base,
         "base_size": base_size,
-        "model": f"SmolVLA base, {base_size} dimensions (random weights, offline), 2 cameras x 64 image tokens",
+        "model": f"{name} base, {base_size} dimensions (random weights, offline), 2 cameras x 64 image tokens",
         "device": device,
         "critic_chunk_length": 10,
         "batch_size": batch_size,
@@ -56,13 +65,16 @@ def bench_training(repeats: int, batch_size: int, base_size: str = "tiny", devic
         "torch_threads": torch.get_num_threads(),
     }
     with tempfile.TemporaryDirectory() as tmp:
-        base = build_tiny_smolvla(Path(tmp) / "smolvla", **base_kwargs)
+        if base == "smolvla":
+            base_folder = build_tiny_smolvla(Path(tmp) / "smolvla", **base_kwargs)
+        else:
+            base_folder = build_tiny_pi(Path(tmp) / base, kind=base, image_size=image_size)
         root = build_reward_dataset(
             Path(tmp) / "dataset", num_episodes=episodes, episode_length=frames, image_size=image_size
         )
         meta = LeRobotDatasetMetadata("local/jiti_synthetic", root=root)
         for cached in (True, False):
-            config = JitiConfig(base_policy_path=str(base), device=device, seed=0, feature_cache=cached,
+            config = JitiConfig(base_policy_path=str(base_folder), device=device, seed=0, feature_cache=cached,
                                 feature_cache_dir=str(Path(tmp) / "cache"))
             start = time.perf_counter()
             policy = JitiPolicy(config, dataset_meta=meta)

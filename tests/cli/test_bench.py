@@ -47,6 +47,14 @@ def test_bench_sampling_times_a_pi05_base(tmp_path):
     assert figures["intervening_decision_ms"] > 0 and figures["base_decision_ms"] > 0
 
 
+def test_bench_training_on_pi05_features(tmp_path):
+    figures = run_bench(tmp_path, "training", "--base", "pi05", "--repeats", "1", "--batch_size", "4")
+    assert figures["base"] == "pi05" and "pi0.5" in figures["model"] and figures["num_frames"] == 160
+    assert figures["cached_steps_per_s"] > 0 and figures["uncached_steps_per_s"] > 0
+    result = call_main(bench_main, "training", "--base", "pi05", "--base_size", "smolvla")
+    assert result.returncode == 2 and "tiny sizes only" in result.stderr
+
+
 def test_bench_sampling_refuses_bad_candidate_counts(tmp_path):
     result = call_main(bench_main, "sampling", "--candidates", "1,x")
     assert result.returncode == 2 and "--candidates must be comma-separated counts >= 1" in result.stderr
