@@ -185,7 +185,7 @@ def _run_all(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
         parser.error(str(error))
     size = args.base_size
     runners = {
-        ("sampling", "-"): lambda: bench_sampling(args.repeats),
+        ("sampling", "smolvla-tiny"): lambda: bench_sampling(args.repeats),
         ("training", size): lambda: bench_training(args.repeats, 32 if size == "tiny" else 4, size, args.device),
         ("env", "-"): lambda: bench_env(args.state_steps, args.pixel_steps, args.repeats),
         ("rollout", size): lambda: bench_rollout(args.decisions, size, 8, args.device, 30.0, (640, 480)),

@@ -22,12 +22,17 @@ BENCHMARKS = ("sampling", "training", "env", "rollout", "dataloading")
 
 
 def run_key(run: dict) -> tuple[str, str]:
-    """What a run measures: (benchmark, base size); two runs with the same key replace each other."""
+    """What a run measures: (benchmark, base size; for sampling base-size); a measured run is skipped when a reused
+    one has its key."""
     if "benchmark" not in run or run["benchmark"] not in BENCHMARKS:
         raise ValueError(
             f"not a lerobot-jiti-bench result (its 'benchmark' must be one of {', '.join(BENCHMARKS)}): "
             f"keys {sorted(run)[:8]}"
         )
+    if run["benchmark"] == "sampling":  # one per base and size (runs before pi0 / pi0.5 timed the tiny SmolVLA)
+        return "sampling", f"{run.get('base', 'smolvla')}-{run.get('base_size', 'tiny')}"
+    if run["benchmark"] == "training" and run.get("base", "smolvla") != "smolvla":  # pi0 / pi0.5 features
+        return "training", f"{run['base']}-{run['base_size']}"
     base = run.get("base_size") or ("smolvla" if "real SmolVLA" in str(run.get("base", "")) else "tiny")
     return run["benchmark"], base if run["benchmark"] in ("training", "rollout") else "-"
 
@@ -85,9 +90,13 @@ def _sampling_table(run: dict) -> list[str]:
 
 
 def _prefix(run: dict) -> str:
-    """The prefix size as the run recorded it (older runs: image tokens per camera only)."""
-    per_camera = f"{run['image_tokens_per_camera']} image tokens per camera"
-    return f"{per_camera}, {run['prefix_tokens']}-token prefix" if "prefix_tokens" in run else per_camera
+    """The prefix size as far as the run recorded it (image tokens per camera, prefix tokens, or both)."""
+    parts = []
+    if "image_tokens_per_camera" in run:
+        parts.append(f"{run['image_tokens_per_camera']} image tokens per camera")
+    if "prefix_tokens" in run:
+        parts.append(f"{run['prefix_tokens']}-token prefix")
+    return ", ".join(parts)
 
 
 def _training_rows(runs: list[dict]) -> list[str]:
