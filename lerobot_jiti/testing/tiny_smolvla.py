@@ -12,13 +12,11 @@ The token count per camera is ``(image_size / patch_size / scale_factor) ** 2``:
 
 from __future__ import annotations
 
-import json
 import logging
 from pathlib import Path
 
 from lerobot_jiti.cli_parser import FlagParser
 
-logger = logging.getLogger(__name__)
 
 SPECIAL_TOKENS = {
     "fake_image_token": "<fake_token_around_image>",
@@ -135,6 +133,8 @@ def build_tiny_smolvla(
     from lerobot.policies.smolvla.modeling_smolvla import SmolVLAPolicy
     from lerobot.policies.smolvla.processor_smolvla import make_smolvla_pre_post_processors
 
+    from lerobot_jiti.testing.checkpoints import save_like_lerobot_train
+
     output_dir = Path(output_dir)
     if vlm_size == "smolvla":
         image_size, patch_size, scale_factor = 512, 16, 4
@@ -184,13 +184,7 @@ def build_tiny_smolvla(
         "action": {"mean": torch.zeros(action_dim), "std": torch.ones(action_dim)},
     }
     preprocessor, postprocessor = make_smolvla_pre_post_processors(config, dataset_stats=stats)
-    policy.save_pretrained(output_dir)
-    preprocessor.save_pretrained(output_dir)
-    postprocessor.save_pretrained(output_dir)
-    num_params = sum(p.numel() for p in policy.parameters())
-    (output_dir / "tiny_model_info.json").write_text(json.dumps({"num_params": num_params}, indent=2))
-    logger.info("Tiny SmolVLA (%d parameters) written to %s", num_params, output_dir)
-    return output_dir
+    return save_like_lerobot_train(policy, preprocessor, postprocessor, output_dir, "Tiny SmolVLA")
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -63,14 +63,14 @@ def test_state_only_eval_with_async_workers_and_report(tiny_state_act, tmp_path)
     assert "| overall | 2 |" in result.stdout
 
 
-def test_camera_eval_runs_a_libero_shaped_smolvla(tiny_smolvla, tmp_path):
-    """In this process (the async test above runs the installed script), synchronous: one env."""
-    evaluated = call_lerobot_script(
+def camera_eval(base, tmp_path, *policy_args: str):
+    """`lerobot-eval` of jiti over `base` on one 12-step T-0 episode with both 64 px cameras, in this process
+    (synchronous: one env)."""
+    return call_lerobot_script(
         lerobot_eval_main,
         "--policy.type=jiti",
-        f"--policy.base_policy_path={tiny_smolvla}",
-        "--policy.mode=full",
-        "--policy.num_candidates=2",
+        f"--policy.base_policy_path={base}",
+        *policy_args,
         "--policy.device=cpu",
         f"--policy.stats_dir={tmp_path}",
         "--env.type=libero_elegant",
@@ -84,6 +84,11 @@ def test_camera_eval_runs_a_libero_shaped_smolvla(tiny_smolvla, tmp_path):
         "--eval.use_async_envs=false",
         f"--output_dir={tmp_path}",
     )
+
+
+def test_camera_eval_runs_a_libero_shaped_smolvla(tiny_smolvla, tmp_path):
+    """In this process (the async test above runs the installed script)."""
+    evaluated = camera_eval(tiny_smolvla, tmp_path, "--policy.mode=full", "--policy.num_candidates=2")
     assert evaluated.returncode == 0, evaluated.stderr[-4000:]
     info = json.loads((tmp_path / "eval_info.json").read_text())
     assert info["overall"]["n_episodes"] == 1

@@ -8,13 +8,13 @@ import json
 
 import pytest
 import torch
-from lerobot.scripts.lerobot_eval import main as lerobot_eval_main
 from lerobot.scripts.lerobot_train import main as lerobot_train_main
 from safetensors.torch import load_file
 
 from lerobot_jiti.policies.jiti.configuration_jiti import JitiConfig
 from lerobot_jiti.policies.jiti.modeling_jiti import JitiPolicy
 from tests.cli.test_lerobot_eval import lerobot_eval
+from tests.cli.test_libero_elegant_eval import camera_eval
 from tests.cli.test_lerobot_train import jiti_train_args
 from tests.cli_calls import call_lerobot_script
 
@@ -55,25 +55,7 @@ def test_lerobot_eval_on_jiti_reach_with_pi0(tiny_pi0, tmp_path):
 @pytest.mark.parametrize("mode", list(MODES))
 def test_lerobot_eval_on_libero_elegant_cameras_with_pi05(tiny_pi05, tmp_path, mode):
     """One short LIBERO-Elegant episode: the two 64 px cameras, the 8-D state and the task prompt reach pi0.5."""
-    evaluated = call_lerobot_script(
-        lerobot_eval_main,
-        "--policy.type=jiti",
-        f"--policy.base_policy_path={tiny_pi05}",
-        *MODES[mode],
-        "--policy.device=cpu",
-        "--policy.critic_errors=raise",
-        f"--policy.stats_dir={tmp_path}",
-        "--env.type=libero_elegant",
-        "--env.task_ids=[0]",
-        "--env.episode_length=12",
-        "--env.observation_height=64",
-        "--env.observation_width=64",
-        f"--env.stats_dir={tmp_path}",
-        "--eval.n_episodes=1",
-        "--eval.batch_size=1",
-        "--eval.use_async_envs=false",
-        f"--output_dir={tmp_path}",
-    )
+    evaluated = camera_eval(tiny_pi05, tmp_path, *MODES[mode], "--policy.critic_errors=raise")
     assert evaluated.returncode == 0, evaluated.stderr[-4000:]
     assert json.loads((tmp_path / "eval_info.json").read_text())["overall"]["n_episodes"] == 1
     episodes = [json.loads(line) for line in (tmp_path / "jiti_episodes.jsonl").read_text().splitlines()]
@@ -111,20 +93,12 @@ def test_lerobot_rollout_runs_jiti_over_pi05_on_so100_sim(tmp_path, monkeypatch)
     from lerobot.scripts.lerobot_rollout import main
 
     from lerobot_jiti.testing.tiny_pi.build import build_tiny_pi
-    from tests.robots.test_so100 import SIM_CAMERAS, TASK
+    from tests.robots.test_so100 import SIM_CAMERAS, TASK, record_decisions
 
     base = build_tiny_pi(tmp_path / "base", kind="pi05", state_dim=6, action_dim=6, camera_names=("front", "wrist"))
     JitiPolicy(JitiConfig(base_policy_path=str(base), device="cpu", push_to_hub=False, seed=0,
                           critic_errors="raise")).save_pretrained(tmp_path / "jiti")
-    decisions: list[tuple[torch.Tensor, torch.Tensor]] = []
-    original = JitiPolicy._decide
-
-    def spy(self, batch):
-        chosen = original(self, batch)
-        decisions.append((chosen.clone(), self.last_decision.candidates.clone()))
-        return chosen
-
-    monkeypatch.setattr(JitiPolicy, "_decide", spy)
+    decisions = record_decisions(monkeypatch)
     monkeypatch.setattr(sys, "argv", [
         "lerobot-rollout", "--robot.type=so100_sim", f"--robot.cameras={SIM_CAMERAS}",
         f"--policy.path={tmp_path / 'jiti'}", "--policy.mode=full", "--strategy.type=base", "--duration=2",

@@ -50,9 +50,8 @@ def run_in_process(main, argv: list[str], monkeypatch) -> None:
     main()
 
 
-def test_rollout_on_so100_follower_sends_the_chosen_chunks_to_the_bus(so100_jiti, tmp_path, monkeypatch):
-    from lerobot.scripts.lerobot_rollout import main
-
+def record_decisions(monkeypatch) -> list[tuple[torch.Tensor, torch.Tensor]]:
+    """A list that fills with (executed chunk, candidates) at every jiti decision of the test."""
     decisions: list[tuple[torch.Tensor, torch.Tensor]] = []
     original = JitiPolicy._decide
 
@@ -62,6 +61,13 @@ def test_rollout_on_so100_follower_sends_the_chosen_chunks_to_the_bus(so100_jiti
         return chosen
 
     monkeypatch.setattr(JitiPolicy, "_decide", spy)
+    return decisions
+
+
+def test_rollout_on_so100_follower_sends_the_chosen_chunks_to_the_bus(so100_jiti, tmp_path, monkeypatch):
+    from lerobot.scripts.lerobot_rollout import main
+
+    decisions = record_decisions(monkeypatch)
     cap = 4.0
     cameras = ("{front: {type: opencv, index_or_path: 0, width: 64, height: 48, fps: 30}, "
                "wrist: {type: opencv, index_or_path: 1, width: 64, height: 48, fps: 30}}")

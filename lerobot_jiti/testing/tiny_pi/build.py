@@ -8,14 +8,12 @@ self-consistent whatever normalization the config asks for.
 
 from __future__ import annotations
 
-import json
 import logging
 from pathlib import Path
 from typing import Any
 
 from lerobot_jiti.cli_parser import FlagParser
 
-logger = logging.getLogger(__name__)
 
 KINDS = ("pi05", "pi0")
 SIZES = ("tiny", "real")
@@ -136,15 +134,10 @@ def make_pi_base(
 
 def build_tiny_pi(output_dir: Path, **kwargs: Any) -> Path:
     """Write a random-weight pi0 / pi0.5 checkpoint (see `make_pi_base` for the arguments) to `output_dir`."""
-    output_dir = Path(output_dir)
-    policy, preprocessor, postprocessor = make_pi_base(output_dir, **kwargs)
-    policy.save_pretrained(output_dir)
-    preprocessor.save_pretrained(output_dir)
-    postprocessor.save_pretrained(output_dir)
-    num_params = sum(p.numel() for p in policy.parameters())
-    (output_dir / "tiny_model_info.json").write_text(json.dumps({"num_params": num_params}, indent=2))
-    logger.info("%s (%d parameters) written to %s", policy.config.type, num_params, output_dir)
-    return output_dir
+    from lerobot_jiti.testing.checkpoints import save_like_lerobot_train
+
+    policy, preprocessor, postprocessor = make_pi_base(Path(output_dir), **kwargs)
+    return save_like_lerobot_train(policy, preprocessor, postprocessor, Path(output_dir), policy.config.type)
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -4,8 +4,6 @@ plus the model sizes LeRobot 0.6 does not let a config choose, and a local token
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
-
 from lerobot.configs import PreTrainedConfig
 from lerobot.policies.pi0.configuration_pi0 import PI0Config
 from lerobot.policies.pi05.configuration_pi05 import PI05Config
@@ -57,56 +55,45 @@ class TinyPaliGemmaSizes:
                     patch_size=self.patch_size, projection_dim=self.vlm_width)
 
 
-def _check_tiny(config: Any) -> None:
-    """Refuse the settings the tiny build would silently ignore or cannot build."""
-    if (config.paligemma_variant, config.action_expert_variant) != (VLM_VARIANT, EXPERT_VARIANT):
-        raise ValueError(
-            f"{config.type}: `sizes` sizes both models; keep paligemma_variant={VLM_VARIANT} and "
-            f"action_expert_variant={EXPERT_VARIANT} (got {config.paligemma_variant}, {config.action_expert_variant})"
-        )
-    if config.image_resolution[0] % config.sizes.patch_size:
-        raise ValueError(f"{config.type}: image_resolution {config.image_resolution} is not a multiple of "
-                         f"sizes.patch_size={config.sizes.patch_size}")
-
-
-@PreTrainedConfig.register_subclass("pi05_tiny")
 @dataclass
-class TinyPI05Config(PI05Config):
-    """pi0.5 at tiny sizes; LeRobot's defaults otherwise, except the small chunk, prompt, images and padding."""
+class TinyPiFields:
+    """What the tiny pi0 and pi0.5 add to (or change in) LeRobot's configs; listed first among their bases, so its
+    defaults win over LeRobot's (the small chunk, state / action padding, images)."""
 
     # Sizes of the PaliGemma, the action expert and SigLIP (LeRobot's config can only name the published ones).
     sizes: TinyPaliGemmaSizes = field(default_factory=TinyPaliGemmaSizes)
     # Local folder of the tokenizer (written by lerobot-jiti-make-tiny-pi): used instead of
-    # google/paligemma-3b-pt-224, which LeRobot's processor fetches from the Hub.
+    # google/paligemma-3b-pt-224, which LeRobot's processors fetch from the Hub.
     tokenizer_path: str | None = None
     chunk_size: int = 10
     n_action_steps: int = 10
     max_state_dim: int = 8
     max_action_dim: int = 8
     image_resolution: tuple[int, int] = (64, 64)
-    tokenizer_max_length: int = 64
 
     def __post_init__(self) -> None:
-        super().__post_init__()
-        _check_tiny(self)
+        super().__post_init__()  # LeRobot's checks first
+        if (self.paligemma_variant, self.action_expert_variant) != (VLM_VARIANT, EXPERT_VARIANT):
+            raise ValueError(
+                f"{self.type}: `sizes` sizes both models; keep paligemma_variant={VLM_VARIANT} and "
+                f"action_expert_variant={EXPERT_VARIANT} (got {self.paligemma_variant}, {self.action_expert_variant})"
+            )
+        if self.image_resolution[0] % self.sizes.patch_size:
+            raise ValueError(f"{self.type}: image_resolution {self.image_resolution} is not a multiple of "
+                             f"sizes.patch_size={self.sizes.patch_size}")
+
+
+@PreTrainedConfig.register_subclass("pi05_tiny")
+@dataclass
+class TinyPI05Config(TinyPiFields, PI05Config):
+    """pi0.5 at tiny sizes; its prompt holds the task and the 8 discretized state values."""
+
+    tokenizer_max_length: int = 64
 
 
 @PreTrainedConfig.register_subclass("pi0_tiny")
 @dataclass
-class TinyPI0Config(PI0Config):
-    """pi0 at tiny sizes; LeRobot's defaults otherwise, except the small chunk, prompt, images and padding."""
+class TinyPI0Config(TinyPiFields, PI0Config):
+    """pi0 at tiny sizes; its prompt holds the task alone."""
 
-    # Sizes of the PaliGemma, the action expert and SigLIP (LeRobot's config can only name the published ones).
-    sizes: TinyPaliGemmaSizes = field(default_factory=TinyPaliGemmaSizes)
-    # Local folder of the tokenizer (written by lerobot-jiti-make-tiny-pi), used instead of the Hub's.
-    tokenizer_path: str | None = None
-    chunk_size: int = 10
-    n_action_steps: int = 10
-    max_state_dim: int = 8
-    max_action_dim: int = 8
-    image_resolution: tuple[int, int] = (64, 64)
     tokenizer_max_length: int = 32
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        _check_tiny(self)
