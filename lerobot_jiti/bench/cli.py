@@ -155,11 +155,12 @@ def main(argv: list[str] | None = None) -> None:
     else:
         if args.batch_size < 1:
             parser.error("--batch_size must be >= 1")
-        if args.base != "smolvla" and args.base_size != "tiny":
-            parser.error(f"--base {args.base} is benchmarked at tiny sizes only (--base_size tiny): one uncached update "
-                         "at its published size runs 2 x batch prefix passes of a 3.5 B model")
-        from lerobot_jiti.bench.training import bench_training
+        from lerobot_jiti.bench.training import bench_training, check_base
 
+        try:
+            check_base(args.base, args.base_size)
+        except ValueError as error:
+            parser.error(str(error))
         result = bench_training(args.repeats, args.batch_size, args.base_size, args.device, args.base)
     text = json.dumps(result, indent=2)
     if args.output is not None:

@@ -77,8 +77,9 @@ def bench_sampling(repeats: int, base: str = "smolvla", size: str = "tiny",
     shared = make_sampler(policy, "shared_prefix", allow_fallback=False, perturbation_scale=0.0)
     naive = NaiveReplicationSampler(policy)
     critic = EleganceCritic(shared.feature_dim, shared.action_dim, chunk_length=10).eval()
-    with torch.inference_mode():
-        prefix_tokens = int(shared.encode(batch).state["pad_masks"].shape[1])
+    with torch.inference_mode():  # one encoding for the prefix size and the critic's timing (minutes at real size)
+        encoding = shared.encode(batch)
+    prefix_tokens = int(encoding.state["pad_masks"].shape[1])
 
     results: dict = {
         "benchmark": "sampling",
@@ -122,7 +123,6 @@ def bench_sampling(repeats: int, base: str = "smolvla", size: str = "tiny",
             candidates = shared.decode(encoding, candidate_noise)
             return candidates[0, critic.score(encoding.features, candidates).argmax(dim=1)[0]]
 
-        encoding = shared.encode(batch)
         default = shared.decode_default(encoding, default_noise).unsqueeze(1)
         base_ms = median_ms(base_decision, repeats, warmup)
         intervening_ms = median_ms(intervening_decision, repeats, warmup)

@@ -33,6 +33,13 @@ BASE_SIZES = {
 }
 
 
+def check_base(base: str, base_size: str) -> None:
+    """Refuse a pi0 / pi0.5 base at other than tiny sizes (see the module docstring)."""
+    if base != "smolvla" and base_size != "tiny":
+        raise ValueError(f"--base {base} is benchmarked at tiny sizes only (--base_size tiny): one uncached update "
+                         "at its published size runs 2 x batch prefix passes of a 3.5 B model")
+
+
 def bench_training(repeats: int, batch_size: int, base_size: str = "tiny", device: str = "cpu",
                    base: str = "smolvla") -> dict:
     from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
@@ -47,8 +54,7 @@ def bench_training(repeats: int, batch_size: int, base_size: str = "tiny", devic
     from lerobot_jiti.testing.tiny_pi.build import build_tiny_pi
     from lerobot_jiti.testing.tiny_smolvla import build_tiny_smolvla
 
-    if base != "smolvla" and base_size != "tiny":
-        raise ValueError(f"the training benchmark builds {base} at tiny sizes only (got base_size={base_size!r})")
+    check_base(base, base_size)
     torch.manual_seed(0)
     base_kwargs, episodes, frames, image_size = BASE_SIZES[base_size]
     name = {"smolvla": "SmolVLA", "pi05": "pi0.5", "pi0": "pi0"}[base]

@@ -46,11 +46,11 @@ def native_type(config: PreTrainedConfig) -> str:
     """The policy type whose samplers fit `config`: its own registered type, or the nearest registered parent's
     (a config subclassing PI05Config, e.g. the tiny `pi05_tiny` or a user's fine-tuning variant, samples as pi05)."""
     for config_class in type(config).__mro__:
-        if not (isinstance(config_class, type) and issubclass(config_class, PreTrainedConfig)):
+        if not issubclass(config_class, PreTrainedConfig):
             continue
         try:
             name = PreTrainedConfig.get_choice_name(config_class)
-        except (KeyError, ValueError):
+        except ValueError:  # an unregistered class of the hierarchy (a mixin, PreTrainedConfig itself)
             continue
         if name in NATIVE_SAMPLERS:
             return name

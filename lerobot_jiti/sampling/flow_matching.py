@@ -34,15 +34,19 @@ from lerobot_jiti.lerobot_compat import (
 from lerobot_jiti.sampling.base import CandidateSampler, Encoding, repeat_batch
 
 
-class NaiveReplicationSampler(CandidateSampler):
-    """Repeat the observation N times and call the base's own `predict_action_chunk(batch, noise=...)`."""
-
-    name = "naive"
+class FlowMatchingSampler(CandidateSampler):
+    """What the flow-matching VLA samplers share: the noise they denoise."""
 
     @property
     def noise_shape(self) -> tuple[int, int]:
         # Flow-matching VLAs (SmolVLA, pi0, pi0.5) denoise padded chunks: chunk_size x max_action_dim.
         return int(self.base.config.chunk_size), int(self.base.config.max_action_dim)
+
+
+class NaiveReplicationSampler(FlowMatchingSampler):
+    """Repeat the observation N times and call the base's own `predict_action_chunk(batch, noise=...)`."""
+
+    name = "naive"
 
     def encode(self, batch: dict[str, Any]) -> Encoding:
         batch_size = _batch_size(batch)
@@ -57,7 +61,7 @@ class NaiveReplicationSampler(CandidateSampler):
         return chunks.reshape(batch_size, num, *chunks.shape[1:])
 
 
-class SmolVLASharedPrefixSampler(CandidateSampler):
+class SmolVLASharedPrefixSampler(FlowMatchingSampler):
     """SmolVLA: one prefix pass per decision, N noises denoised against the expanded KV cache."""
 
     name = "shared_prefix"
@@ -70,10 +74,6 @@ class SmolVLASharedPrefixSampler(CandidateSampler):
                 "the shared-prefix sampler needs the SmolVLA KV cache (base config use_cache=true); "
                 "use --policy.sampler=naive for a base saved with use_cache=false"
             )
-
-    @property
-    def noise_shape(self) -> tuple[int, int]:
-        return int(self.base.config.chunk_size), int(self.base.config.max_action_dim)
 
     @property
     def feature_dim(self) -> int:
@@ -133,7 +133,7 @@ class SmolVLASharedPrefixSampler(CandidateSampler):
         return actions.reshape(batch_size, num, *actions.shape[1:])
 
 
-class PiSharedPrefixSampler(CandidateSampler):
+class PiSharedPrefixSampler(FlowMatchingSampler):
     """pi0 / pi0.5: one PaliGemma prefix pass per decision, N noises denoised by the action expert against the
     expanded KV cache. The steps are those of LeRobot's `predict_action_chunk` / `sample_actions`, split at the
     cache; pi0 also feeds the state to every denoising step (its suffix), pi0.5 has it in the prompt already."""
@@ -151,10 +151,6 @@ class PiSharedPrefixSampler(CandidateSampler):
                 "rtc_config.enabled=false (or none) to wrap it"
             )
         self._state_in_suffix = isinstance(base, PI0Policy)
-
-    @property
-    def noise_shape(self) -> tuple[int, int]:
-        return int(self.base.config.chunk_size), int(self.base.config.max_action_dim)
 
     @property
     def feature_dim(self) -> int:

@@ -97,17 +97,10 @@ def make_pi_base(
             "pi0": (PI0Config, PI0Policy, make_pi0_pre_post_processors),
         }[kind]
 
+        from lerobot_jiti.testing.tiny_pi.processor_tiny_pi import processors_with_local_tokenizer
+
         def factory(config: Any, dataset_stats: Any) -> tuple[Any, Any]:
-            from lerobot.processor import TokenizerProcessorStep
-
-            from lerobot_jiti.lerobot_compat import hub_tokenizer_from
-
-            with hub_tokenizer_from(tokenizer):
-                preprocessor, postprocessor = real_factory(config, dataset_stats=dataset_stats)
-            for step in preprocessor.steps:
-                if isinstance(step, TokenizerProcessorStep):
-                    step.tokenizer_name = str(tokenizer_dir)
-            return preprocessor, postprocessor
+            return processors_with_local_tokenizer(real_factory, config, dataset_stats, str(tokenizer_dir))
 
     defaults = config_cls(device="cpu")
     image_size = image_size or defaults.image_resolution[0]

@@ -13,18 +13,26 @@ from lerobot_jiti.lerobot_compat import hub_tokenizer_from
 from lerobot_jiti.testing.tiny_pi.configuration_tiny_pi import TinyPI0Config, TinyPI05Config
 
 
-def _with_local_tokenizer(factory: Any, config: Any, dataset_stats: Any) -> tuple[PolicyProcessorPipeline, ...]:
+def processors_with_local_tokenizer(
+    factory: Any, config: Any, dataset_stats: Any, tokenizer_path: str
+) -> tuple[PolicyProcessorPipeline, PolicyProcessorPipeline]:
+    """LeRobot's processor `factory` for `config`, run with the tokenizer in `tokenizer_path` instead of the Hub's;
+    the saved `policy_preprocessor.json` names that folder, so loading needs no Hub either."""
     from transformers import AutoTokenizer
 
-    if not config.tokenizer_path:
-        raise ValueError(f"{config.type} needs tokenizer_path (a local tokenizer folder, as lerobot-jiti-make-tiny-pi "
-                         "writes): its processor cannot fetch google/paligemma-3b-pt-224 offline")
-    with hub_tokenizer_from(AutoTokenizer.from_pretrained(config.tokenizer_path)):
+    with hub_tokenizer_from(AutoTokenizer.from_pretrained(tokenizer_path)):
         preprocessor, postprocessor = factory(config, dataset_stats=dataset_stats)
     for step in preprocessor.steps:
         if isinstance(step, TokenizerProcessorStep):
-            step.tokenizer_name = config.tokenizer_path  # saved in policy_preprocessor.json, loaded from there
+            step.tokenizer_name = tokenizer_path
     return preprocessor, postprocessor
+
+
+def _with_local_tokenizer(factory: Any, config: Any, dataset_stats: Any) -> tuple[PolicyProcessorPipeline, ...]:
+    if not config.tokenizer_path:
+        raise ValueError(f"{config.type} needs tokenizer_path (a local tokenizer folder, as lerobot-jiti-make-tiny-pi "
+                         "writes): its processor cannot fetch google/paligemma-3b-pt-224 offline")
+    return processors_with_local_tokenizer(factory, config, dataset_stats, config.tokenizer_path)
 
 
 def make_pi05_tiny_pre_post_processors(
