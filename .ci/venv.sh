@@ -31,7 +31,7 @@ if [ ! -f "$venv/.complete" ]; then
     rm -rf "$venv"
     "$python_bin" -m venv "$venv"
     "$venv/bin/pip" install --quiet --upgrade pip setuptools wheel >&2
-    "$venv/bin/pip" install --quiet -e "$repo[test,libero,robot]" >&2
+    "$venv/bin/pip" install --quiet -e "$repo[test,libero,robot,groot]" >&2
     touch "$venv/.complete"
 fi
 "$venv/bin/pip" install --quiet --no-deps --no-build-isolation -e "$repo" >&2

@@ -5,20 +5,25 @@ in LeRobot 0.6: SmolVLA's batch preparation and pi-aloha action encoding (the sh
 SmolVLA's own steps), the diffusion model's global conditioning (encoded once, denoised N times) and its size, the
 normalizer's action normalization (the critic's action box), LeRobot's lazy async vector env, pi0 / pi0.5's image
 preparation and eager-attention switch (their shared-prefix sampler re-runs `sample_actions`' prefix pass), and the
-size constants of their PaliGemma build and tokenizer loading (the offline tiny pi0 / pi0.5 of the tests). Each is reached
-only through a function here; `missing_internals()` checks all of them against the installed LeRobot, and
-tests/test_lerobot_compat.py fails loudly, naming what changed, when a LeRobot release moves one.
+size constants of their PaliGemma build and tokenizer loading (the offline tiny pi0 / pi0.5 of the tests), GR00T
+N1.7's input filter, executed and predicted horizons, feature encoding and the initial noise of its denoising loop
+(its shared-backbone sampler runs the backbone once and LeRobot's own loop on N noises), and the VLM folder its
+preprocessor loads (the offline tiny GR00T). Each is reached only through a function here; `missing_internals()`
+checks all of them against the installed LeRobot, and tests/test_lerobot_compat.py fails loudly, naming what
+changed, when a LeRobot release moves one.
 """
 
 from __future__ import annotations
 
 import importlib
 import inspect
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from importlib.metadata import version
 from typing import Any
 
+import torch
 from torch import Tensor
 
 #: the LeRobot release line these internals were read from (pyproject pins lerobot to it)
@@ -59,6 +64,20 @@ INTERNALS: tuple[tuple[str, str, str], ...] = (
     ),
     ("lerobot.processor.tokenizer_processor", "AutoTokenizer",
      "the tiny pi0 / pi0.5 processors are built offline (LeRobot's load google/paligemma-3b-pt-224)"),
+    ("lerobot.policies.groot.modeling_groot", "GrootPolicy._filter_groot_inputs",
+     "the GR00T sampler passes the model the inputs predict_action_chunk passes it"),
+    ("lerobot.policies.groot.modeling_groot", "GrootPolicy.__init__:_groot_model",
+     "the GR00T sampler runs the policy's GR00T N1.7 model in two parts"),
+    ("lerobot.policies.groot.modeling_groot", "GrootPolicy.__init__:_action_queue_steps",
+     "the GR00T sampler executes as many rows of a chunk as select_action queues"),
+    ("lerobot.policies.groot.modeling_groot", "GrootPolicy._resolve_prediction_horizon",
+     "the GR00T sampler cuts chunks to the horizon predict_action_chunk returns"),
+    ("lerobot.policies.groot.groot_n1_7", "GR00TN17ActionHead._encode_features",
+     "the GR00T sampler encodes the backbone tokens and the state once per decision"),
+    ("lerobot.policies.groot.groot_n1_7", "GR00TN17ActionHead.get_action_with_features",
+     "the GR00T sampler hands LeRobot's denoising loop its initial noise (its one draw is checked at every call)"),
+    ("lerobot.policies.groot.processor_groot", "GrootN17VLMEncodeStep.__dataclass_fields__:model_name",
+     "the tiny GR00T's processor names its local Qwen3-VL folder (LeRobot's names nvidia/Cosmos-Reason2-2B)"),
 )
 
 
@@ -245,3 +264,107 @@ def hub_tokenizer_from(tokenizer: Any) -> Iterator[None]:
         yield
     finally:
         tokenizer_processor.AutoTokenizer = original
+
+
+def groot_inputs(policy: Any, batch: dict[str, Any]) -> dict[str, Any]:
+    """The entries of a preprocessed batch GR00T's model reads at inference (`GrootPolicy._filter_groot_inputs`,
+    as `predict_action_chunk` calls it: no action)."""
+    if not hasattr(policy, "_filter_groot_inputs"):
+        raise _changed("GrootPolicy._filter_groot_inputs")
+    return policy._filter_groot_inputs(batch, include_action=False)
+
+
+def groot_model(policy: Any) -> Any:
+    """The GR00T N1.7 model (`GR00TN17`: backbone and action head) a `GrootPolicy` wraps (`_groot_model`)."""
+    if not hasattr(policy, "_groot_model"):
+        raise _changed("GrootPolicy._groot_model")
+    return policy._groot_model
+
+
+def groot_executed_steps(policy: Any) -> int:
+    """The rows of each chunk `GrootPolicy.select_action` queues (`_action_queue_steps`: n_action_steps, capped by
+    the checkpoint's action and execution horizons)."""
+    if not hasattr(policy, "_action_queue_steps"):
+        raise _changed("GrootPolicy._action_queue_steps")
+    return int(policy._action_queue_steps)
+
+
+def groot_prediction_horizon(policy: Any, actions: Tensor) -> int:
+    """The rows of the model's (B, H_model, D_model) actions `GrootPolicy.predict_action_chunk` returns."""
+    if not hasattr(policy, "_resolve_prediction_horizon"):
+        raise _changed("GrootPolicy._resolve_prediction_horizon")
+    return int(policy._resolve_prediction_horizon(actions))
+
+
+def groot_encode_features(action_head: Any, backbone_output: Any, action_input: Any) -> Any:
+    """The action head's encoding of one observation (`_encode_features`): the backbone tokens through its VL
+    LayerNorm and self-attention (B, L, E), and the state embedding (B, 1, E'), as `get_action` computes them."""
+    if not hasattr(action_head, "_encode_features"):
+        raise _changed("GR00TN17ActionHead._encode_features")
+    return action_head._encode_features(backbone_output, action_input)
+
+
+class _TorchWithInitialNoise:
+    """Stands in for the `torch` module inside LeRobot's GR00T N1.7 module during one call: `randn` of `noise`'s
+    shape returns `noise` (in the dtype and on the device asked for), every other name is torch's own. `answered`
+    counts the draws it replaced."""
+
+    def __init__(self, noise: Tensor):
+        self.noise = noise
+        self.answered = 0
+
+    def randn(self, *args: Any, **kwargs: Any) -> Tensor:
+        size = kwargs.get("size", args[0] if len(args) == 1 else args)
+        if tuple(size) != tuple(self.noise.shape):
+            return torch.randn(*args, **kwargs)
+        self.answered += 1
+        return self.noise.to(dtype=kwargs.get("dtype") or self.noise.dtype,
+                             device=kwargs.get("device") or self.noise.device)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(torch, name)
+
+
+#: one GR00T call at a time sees the stand-in (it replaces a module global)
+_GROOT_NOISE_LOCK = threading.Lock()
+
+
+def groot_actions_from_noise(action_head: Any, noise: Tensor, **features: Any) -> Tensor:
+    """(B, H_model, D_model) actions of GR00T N1.7's own denoising loop (`get_action_with_features`) started
+    from `noise` (B, H_model, D_model) instead of the loop's internal `torch.randn` draw.
+
+    LeRobot draws the initial noise inside the loop (`torch.randn`, from the global generator) and takes none. For
+    the call, the `torch` global of the loop's module is a stand-in whose `randn` answers that one draw with
+    `noise`; the loop, its timesteps and its DiT calls stay LeRobot's code, at no cost per operation (a torch
+    function mode would add ~6 us to each of the loop's thousands of torch calls). Refused
+    (LeRobotInternalsChanged) if the module no longer uses `torch` so, or the loop draws other than exactly once.
+    """
+    if not hasattr(action_head, "get_action_with_features"):
+        raise _changed("GR00TN17ActionHead.get_action_with_features")
+    from lerobot.policies.groot import groot_n1_7 as module
+
+    stand_in = _TorchWithInitialNoise(noise)
+    with _GROOT_NOISE_LOCK:
+        if getattr(module, "torch", None) is not torch:
+            raise _changed(f"`torch` module global of {module.__name__} (the GR00T denoising loop's noise draw)")
+        module.torch = stand_in
+        try:
+            output = action_head.get_action_with_features(**features)
+        finally:
+            module.torch = torch
+    if stand_in.answered != 1:
+        raise _changed(f"single torch.randn draw of the initial noise in get_action_with_features "
+                       f"(it made {stand_in.answered} draws of shape {tuple(noise.shape)})")
+    return output["action_pred"]
+
+
+def groot_vlm_processor_from(preprocessor: Any, backbone_folder: Any) -> None:
+    """Make the GR00T preprocessor's VLM step (`GrootN17VLMEncodeStep.model_name`) load its Qwen3-VL tokenizer and
+    image / video processors from `backbone_folder`; LeRobot's factory names nvidia/Cosmos-Reason2-2B, which an
+    offline machine cannot fetch. The saved preprocessor then names the folder too."""
+    from lerobot.policies.groot.processor_groot import GrootN17VLMEncodeStep
+
+    steps = [step for step in preprocessor.steps if isinstance(step, GrootN17VLMEncodeStep)]
+    if len(steps) != 1 or "model_name" not in GrootN17VLMEncodeStep.__dataclass_fields__:
+        raise _changed("GrootN17VLMEncodeStep.model_name (one such step in the GR00T preprocessor)")
+    steps[0].model_name = str(backbone_folder)

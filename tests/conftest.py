@@ -113,6 +113,15 @@ def tiny_pi0(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
+def tiny_groot(tmp_path_factory) -> Path:
+    """LeRobot's GR00T N1.7 (`groot`) over a tiny Qwen3-VL, shaped like `tiny_pi05`: 8-D state, cameras image +
+    image2 at 64 px, 7-D action, chunks of 10."""
+    from lerobot_jiti.testing.tiny_groot import build_tiny_groot
+
+    return build_tiny_groot(tmp_path_factory.mktemp("tiny_groot"))
+
+
+@pytest.fixture(scope="session")
 def tiny_language_model(tmp_path_factory) -> Path:
     """A 2-layer, 32-wide Llama: the local stand-in for the critic's refinement language model."""
     import torch

@@ -1,6 +1,6 @@
 """`lerobot-jiti-bench`: benchmark figures as one JSON object per sub-command (keys say what they measure).
 
-    lerobot-jiti-bench sampling [--base smolvla|pi05|pi0] [--size tiny|real] [--candidates 1,4,8,16] [--repeats R] [--output FILE]
+    lerobot-jiti-bench sampling [--base smolvla|pi05|pi0|groot] [--size tiny|real] [--candidates 1,4,8,16] [--repeats R] [--output FILE]
     lerobot-jiti-bench env [--state_steps S] [--pixel_steps P] [--repeats R] [--output FILE]
     lerobot-jiti-bench training [--repeats R] [--batch_size B] [--base smolvla|pi05|pi0] [--base_size tiny|smolvla] [--device D] [--output FILE]
     lerobot-jiti-bench rollout [--decisions D] [--base_size tiny|smolvla] [--num_candidates N] [--device D] [--output FILE]
@@ -44,11 +44,13 @@ def main(argv: list[str] | None = None) -> None:
         help="decision latency for N = 1, 4, 8, 16: naive replication vs shared prefix, critic overhead, and an "
         "intervening N = 8 decision over the base decision",
     )
-    sampling.add_argument("--base", choices=("smolvla", "pi05", "pi0"), default="smolvla",
-                          help="random-weight base policy: SmolVLA, pi0.5 or pi0 (LeRobot's classes; default smolvla)")
+    sampling.add_argument("--base", choices=("smolvla", "pi05", "pi0", "groot"), default="smolvla",
+                          help="random-weight base policy: SmolVLA, pi0.5, pi0 or GR00T N1.7 (LeRobot's classes; default "
+                          "smolvla)")
     sampling.add_argument("--size", choices=("tiny", "real"), default="tiny",
                           help="tiny (seconds on a CPU) or real: the published sizes (SmolVLA ~0.45 B parameters; "
-                          "pi0 / pi0.5 ~3.5 B, ~14 GB of memory in fp32, minutes per decision on a laptop CPU)")
+                          "pi0 / pi0.5 ~3.5 B, ~14 GB of memory in fp32, minutes per decision on a laptop CPU; GR00T: "
+                          "tiny only)")
     sampling.add_argument("--candidates", default="1,4,8,16",
                           help="comma-separated candidate counts N to time (default 1,4,8,16; fewer for real sizes)")
     training = sub.add_parser(
@@ -135,6 +137,8 @@ def main(argv: list[str] | None = None) -> None:
             counts = ()
         if not counts or min(counts) < 1:
             parser.error(f"--candidates must be comma-separated counts >= 1, e.g. 1,8 (got {args.candidates!r})")
+        if args.base == "groot" and args.size != "tiny":
+            parser.error("--base groot is benchmarked at --size tiny only: no published-size GR00T is built offline")
         result = bench_sampling(args.repeats, args.base, args.size, counts)
     elif args.command == "dataloading":
         if args.samples < 1:

@@ -28,6 +28,12 @@ def _make_naive(base: PreTrainedPolicy) -> CandidateSampler:
     return NaiveReplicationSampler(base)
 
 
+def _make_groot_shared_backbone(base: PreTrainedPolicy) -> CandidateSampler:
+    from lerobot_jiti.sampling.groot import GrootSharedBackboneSampler
+
+    return GrootSharedBackboneSampler(base)
+
+
 def _make_diffusion(base: PreTrainedPolicy) -> CandidateSampler:
     from lerobot_jiti.sampling.diffusion import DiffusionSampler
 
@@ -38,6 +44,7 @@ NATIVE_SAMPLERS: dict[str, dict[str, Callable[[PreTrainedPolicy], CandidateSampl
     "smolvla": {"shared_prefix": _make_shared_prefix, "naive": _make_naive},
     "pi0": {"shared_prefix": _make_pi_shared_prefix, "naive": _make_naive},
     "pi05": {"shared_prefix": _make_pi_shared_prefix, "naive": _make_naive},
+    "groot": {"shared_prefix": _make_groot_shared_backbone},
     "diffusion": {"diffusion": _make_diffusion},
 }
 

@@ -101,7 +101,7 @@ class SmolVLASharedPrefixSampler(FlowMatchingSampler):
         )
         return Encoding(
             batch_size=state.shape[0],
-            features=_pool_valid_tokens(prefix_out, prefix_pad_masks),
+            features=pool_valid_tokens(prefix_out, prefix_pad_masks),
             state={"pad_masks": prefix_pad_masks, "cache": past_key_values},
         )
 
@@ -143,13 +143,7 @@ class PiSharedPrefixSampler(FlowMatchingSampler):
 
     def __init__(self, base: PI0Policy | PI05Policy):
         super().__init__(base)
-        rtc = getattr(base.config, "rtc_config", None)
-        if rtc is not None and rtc.enabled:
-            raise ValueError(
-                "the base policy has real-time chunking enabled (rtc_config.enabled=true), which blends each chunk "
-                "into the previous one; jiti scores candidate chunks that each stand alone. Save the base with "
-                "rtc_config.enabled=false (or none) to wrap it"
-            )
+        refuse_real_time_chunking(base)
         self._state_in_suffix = isinstance(base, PI0Policy)
 
     @property
@@ -176,7 +170,7 @@ class PiSharedPrefixSampler(FlowMatchingSampler):
         if self._state_in_suffix:
             state["robot_state"] = policy.prepare_state(batch)
         return Encoding(
-            batch_size=tokens.shape[0], features=_pool_valid_tokens(prefix_out, prefix_pad_masks), state=state
+            batch_size=tokens.shape[0], features=pool_valid_tokens(prefix_out, prefix_pad_masks), state=state
         )
 
     def decode(self, encoding: Encoding, noise: Tensor) -> Tensor:
@@ -203,7 +197,19 @@ class PiSharedPrefixSampler(FlowMatchingSampler):
         return actions.reshape(batch_size, num, *actions.shape[1:])
 
 
-def _pool_valid_tokens(hidden: Tensor, pad_masks: Tensor) -> Tensor:
+def refuse_real_time_chunking(base: Any) -> None:
+    """Raise if `base` blends each chunk into the previous one (real-time chunking): jiti scores and executes
+    candidate chunks that each stand alone."""
+    rtc = getattr(base.config, "rtc_config", None)
+    if rtc is not None and rtc.enabled:
+        raise ValueError(
+            "the base policy has real-time chunking enabled (rtc_config.enabled=true), which blends each chunk "
+            "into the previous one; jiti scores candidate chunks that each stand alone. Save the base with "
+            "rtc_config.enabled=false (or none) to wrap it"
+        )
+
+
+def pool_valid_tokens(hidden: Tensor, pad_masks: Tensor) -> Tensor:
     """(B, F) float32: the mean of the prefix hidden states (B, T, F) over its valid (unpadded) tokens."""
     valid = pad_masks.unsqueeze(-1).to(hidden.dtype)
     return ((hidden * valid).sum(dim=1) / valid.sum(dim=1).clamp(min=1.0)).float()

@@ -47,6 +47,18 @@ def test_bench_sampling_times_a_pi05_base(tmp_path):
     assert figures["intervening_decision_ms"] > 0 and figures["base_decision_ms"] > 0
 
 
+def test_bench_sampling_times_a_groot_base(tmp_path):
+    """GR00T N1.7 (LeRobot's class, tiny): the backbone tokens hold both cameras' 16 merged patches and the chat
+    prompt; naive is GR00T's own call on the repeated batch. Published sizes are refused."""
+    figures = run_bench(tmp_path, "sampling", "--base", "groot", "--candidates", "1,8", "--repeats", "1")
+    assert figures["base"] == "groot" and "GR00T N1.7" in figures["model"] and figures["flow_steps"] == 4
+    assert figures["image_tokens_per_camera"] == 16 and figures["prefix_tokens"] > 2 * 16
+    assert sorted(figures["naive_over_shared"], key=int) == ["1", "8"]
+    assert figures["intervening_decision_ms"] > 0 and figures["base_decision_ms"] > 0
+    result = call_main(bench_main, "sampling", "--base", "groot", "--size", "real")
+    assert result.returncode == 2 and "--size tiny only" in result.stderr
+
+
 def test_bench_training_on_pi05_features(tmp_path):
     figures = run_bench(tmp_path, "training", "--base", "pi05", "--repeats", "1", "--batch_size", "4")
     assert figures["base"] == "pi05" and "pi0.5" in figures["model"] and figures["num_frames"] == 160

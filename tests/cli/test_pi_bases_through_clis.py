@@ -36,13 +36,17 @@ def check_decisions(episodes: list[dict], mode: str, num_candidates: int = 4) ->
             assert episode["intervened"] == [dq > 0.0 for dq in episode["dq"]] and not episode["intervened"][0]
 
 
+def check_jiti_reach_eval(base, tmp_path, mode: str) -> None:
+    """`lerobot-eval --policy.type=jiti` over `base` on jiti_reach: 2 episodes of 20 steps, chunks of 10."""
+    info, episodes = lerobot_eval(tmp_path, "--policy.type=jiti", f"--policy.base_policy_path={base}", *MODES[mode])
+    assert info["overall"]["n_episodes"] == 2
+    assert [e["decisions"] for e in episodes] == [2, 2]
+    check_decisions(episodes, mode)
+
+
 @pytest.mark.parametrize("mode", list(MODES))
 def test_lerobot_eval_on_jiti_reach_with_pi05_in_every_mode(tiny_pi05, tmp_path, mode):
-    info, episodes = lerobot_eval(tmp_path, "--policy.type=jiti", f"--policy.base_policy_path={tiny_pi05}",
-                                  *MODES[mode])
-    assert info["overall"]["n_episodes"] == 2
-    assert [e["decisions"] for e in episodes] == [2, 2]  # 20 steps, chunks of 10
-    check_decisions(episodes, mode)
+    check_jiti_reach_eval(tiny_pi05, tmp_path, mode)
 
 
 def test_lerobot_eval_on_jiti_reach_with_pi0(tiny_pi0, tmp_path):
@@ -52,15 +56,20 @@ def test_lerobot_eval_on_jiti_reach_with_pi0(tiny_pi0, tmp_path):
     check_decisions(episodes, "full")
 
 
-@pytest.mark.parametrize("mode", list(MODES))
-def test_lerobot_eval_on_libero_elegant_cameras_with_pi05(tiny_pi05, tmp_path, mode):
-    """One short LIBERO-Elegant episode: the two 64 px cameras, the 8-D state and the task prompt reach pi0.5."""
-    evaluated = camera_eval(tiny_pi05, tmp_path, *MODES[mode], "--policy.critic_errors=raise")
+def check_libero_camera_eval(base, tmp_path, mode: str) -> None:
+    """One short LIBERO-Elegant episode over `base`: the two 64 px cameras, the 8-D state and the task prompt reach
+    it (12 steps, chunks of 10)."""
+    evaluated = camera_eval(base, tmp_path, *MODES[mode], "--policy.critic_errors=raise")
     assert evaluated.returncode == 0, evaluated.stderr[-4000:]
     assert json.loads((tmp_path / "eval_info.json").read_text())["overall"]["n_episodes"] == 1
     episodes = [json.loads(line) for line in (tmp_path / "jiti_episodes.jsonl").read_text().splitlines()]
-    assert [e["decisions"] for e in episodes] == [2]  # 12 steps, chunks of 10
+    assert [e["decisions"] for e in episodes] == [2]
     check_decisions(episodes, mode)
+
+
+@pytest.mark.parametrize("mode", list(MODES))
+def test_lerobot_eval_on_libero_elegant_cameras_with_pi05(tiny_pi05, tmp_path, mode):
+    check_libero_camera_eval(tiny_pi05, tmp_path, mode)
 
 
 def test_lerobot_train_trains_a_critic_on_pi05_prefix_features(tiny_pi05, reward_dataset, tmp_path):
@@ -87,15 +96,15 @@ def test_lerobot_train_trains_a_critic_on_pi05_prefix_features(tiny_pi05, reward
     assert policy.features.source_name == "shared_prefix" and policy.features.dim == 64
 
 
-def test_lerobot_rollout_runs_jiti_over_pi05_on_so100_sim(tmp_path, monkeypatch):
+def check_so100_sim_rollout(base, tmp_path, monkeypatch) -> None:
+    """`lerobot-rollout --robot.type=so100_sim` with jiti (mode full, N = 8) over a 6-joint `base` with front and
+    wrist cameras: every executed chunk is one of the base's candidates."""
     import sys
 
     from lerobot.scripts.lerobot_rollout import main
 
-    from lerobot_jiti.testing.tiny_pi.build import build_tiny_pi
     from tests.robots.test_so100 import SIM_CAMERAS, TASK, record_decisions
 
-    base = build_tiny_pi(tmp_path / "base", kind="pi05", state_dim=6, action_dim=6, camera_names=("front", "wrist"))
     JitiPolicy(JitiConfig(base_policy_path=str(base), device="cpu", push_to_hub=False, seed=0,
                           critic_errors="raise")).save_pretrained(tmp_path / "jiti")
     decisions = record_decisions(monkeypatch)
@@ -106,5 +115,12 @@ def test_lerobot_rollout_runs_jiti_over_pi05_on_so100_sim(tmp_path, monkeypatch)
     ])
     main()
     assert decisions and all(c.shape == (1, 8, 10, 6) for _, c in decisions)
-    for chosen, candidates in decisions:  # every executed chunk is one of pi0.5's candidates
+    for chosen, candidates in decisions:
         assert any(torch.equal(chosen[0], candidates[0, i]) for i in range(candidates.shape[1]))
+
+
+def test_lerobot_rollout_runs_jiti_over_pi05_on_so100_sim(tmp_path, monkeypatch):
+    from lerobot_jiti.testing.tiny_pi.build import build_tiny_pi
+
+    base = build_tiny_pi(tmp_path / "base", kind="pi05", state_dim=6, action_dim=6, camera_names=("front", "wrist"))
+    check_so100_sim_rollout(base, tmp_path, monkeypatch)

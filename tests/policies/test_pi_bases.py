@@ -80,10 +80,9 @@ def test_the_state_reaches_the_chunks(tiny_pi):
     assert (shared.decode(shared.encode(other_state), noise) - same).abs().max() > 1e-4
 
 
-def test_the_critic_scores_the_features_of_the_sampling_pass(tiny_pi, monkeypatch):
-    """At a decision the critic sees the prefix hidden states of the pass that sampled the candidates, and training
-    computes the same features for the same frame."""
-    kind, folder = tiny_pi
+def check_the_critic_scores_the_sampling_pass(folder, monkeypatch) -> None:
+    """At a decision the critic sees the features of the pass that sampled the candidates (64 wide for the tiny
+    bases), and training computes the same features for the same frame."""
     policy = make_policy(folder, mode="full", num_candidates=4, critic_feature_source="base")
     assert policy.features.dim == 64 and policy.features.source_name == "shared_prefix"
     seen = []
@@ -96,6 +95,11 @@ def test_the_critic_scores_the_features_of_the_sampling_pass(tiny_pi, monkeypatc
     assert len(seen) == 1
     torch.testing.assert_close(seen[0], policy.features.of_frame(dict(batch)))
     torch.testing.assert_close(seen[0], policy.sampler.encode(batch).features)
+
+
+def test_the_critic_scores_the_features_of_the_sampling_pass(tiny_pi, monkeypatch):
+    """pi0 / pi0.5: the PaliGemma prefix hidden states of the sampling pass."""
+    check_the_critic_scores_the_sampling_pass(tiny_pi[1], monkeypatch)
 
 
 def test_the_language_model_refinement_head_learns_on_pi05_features(tiny_pi05, tiny_language_model, tmp_path):
@@ -122,9 +126,10 @@ def test_the_language_model_refinement_head_learns_on_pi05_features(tiny_pi05, t
     torch.testing.assert_close(reloaded.predict_action_chunk(dict(batch)), chunk)
 
 
-def test_save_and_reload_give_identical_actions(tiny_pi05, tmp_path):
-    policy = make_policy(tiny_pi05, mode="full", num_candidates=4, seed=3, embed_base_policy=True)
-    batch = camera_batch(tiny_pi05)
+def check_save_and_reload_give_identical_actions(folder, tmp_path) -> None:
+    """A jiti policy over `folder` (base embedded) acts the same over 20 steps after save and reload."""
+    policy = make_policy(folder, mode="full", num_candidates=4, seed=3, embed_base_policy=True)
+    batch = camera_batch(folder)
     before = run_decisions(policy, batch, 20)
     policy.save_pretrained(tmp_path / "ckpt")
     from lerobot_jiti.policies.jiti.modeling_jiti import JitiPolicy
@@ -133,6 +138,10 @@ def test_save_and_reload_give_identical_actions(tiny_pi05, tmp_path):
     assert Path(reloaded.config.base_policy_path) == tmp_path / "ckpt" / "base_policy"  # the embedded copy
     torch.testing.assert_close(run_decisions(reloaded, batch, 20), before)
     assert reloaded.episode_statistics[-1]["chosen_index"] == policy.episode_statistics[-1]["chosen_index"]
+
+
+def test_save_and_reload_give_identical_actions(tiny_pi05, tmp_path):
+    check_save_and_reload_give_identical_actions(tiny_pi05, tmp_path)
 
 
 def test_a_base_whose_weights_did_not_load_is_refused(tiny_pi05, monkeypatch):

@@ -150,10 +150,10 @@ class JitiConfig(PreTrainedConfig):
     normalization_mapping: dict[str, NormalizationMode] = field(default_factory=dict)
 
     # [Candidate sampling]
-    # How candidates are drawn: "auto" picks the base's native sampler (shared prefix for SmolVLA,
-    # shared encoding for diffusion, noise replication for other flow-matching VLAs such as pi0/pi0.5)
-    # and the perturbation fallback for deterministic policies when allowed. "naive" replicates the
-    # observation N times (the slow reference; for benchmarks).
+    # How candidates are drawn: "auto" picks the base's native sampler ("shared_prefix" for SmolVLA, pi0,
+    # pi0.5 and GR00T N1.7: the VLM pass runs once, only the action expert runs N times; "diffusion": the
+    # observation encoded once) and the perturbation fallback for deterministic policies when allowed.
+    # "naive" replicates the observation N times (SmolVLA, pi0, pi0.5: the slow reference; for benchmarks).
     sampler: str = "auto"
     # Allow the perturbation fallback for bases with no stochastic sampler (ACT, VQ-BeT, ...): candidate 0
     # is the base chunk, the others add Gaussian noise of `perturbation_scale` (normalized action units).

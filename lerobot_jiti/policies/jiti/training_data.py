@@ -31,6 +31,7 @@ from lerobot_jiti.policies.jiti.training import (
     FrameTable,
     batch_frame_index,
     batch_rewards,
+    check_base_trains_a_critic,
     check_dataset,
     check_dataset_fits_base,
     chunk_action_box,
@@ -60,6 +61,7 @@ class CriticTrainingData:
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
         check_dataset(dataset_meta, config.reward_scheme, config.binary_success_key, config.critic_chunk_length)
+        check_base_trains_a_critic(base_config)
         check_dataset_fits_base(dataset_meta, base_config)
         self._config = config
         self._features = features

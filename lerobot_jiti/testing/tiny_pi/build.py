@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from lerobot_jiti.cli_parser import FlagParser
+from lerobot_jiti.testing.checkpoints import neutral_stats
 
 
 KINDS = ("pi05", "pi0")
@@ -33,16 +34,6 @@ def write_tokenizer(folder: Path) -> Any:
                                      pad_token="<pad>", corpus=(*TASK_PROMPTS, *_PI_PROMPTS))
     tokenizer.save_pretrained(folder)
     return tokenizer
-
-
-def _neutral_stats(state_dim: int, action_dim: int) -> dict[str, dict[str, Any]]:
-    import torch
-
-    def neutral(dim: int) -> dict[str, Any]:
-        low, high = -torch.ones(dim), torch.ones(dim)
-        return {"mean": torch.zeros(dim), "std": torch.ones(dim), "min": low, "max": high, "q01": low, "q99": high}
-
-    return {"observation.state": neutral(state_dim), "action": neutral(action_dim)}
 
 
 def make_pi_base(
@@ -121,7 +112,7 @@ def make_pi_base(
     )
     torch.manual_seed(seed)
     policy = policy_cls(config).eval()
-    preprocessor, postprocessor = factory(config, dataset_stats=_neutral_stats(state_dim, action_dim))
+    preprocessor, postprocessor = factory(config, dataset_stats=neutral_stats(state_dim, action_dim))
     return policy, preprocessor, postprocessor
 
 
