@@ -60,6 +60,25 @@ def test_the_shared_backbone_sampler_matches_the_base(tiny_groot):
     torch.testing.assert_close(sampler.decode(encoding, noise), candidates)  # the encoding is left intact
 
 
+def test_the_sampler_runs_under_the_bases_bf16_autocast(tiny_groot):
+    """The published GR00T recipe runs the model under bf16 autocast (`use_bf16`, the config's default); the
+    sampler does too, so candidate 0 is still the base's own chunk for the same noise."""
+    base = load_base_policy(str(tiny_groot), None, "cpu")
+    base.config.use_bf16 = True
+    sampler = GrootSharedBackboneSampler(base)
+    batch = camera_batch(tiny_groot)
+    torch.manual_seed(11)
+    own = base.predict_action_chunk(dict(batch))
+    torch.manual_seed(11)
+    same_noise = torch.randn(2, *sampler.noise_shape)
+    candidate = sampler.decode_default(sampler.encode(batch), same_noise)
+    assert candidate.dtype == torch.float32
+    torch.testing.assert_close(candidate, own.float(), atol=1e-5, rtol=1e-4)
+    base.config.use_bf16 = False
+    fp32 = sampler.decode_default(sampler.encode(batch), same_noise)
+    assert (fp32 - candidate).abs().max() > 1e-4  # the autocast did change the arithmetic
+
+
 def test_the_state_and_the_images_reach_the_chunks(tiny_groot):
     base = load_base_policy(str(tiny_groot), None, "cpu")
     sampler = GrootSharedBackboneSampler(base)
