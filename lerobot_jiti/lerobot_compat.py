@@ -153,8 +153,8 @@ def diffusion_global_conditioning_dim(policy: Any) -> int:
 
 
 def normalize_actions(preprocessor: Any, actions: Tensor) -> Tensor:
-    """Raw actions (T, D) in the base's normalized action space (its preprocessor's normalizer step), on CPU;
-    unchanged when the preprocessor does not normalize."""
+    """Raw actions (T, D) in the base's normalized action space, on CPU: through its preprocessor's normalizer step,
+    or GR00T N1.7's packing step (which normalizes actions itself); unchanged when the preprocessor does neither."""
     from lerobot.processor.normalize_processor import NormalizerProcessorStep
 
     for step in preprocessor.steps:
@@ -164,7 +164,28 @@ def normalize_actions(preprocessor: Any, actions: Tensor) -> Tensor:
             stats = [t for per_key in step._tensor_stats.values() for t in per_key.values()]
             device = stats[0].device if stats else actions.device
             return step._normalize_action(actions.to(device), inverse=False).cpu()
+        if is_groot_packing_step(step):
+            return _groot_normalize_actions(step, actions)
     return actions
+
+
+def is_groot_packing_step(step: Any) -> bool:
+    """Whether `step` is GR00T N1.7's `GrootN17PackInputsStep`, which packs each camera's frames into one video
+    clip and normalizes state and actions itself (checked by name: LeRobot's groot module is an optional extra)."""
+    return type(step).__name__ == "GrootN17PackInputsStep" and type(step).__module__.startswith("lerobot.policies.groot")
+
+
+def _groot_normalize_actions(step: Any, actions: Tensor, rows: int = 4096) -> Tensor:
+    """(T, D) actions through the packing step's own normalization (one-step chunks, no observation), cut back from
+    its padded (T, H_model, D_model) layout."""
+    from lerobot.processor import TransitionKey
+    from lerobot.processor.converters import create_transition
+
+    normalized = []
+    for part in actions.float().split(rows):
+        packed = step(create_transition(observation={}, action=part.unsqueeze(1), complementary_data={}))
+        normalized.append(packed[TransitionKey.ACTION][:, 0, : actions.shape[1]].cpu())
+    return torch.cat(normalized) if normalized else actions
 
 
 def lazy_async_vector_env(env_fns: list) -> Any:

@@ -72,12 +72,14 @@ def test_lerobot_eval_on_libero_elegant_cameras_with_pi05(tiny_pi05, tmp_path, m
     check_libero_camera_eval(tiny_pi05, tmp_path, mode)
 
 
-def test_lerobot_train_trains_a_critic_on_pi05_prefix_features(tiny_pi05, reward_dataset, tmp_path):
+def train_critic_on_base_features(base, dataset, tmp_path) -> JitiPolicy:
+    """`lerobot-train --policy.type=jiti` over `base` for 4 updates through the feature cache: one 64-wide base feature
+    per frame of the 4 x 24-frame dataset, all varying; returns the reloaded checkpoint."""
     output_dir = tmp_path / "train"
     trained = call_lerobot_script(
         lerobot_train_main,
         "--policy.type=jiti",
-        *jiti_train_args(tiny_pi05, reward_dataset, tmp_path),
+        *jiti_train_args(base, dataset, tmp_path),
         "--policy.critic_feature_source=base",
         f"--output_dir={output_dir}",
         "--batch_size=8",
@@ -89,11 +91,15 @@ def test_lerobot_train_trains_a_critic_on_pi05_prefix_features(tiny_pi05, reward
     caches = list((tmp_path / "cache").glob("*.safetensors"))
     assert len(caches) == 1, "the feature cache was not built"
     features = load_file(caches[0])["features"]
-    assert features.shape == (96, 64), "not one PaliGemma prefix feature (width 64) per frame (4 x 24)"
+    assert features.shape == (96, 64), "not one base feature (width 64) per frame (4 x 24)"
     assert features.std(dim=0).min() > 0, "a feature does not vary over the frames"
-    checkpoint = output_dir / "checkpoints" / "000004" / "pretrained_model"
-    policy = JitiPolicy.from_pretrained(checkpoint)
+    policy = JitiPolicy.from_pretrained(output_dir / "checkpoints" / "000004" / "pretrained_model")
     assert policy.features.source_name == "shared_prefix" and policy.features.dim == 64
+    return policy
+
+
+def test_lerobot_train_trains_a_critic_on_pi05_prefix_features(tiny_pi05, reward_dataset, tmp_path):
+    train_critic_on_base_features(tiny_pi05, reward_dataset, tmp_path)
 
 
 def check_so100_sim_rollout(base, tmp_path, monkeypatch) -> None:

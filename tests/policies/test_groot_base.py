@@ -142,3 +142,42 @@ def test_make_tiny_groot_writes_a_base_that_loads_and_acts(tmp_path):
     chunk = sampler.decode_default(sampler.encode(batch), torch.randn(1, 8, 16))
     assert chunk.shape == (1, 4, 6) and torch.isfinite(chunk).all()
     assert postprocessor(chunk[:, 0]).shape == (1, 6)
+
+
+def test_the_current_frame_step_hands_a_packing_base_s_t_alone():
+    """A critic-training batch stacks s_t and s_{t+K}; GR00T's preprocessor sees frame 0 of each stacked entry and no
+    `_is_pad` masks among the observations (it would take `observation.images.*_is_pad` for cameras), while the
+    masks stay in the complementary data. An inference observation passes untouched."""
+    from lerobot.processor import TransitionKey
+    from lerobot.processor.converters import batch_to_transition
+
+    from lerobot_jiti.policies.jiti.processor_jiti import CurrentFrameStep
+
+    batch = {"observation.state": torch.randn(4, 2, 8), "observation.state_is_pad": torch.tensor([[0, 1]] * 4).bool(),
+             "observation.images.image": torch.rand(4, 2, 3, 16, 16),
+             "observation.images.image_is_pad": torch.tensor([[0, 1]] * 4).bool(), "task": ["reach"] * 4,
+             "action": torch.randn(4, 3, 7)}
+    transition = CurrentFrameStep()(batch_to_transition(batch))
+    observation = transition[TransitionKey.OBSERVATION]
+    assert sorted(observation) == ["observation.images.image", "observation.state"]
+    torch.testing.assert_close(observation["observation.state"], batch["observation.state"][:, 0])
+    torch.testing.assert_close(observation["observation.images.image"], batch["observation.images.image"][:, 0])
+    assert transition[TransitionKey.COMPLEMENTARY_DATA]["observation.state_is_pad"].shape == (4, 2)
+    assert transition[TransitionKey.ACTION].shape == (4, 3, 7)  # the chunk's actions are untouched
+    inference = batch_to_transition({"observation.state": torch.randn(1, 8), "task": ["reach"]})
+    assert CurrentFrameStep()(inference) is inference
+
+
+def test_groot_normalizes_the_critics_actions_with_its_own_packing_step(tiny_groot):
+    """The critic's action space is the base's normalized one; for GR00T that is its packing step's min-max map to
+    [-1, 1] (clipped), not the raw actions (GR00T has no NormalizerProcessorStep)."""
+    from lerobot_jiti.lerobot_compat import normalize_actions
+
+    from lerobot_jiti.lerobot_compat import is_groot_packing_step
+
+    preprocessor, _ = load_processors(tiny_groot, device="cpu")
+    (packing,) = [step for step in preprocessor.steps if is_groot_packing_step(step)]
+    packing.stats["action"] = {**packing.stats["action"], "min": torch.full((7,), -2.0), "max": torch.full((7,), 4.0)}
+    raw = torch.linspace(-3, 5, 70).reshape(10, 7)
+    expected = (2 * (raw + 2) / 6 - 1).clamp(-1, 1)  # min-max onto [-1, 1], outliers clipped
+    torch.testing.assert_close(normalize_actions(preprocessor, raw), expected)

@@ -76,24 +76,22 @@ def check_dataset(dataset_meta: Any, reward_scheme: str, binary_success_key: str
         )
 
 
-def check_base_trains_a_critic(base_config: Any) -> None:
-    """Refuse critic training over a base whose preprocessor does not keep the frames of a training batch apart.
+def check_base_trains_a_critic(base_config: Any, feature_cache: bool) -> None:
+    """Refuse critic training without the feature cache over a base whose preprocessor packs frames.
 
     Critic training reads s_t and s_{t+K} from one lerobot-train batch (the delta indices stack them on a time
-    axis) and normalizes the dataset's actions with the base's own normalizer step. GR00T N1.7's preprocessor
-    packs every frame of a camera into one video for its VLM and normalizes actions inside its own packing step,
-    so neither holds: its frames would be encoded as one two-frame clip. Sampling, evaluation and rollout over a
-    GR00T base are unaffected.
+    axis). GR00T N1.7's preprocessor packs every frame of a camera into one video clip for its VLM, so the jiti
+    preprocessor hands it s_t alone (`processor_jiti.CurrentFrameStep`) and s_{t+K}'s features must come from the
+    feature cache, which encodes every dataset frame on its own.
     """
     from lerobot_jiti.policies.jiti.configuration_jiti import JitiSettingsError
     from lerobot_jiti.sampling import native_type
 
-    if native_type(base_config) == "groot":
+    if native_type(base_config) == "groot" and not feature_cache:
         raise JitiSettingsError(
-            "training a critic on a GR00T N1.7 base is not supported yet: its preprocessor packs the two frames of a "
-            "critic transition (s_t, s_{t+K}) into one video clip and normalizes actions in its own packing step, "
-            "which the critic's training batches cannot be split from. Wrapping a GR00T base with a critic for "
-            "lerobot-eval / lerobot-rollout works; train critics on a SmolVLA, pi0 / pi0.5 or diffusion base"
+            "training a critic on a GR00T N1.7 base needs the feature cache (--policy.feature_cache=true): its "
+            "preprocessor packs a camera's frames into one video clip, so a training batch's s_t and s_{t+K} cannot "
+            "be encoded apart on the fly; the cache encodes every dataset frame on its own"
         )
 
 

@@ -61,10 +61,11 @@ class CriticTrainingData:
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
         check_dataset(dataset_meta, config.reward_scheme, config.binary_success_key, config.critic_chunk_length)
-        check_base_trains_a_critic(base_config)
+        check_base_trains_a_critic(base_config, config.feature_cache)
         check_dataset_fits_base(dataset_meta, base_config)
         self._config = config
         self._features = features
+        self._action_dim = int(dataset_meta.features[ACTION]["shape"][0])
         dataset = LeRobotDataset(dataset_meta.repo_id, root=dataset_meta.root)  # opened once, read twice
         self.frame_table: FrameTable = read_frame_table(
             dataset, config.reward_scheme, config.binary_success_key, config.discount
@@ -114,7 +115,7 @@ class CriticTrainingData:
         return ChunkTransitions(
             features=features,
             next_features=next_features,
-            actions=batch[ACTION][:, :k],
+            actions=batch[ACTION][:, :k, : self._action_dim],  # a packing base pads actions to its own width
             chunk_reward=batch_rewards(batch, self.frame_table, config.reward_scheme, config.discount, k).to(device),
             has_next=has_next.to(device),
             mc_return=self.frame_table.mc_returns[index].to(device),
