@@ -67,6 +67,6 @@ def make_jiti_pre_post_processors(
     config.validate_features()
     folder = resolve_checkpoint_folder(config.base_policy_path, config.base_policy_revision, what="base policy")
     preprocessor, postprocessor = load_processors(folder, device=str(config.device) if config.device else None)
-    if packs_frames(preprocessor) and not any(isinstance(step, CurrentFrameStep) for step in preprocessor.steps):
+    if packs_frames(preprocessor):  # the base's own pipeline: it never holds a jiti step already
         preprocessor.steps.insert(0, CurrentFrameStep())
     return preprocessor, postprocessor

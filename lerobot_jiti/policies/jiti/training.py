@@ -76,18 +76,19 @@ def check_dataset(dataset_meta: Any, reward_scheme: str, binary_success_key: str
         )
 
 
-def check_base_trains_a_critic(base_config: Any, feature_cache: bool) -> None:
+def check_base_trains_a_critic(base_preprocessor: Any, feature_cache: bool) -> None:
     """Refuse critic training without the feature cache over a base whose preprocessor packs frames.
 
     Critic training reads s_t and s_{t+K} from one lerobot-train batch (the delta indices stack them on a time
     axis). GR00T N1.7's preprocessor packs every frame of a camera into one video clip for its VLM, so the jiti
-    preprocessor hands it s_t alone (`processor_jiti.CurrentFrameStep`) and s_{t+K}'s features must come from the
-    feature cache, which encodes every dataset frame on its own.
+    preprocessor hands it s_t alone (`processor_jiti.CurrentFrameStep`, put in front of exactly the preprocessors
+    `packs_frames` names) and s_{t+K}'s features must come from the feature cache, which encodes every dataset
+    frame on its own.
     """
     from lerobot_jiti.policies.jiti.configuration_jiti import JitiSettingsError
-    from lerobot_jiti.sampling import native_type
+    from lerobot_jiti.policies.jiti.processor_jiti import packs_frames
 
-    if native_type(base_config) == "groot" and not feature_cache:
+    if packs_frames(base_preprocessor) and not feature_cache:
         raise JitiSettingsError(
             "training a critic on a GR00T N1.7 base needs the feature cache (--policy.feature_cache=true): its "
             "preprocessor packs a camera's frames into one video clip, so a training batch's s_t and s_{t+K} cannot "

@@ -61,7 +61,9 @@ class CriticTrainingData:
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
         check_dataset(dataset_meta, config.reward_scheme, config.binary_success_key, config.critic_chunk_length)
-        check_base_trains_a_critic(base_config, config.feature_cache)
+        base_folder = resolve_checkpoint_folder(config.base_policy_path, config.base_policy_revision)
+        preprocessor, _ = load_processors(base_folder, device=str(config.device))
+        check_base_trains_a_critic(preprocessor, config.feature_cache)
         check_dataset_fits_base(dataset_meta, base_config)
         self._config = config
         self._features = features
@@ -70,8 +72,6 @@ class CriticTrainingData:
         self.frame_table: FrameTable = read_frame_table(
             dataset, config.reward_scheme, config.binary_success_key, config.discount
         )
-        base_folder = resolve_checkpoint_folder(config.base_policy_path, config.base_policy_revision)
-        preprocessor, _ = load_processors(base_folder, device=str(config.device))
         box.set(*chunk_action_box(normalize_actions(preprocessor, self.frame_table.actions), config.critic_chunk_length))
         table = self.frame_table
         logger.info(
