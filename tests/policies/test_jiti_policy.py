@@ -171,10 +171,17 @@ def test_embedded_base_makes_the_checkpoint_portable(tiny_smolvla, tmp_path):
     import shutil
 
     base_copy = shutil.copytree(tiny_smolvla, tmp_path / "base")
+    base_config = json.loads((base_copy / "config.json").read_text())
+    base_config["pretrained_path"] = str(tmp_path / "run" / "checkpoints" / "last")  # as a resumed lerobot-train writes
+    (base_copy / "config.json").write_text(json.dumps(base_config))
     policy = make_policy(base_copy, embed_base_policy=True, mode="full", num_candidates=2)
     policy.save_pretrained(tmp_path / "ckpt")
     saved = json.loads((tmp_path / "ckpt" / "config.json").read_text())
     assert saved["base_policy_path"] == "base_policy" and saved["base_policy_revision"] is None  # not this machine's
+    embedded = json.loads((tmp_path / "ckpt" / "base_policy" / "config.json").read_text())
+    assert embedded["pretrained_path"] is None and {k: v for k, v in embedded.items() if k != "pretrained_path"} == {
+        k: v for k, v in base_config.items() if k != "pretrained_path"}
+    assert json.loads((base_copy / "config.json").read_text()) == base_config  # the source is untouched
     shutil.rmtree(base_copy)  # the original base is gone: only the embedded copy remains
     reloaded = JitiPolicy.from_pretrained(tmp_path / "ckpt")
     assert reloaded.config.base_policy_path == str(tmp_path / "ckpt" / "base_policy")

@@ -55,11 +55,18 @@ def refer_to_embedded_base(config: dict[str, Any]) -> None:
 
 def embed_base_checkpoint(base_folder: Path, checkpoint_folder: Path) -> Path:
     """Copy the base policy's checkpoint into `checkpoint_folder/base_policy` (replacing an older copy), so the
-    jiti checkpoint loads without the base's original path; its model card and Hub cache stay behind."""
+    jiti checkpoint loads without the base's original path; its model card and Hub cache stay behind, and so does
+    the `pretrained_path` a resumed training run writes into its config (a folder of the machine it ran on)."""
     target = checkpoint_folder / EMBEDDED_BASE_DIR
     if target.resolve() != base_folder.resolve():
         shutil.rmtree(target, ignore_errors=True)
         shutil.copytree(base_folder, target, ignore=shutil.ignore_patterns("README.md", ".cache"))
+    config_file = target / "config.json"
+    if config_file.is_file():
+        config = json.loads(config_file.read_text())
+        if config.get("pretrained_path") is not None:
+            config["pretrained_path"] = None
+            config_file.write_text(json.dumps(config, indent=4))
     return target
 
 
