@@ -2,7 +2,7 @@
 # The main job on the embedded default: the shipped demo checkpoint (examples/checkpoints/jiti_libero_elegant:
 # a LeRobot diffusion base trained by examples/reproduce/, embedded, with its segment-reward Elegance Critic
 # and the tau / k calibrated on training rollouts) evaluated by LeRobot's unchanged lerobot-eval on the
-# LIBERO-Elegant seen-object tasks: the base alone (--policy.mode=off) and with JITI, on the same episodes
+# 8 LIBERO-Elegant benchmark tasks (T-0..T-7): the base alone (--policy.mode=off) and with JITI, on the same episodes
 # (LIBERO's first init states, one seed). Prints each run's per-task SR / ESR / violation table and the paired
 # comparison (Wilson intervals, McNemar test). EPISODES_PER_TASK (default 5) sets the size (README "Set-up"
 # gives the time on a 2-core CPU); README "Results" has the same comparison at larger size. ASYNC_ENVS=true
@@ -19,9 +19,9 @@ for variant in base jiti; do
     flags=()
     [ "$variant" = base ] && flags=(--policy.mode=off --policy.num_candidates=1)
     rm -rf "${out:?}/$variant"
-    echo "lerobot-eval: $variant on libero_elegant_seen, $episodes episodes per task (log: $out/$variant.log)"
+    echo "lerobot-eval: $variant on libero_elegant (T-0..T-7), $episodes episodes per task (log: $out/$variant.log)"
     lerobot-eval --policy.path="$checkpoint" "${flags[@]}" --policy.stats_dir="$out/$variant" \
-        --env.type=libero_elegant --env.task=libero_elegant_seen --env.obs_type=state --env.stats_dir="$out/$variant" \
+        --env.type=libero_elegant --env.task=libero_elegant --env.obs_type=state --env.stats_dir="$out/$variant" \
         --eval.n_episodes="$episodes" --eval.batch_size="$episodes" --eval.use_async_envs="${ASYNC_ENVS:-false}" --seed=1000 \
         --output_dir="$out/$variant" >"$out/$variant.log" 2>&1 || { tail -20 "$out/$variant.log" >&2; exit 1; }
 done

@@ -26,7 +26,8 @@ def test_shipped_checkpoint_is_small_self_contained_and_calibrated():
     config = json.loads((CHECKPOINT / "config.json").read_text())
     assert config["type"] == "jiti" and config["mode"] == "jiti" and config["num_candidates"] >= 2
     assert math.isfinite(config["threshold"]) and config["threshold"] > 0  # calibrated, not the default
-    assert json.loads((CHECKPOINT / EMBEDDED_BASE_DIR / "config.json").read_text())["type"] == "diffusion"
+    base_config = json.loads((CHECKPOINT / EMBEDDED_BASE_DIR / "config.json").read_text())
+    assert base_config["type"] == "diffusion" and base_config["pretrained_path"] is None  # no trainer's folder
     policy = JitiPolicy.from_pretrained(CHECKPOINT)
     assert type(policy.base).__name__ == "DiffusionPolicy"
     assert Path(policy.config.base_policy_path) == CHECKPOINT / EMBEDDED_BASE_DIR  # never the trainer's path
@@ -58,13 +59,13 @@ def test_quickstart_prints_esr_tables_of_base_and_jiti(tmp_path):
     comparison = json.loads((out / "comparison.json").read_text())
     for name in ("base", "jiti"):
         variant = comparison["variants"][name]
-        assert variant["overall"]["episodes"] == 3
-        assert sorted(variant["tasks"]) == ["G-alphabet_soup", "G-milk", "T-0"]
+        assert variant["overall"]["episodes"] == 8
+        assert sorted(variant["tasks"]) == [f"T-{i}" for i in range(8)]
         overall = variant["overall"]
-        assert f"| {name} | 3 | {overall['sr']:.1f} " in result.stdout  # the printed table is the measured one
+        assert f"| {name} | 8 | {overall['sr']:.1f} " in result.stdout  # the printed table is the measured one
     assert comparison["variants"]["base"]["overall"]["interventions_per_episode"] == 0
     jiti = [json.loads(line) for line in (out / "jiti" / "jiti_episodes.jsonl").read_text().splitlines()]
-    assert len(jiti) == 3 and all(e["decisions"] > 0 for e in jiti)
-    for heading in ("## base", "## jiti", "## jiti vs base", "| T-0 |", "| G-milk |", "| G-alphabet_soup |"):
+    assert len(jiti) == 8 and all(e["decisions"] > 0 for e in jiti)
+    for heading in ("## base", "## jiti", "## jiti vs base", *(f"| T-{i} |" for i in range(8))):
         assert heading in result.stdout
 

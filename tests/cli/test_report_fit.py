@@ -10,14 +10,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lerobot_jiti.envs.libero_elegant.tasks import get_task
 from lerobot_jiti.report.cli import main as report_main
 from lerobot_jiti.report.fit import JERKY_STEP_CHANGE, _errors, jerky_share
 from tests.cli_calls import call_main
 
 REPORT = str(Path(sys.executable).with_name("lerobot-jiti-report"))
 REPO = Path(__file__).resolve().parents[2]
-BASE = REPO / "examples" / "checkpoints" / "jiti_libero_elegant" / "base_policy"  # diffusion, trained on T-0 only
+BASE = REPO / "examples" / "checkpoints" / "jiti_libero_elegant" / "base_policy"  # diffusion, trained on T-0..T-7
 SAMPLE = REPO / "tests" / "fixtures" / "libero_elegant_benchmark_sample"  # one episode of each of T-0..T-7
 
 
@@ -63,17 +62,37 @@ def call_fit(*args: str):
     return call_main(report_main, "fit", *args)
 
 
-def test_fit_cli_a_base_fits_the_task_it_was_trained_on_best(tmp_path):
+def untrained_copy(base: Path, folder: Path) -> Path:
+    """`base` with its weights replaced by random ones at a fresh init's scale (its processors and
+    normalization statistics kept): the same network before it learned anything."""
+    import shutil
+
+    import torch
+    from safetensors.torch import load_file, save_file
+
+    shutil.copytree(base, folder)
+    generator = torch.Generator().manual_seed(5)
+    weights = load_file(folder / "model.safetensors")
+    save_file({name: 0.02 * torch.randn(tensor.shape, generator=generator) if tensor.is_floating_point() else tensor
+               for name, tensor in weights.items()}, folder / "model.safetensors")
+    return folder
+
+
+def test_fit_cli_a_trained_base_fits_every_task_and_an_untrained_one_does_not(tmp_path):
     output = tmp_path / "fit.json"
-    args = [f"--checkpoint=base={BASE}", f"--dataset.root={SAMPLE}", "--frames=400", "--seed=3"]
+    untrained = untrained_copy(BASE, tmp_path / "untrained")
+    args = [f"--checkpoint=base={BASE}", f"--checkpoint=untrained={untrained}", f"--dataset.root={SAMPLE}",
+            "--frames=400", "--seed=3"]
     result = run_fit(*args, f"--output={output}")
     assert result.returncode == 0, result.stderr
-    fit = json.loads(output.read_text())["checkpoints"]["base"]
+    report = json.loads(output.read_text())
+    fit, random_fit = report["checkpoints"]["base"], report["checkpoints"]["untrained"]
     assert len(fit["tasks"]) == 8 and sum(t["steps"] for t in fit["tasks"].values()) == fit["overall"]["steps"]
-    t0 = fit["tasks"][get_task("T-0").instruction]
-    others = [figures["l1"] for task, figures in fit["tasks"].items() if task != get_task("T-0").instruction]
-    assert t0["l1"] < min(others)  # trained on T-0 only: the other tasks' frames are unseen
-    assert t0["l1"] < fit["mean_action_floor"]["l1"]
+    floor = fit["mean_action_floor"]["l1"]
+    assert fit["overall"]["l1"] < floor / 2  # trained on all 8 tasks: far closer than their mean action
+    for task, figures in fit["tasks"].items():
+        assert figures["l1"] < floor and figures["l1"] < random_fit["tasks"][task]["l1"] / 2, task
+    assert random_fit["overall"]["l1"] > floor  # untrained: no closer than the mean action
     assert 0.0 <= fit["overall"]["gripper_sign_agreement"] <= 1.0
     assert 0.0 <= fit["jerky_chunk_share"]["sampled"] <= 1.0 and 0.0 <= fit["jerky_chunk_share"]["recorded"] <= 1.0
     assert result.stdout.endswith(output.with_suffix(".md").read_text())

@@ -105,7 +105,7 @@ def shipped_checkpoint_eval(output_dir: Path) -> dict:
 
     result = call_lerobot_script(
         lerobot_eval_main, f"--policy.path={SHIPPED}", f"--policy.stats_dir={output_dir}",
-        "--env.type=libero_elegant", "--env.task=libero_elegant_seen", "--env.task_ids=[1]", "--env.obs_type=state",
+        "--env.type=libero_elegant", "--env.task=libero_elegant", "--env.task_ids=[0]", "--env.obs_type=state",
         "--env.episode_length=40", f"--env.stats_dir={output_dir}", "--eval.n_episodes=1", "--eval.batch_size=1",
         "--eval.use_async_envs=false", "--seed=1000", f"--output_dir={output_dir}",
     )
