@@ -26,6 +26,13 @@ python_bin="$(find_python)" || {
 }
 key="$(cat "$repo/pyproject.toml" "$repo/.ci/venv.sh" | sha256sum | cut -c1-16)"
 venv="${LEROBOT_JITI_VENV:-$HOME/.cache/lerobot-jiti/venv-$key}"
+# One caller at a time per venv (the quickstart in one terminal, the tests in another): a second caller waits
+# here instead of deleting the venv the first is still building, or running pip beside it. Released at exit.
+mkdir -p "$(dirname "$venv")"
+exec 9>"$venv.lock"
+if command -v flock >/dev/null 2>&1; then
+    flock 9
+fi
 if [ ! -f "$venv/.complete" ]; then
     echo "Creating $venv with $python_bin (first run only: several GB of wheels, ~10 min)" >&2
     rm -rf "$venv"
