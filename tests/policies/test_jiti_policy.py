@@ -110,6 +110,28 @@ def test_jiti_mode_intervenes_only_on_fluctuation(tiny_smolvla):
         assert s["intervened"][0] is False and s["interventions"] >= 1
 
 
+def test_an_untrained_critic_is_warned_about_once_when_it_chooses_and_a_loaded_one_never(tiny_smolvla, tmp_path,
+                                                                                          caplog):
+    from lerobot.configs import PreTrainedConfig
+
+    untrained = "the Elegance Critic is randomly initialised"
+    batch = smolvla_batch(tiny_smolvla)
+    policy = make_policy(tiny_smolvla, mode="full", num_candidates=2)
+    with caplog.at_level("WARNING"):
+        run_decisions(policy, batch, 25)  # three decisions: warned once
+    assert caplog.text.count(untrained) == 1
+    caplog.clear()
+    policy.save_pretrained(tmp_path / "ckpt")
+    for reloaded in (JitiPolicy.from_pretrained(tmp_path / "ckpt"),  # its own config
+                     JitiPolicy.from_pretrained(tmp_path / "ckpt", config=PreTrainedConfig.from_pretrained(
+                         tmp_path / "ckpt")),  # a config given (pretrained_path unset): the weights still load
+                     make_policy(tiny_smolvla, mode="off", num_candidates=1),  # the base alone: no choice
+                     make_policy(tiny_smolvla, mode="full", num_candidates=2, selection="random")):  # Q unused
+        with caplog.at_level("WARNING"):
+            run_decisions(reloaded, batch, 11)
+    assert untrained not in caplog.text
+
+
 def test_nan_critic_falls_back_to_the_base_chunk(tiny_smolvla, caplog):
     policy = make_policy(tiny_smolvla, mode="full", num_candidates=4)
     with torch.no_grad():

@@ -98,12 +98,9 @@ class JitiPolicy(PreTrainedPolicy):
         if dataset_meta is not None:
             self.training_data = CriticTrainingData(config, base.config, self.features, dataset_meta, self.calql.box)
             self._warn_on_degenerate_box()
-        untrained = not config.critic_path and config.pretrained_path is None and dataset_meta is None
-        if untrained and config.mode != JitiMode.OFF and config.selection != SelectionRule.RANDOM:
-            logger.warning(
-                "No --policy.critic_path and no --policy.path: the Elegance Critic is randomly initialised, so "
-                "its choices are no better than chance. Train one with `lerobot-train --policy.type=jiti`."
-            )
+        # Whether the critic holds trained weights (a critic_path, or from_pretrained's load) or is being trained;
+        # choosing by an untrained one is warned about at the first decision that does (`_decide`).
+        self._critic_weights_loaded = bool(config.critic_path) or dataset_meta is not None
         self.controller = InterventionController(JitiMode(config.mode), config.history_window, config.threshold)
         # Per-episode noise streams (see `sampling/noise_streams.py`), seeded by --policy.seed or, when unset,
         # by torch's seed at construction (what `lerobot-eval --seed` sets before building the policy).
@@ -279,6 +276,11 @@ class JitiPolicy(PreTrainedPolicy):
         variants evaluated with one seed are paired in their noise as well as their initial states.
         """
         started = time.perf_counter()
+        if (not self._critic_weights_loaded and self.controller.mode is not JitiMode.OFF
+                and SelectionRule(self.config.selection) is not SelectionRule.RANDOM):
+            self._warn_once("untrained", "No --policy.critic_path and no --policy.path: the Elegance Critic is "
+                            "randomly initialised, so its choices are no better than chance. Train one with "
+                            "`lerobot-train --policy.type=jiti`.")
         encoding = self.sampler.encode(batch)
         features = None if self.controller.mode is JitiMode.OFF else self.features.of_encoding(encoding, batch)
         selection = SelectionRule(self.config.selection)
@@ -383,6 +385,7 @@ class JitiPolicy(PreTrainedPolicy):
     @classmethod
     def _load_as_safetensor(cls, model, model_file: str, map_location: str, strict: bool):
         load_critic_state(model.critic, model.calql, Path(model_file))
+        model._critic_weights_loaded = True
         return model
 
 
