@@ -5,7 +5,9 @@ side by side with confidence intervals and McNemar tests (`report/compare.py`); 
 --checkpoint STEP=DIR ...` draws a learning curve from the evaluations of several checkpoints (`report/curve.py`);
 `lerobot-jiti-report fit --checkpoint NAME=DIR ... --dataset.root DATASET` measures how closely checkpoints' sampled
 chunks match the recorded ones, per task, without simulating (`report/fit.py`); `lerobot-jiti-report rank
---policy.path JITI --dataset.root DATASET` checks that a critic ranks elegant chunks above violating ones (`critic/ranking.py`).
+--policy.path JITI --dataset.root DATASET` checks that a critic ranks elegant chunks above violating ones across
+episodes (`critic/ranking.py`); `lerobot-jiti-report branch --policy.path JITI` checks, by executing every candidate
+of one state in its own copy of the simulation, that it picks those that end elegant (`critic/branching.py`).
 
 Reads what the unchanged `lerobot-eval` wrote (`eval_info.json`: per-episode successes per task) plus the
 per-episode records this plugin adds next to it: `libero_elegant_episodes.jsonl` (written by the env wrapper
@@ -335,7 +337,73 @@ def rank_main(argv: list[str]) -> None:
     _emit(args.output, result, rank_markdown(result))
 
 
-SUBCOMMANDS = {"compare": compare_main, "curve": curve_main, "fit": fit_main, "rank": rank_main}
+def _int_list(text: str, flag: str) -> list[int]:
+    """`0,3,5` or `0-4` (inclusive) or a mix: the integers listed, refused with the flag's name otherwise."""
+    values: list[int] = []
+    try:
+        for part in text.split(","):
+            low, _, high = part.strip().partition("-")
+            values += list(range(int(low), int(high) + 1)) if high else [int(low)]
+    except ValueError:
+        raise ValueError(f"{flag} must list integers, e.g. 0,2,5 or 0-4; got {text!r}") from None
+    if not values:
+        raise ValueError(f"{flag} lists nothing; e.g. 0-4")
+    return values
+
+
+def branch_main(argv: list[str]) -> None:
+    parser = FlagParser(
+        prog="lerobot-jiti-report branch",
+        renamed={"--policy": "--policy.path", "--task_ids": "--env.task_ids"},
+        description="Does a jiti checkpoint's critic choose well among the N candidates of ONE state? In LIBERO-"
+        "Elegant, the base runs alone up to each branch step; there the checkpoint proposes its N candidates, N "
+        "copies of the simulation execute one each and the base finishes every copy; the env's verdicts say which "
+        "candidates ended elegant / successful. Reports, per task and overall, the elegant and task success of the "
+        "critic's choice (argmax Q) against a random candidate, the worst-Q one and the best any reached, and the "
+        "within-state AUC (0.5: Q cannot tell the candidates apart by how they end). Writes JSON and Markdown. "
+        "Costs N continuations per branch (the state observation only).",
+    )
+    parser.add_argument("--policy.path", dest="policy", type=Path, required=True,
+                        help="a jiti checkpoint folder with its base (e.g. one written by lerobot-jiti-calibrate "
+                        "--embed_base)")
+    parser.add_argument("--env.task", dest="suite", default="libero_elegant",
+                        help="the LIBERO-Elegant suite (libero_elegant, libero_elegant_seen, libero_elegant_unseen)")
+    parser.add_argument("--env.task_ids", dest="task_ids", default="0",
+                        help="the suite's tasks by position, e.g. 0-7 or 0,3")
+    parser.add_argument("--init_states", default="0-2", help="LIBERO init states of each task, e.g. 0-4 or 0,7")
+    parser.add_argument("--branch_steps", default="48,120",
+                        help="env steps at which to branch (decision steps: multiples of the base's n_action_steps)")
+    parser.add_argument("--num_candidates", type=int, default=None,
+                        help="candidates per branch (default: the checkpoint's num_candidates)")
+    parser.add_argument("--seed", type=int, default=1000, help="seed of the base's and the candidates' noise")
+    parser.add_argument("--env.episode_length", dest="episode_length", type=int, default=None,
+                        help="step limit of every episode, trunk included (default: each task's own, as in "
+                        "lerobot-eval); shorter only for a quick look, since it judges unfinished tasks as failures")
+    parser.add_argument("--output", type=Path, default=None,
+                        help="write the JSON here (and the Markdown table beside it, .md)")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO)
+    try:
+        from lerobot_jiti.critic.branching import branching_check
+        from lerobot_jiti.critic.branching import to_markdown as branch_markdown
+        from lerobot_jiti.envs.libero_elegant.tasks import SUITES
+
+        if args.suite not in SUITES:
+            raise ValueError(f"--env.task {args.suite!r} is not a LIBERO-Elegant suite; use one of {', '.join(SUITES)}")
+        if args.episode_length is not None and args.episode_length < 1:
+            raise ValueError(f"--env.episode_length must be at least 1, got {args.episode_length}")
+        if args.num_candidates is not None and args.num_candidates < 2:
+            raise ValueError(f"--num_candidates must be at least 2 to compare candidates, got {args.num_candidates}")
+        result = branching_check(args.policy, args.suite, _int_list(args.task_ids, "--env.task_ids"),
+                                 _int_list(args.init_states, "--init_states"),
+                                 _int_list(args.branch_steps, "--branch_steps"), args.num_candidates, args.seed,
+                                 args.episode_length)
+    except (FileNotFoundError, ValueError) as err:
+        parser.error(str(err))
+    _emit(args.output, result, branch_markdown(result))
+
+
+SUBCOMMANDS = {"branch": branch_main, "compare": compare_main, "curve": curve_main, "fit": fit_main, "rank": rank_main}
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -349,7 +417,8 @@ def main(argv: list[str] | None = None) -> None:
         "lerobot-eval run on --env.type=libero_elegant (on any other env: the success lerobot-eval recorded per "
         "task); for the jiti policy its intervention summary (interventions per episode, rate, decision latency). "
         "Sub-commands (each with --help): `compare` (variants on paired episodes, McNemar tests), `curve` (a "
-        "learning curve from per-checkpoint evaluations), `fit` (checkpoints' sampled chunks against a dataset), `rank` (a critic's AUC, elegant vs violating chunks).",
+        "learning curve from per-checkpoint evaluations), `fit` (checkpoints' sampled chunks against a dataset), `rank` (a critic's AUC, elegant vs violating chunks), "
+        "`branch` (does the critic pick, among one state's candidates, those that end elegant? by simulation).",
     )
     parser.add_argument("eval_dir", type=Path, help="the --output_dir of the lerobot-eval run")
     parser.add_argument(

@@ -1,0 +1,332 @@
+"""Does the critic choose well among the N candidates of ONE state? A counterfactual check by branching.
+
+`lerobot-jiti-report rank` (`critic/ranking.py`) compares recorded chunks of *different* episodes; a critic that
+only reads how promising a state is passes it. JITI asks more: at one state, among the N chunks the base proposes,
+Q must be highest for the chunk that ends better. Simulation can answer that directly:
+
+- the trunk: on a LIBERO-Elegant init state, the base runs alone (`mode=off`, exactly the base) up to a branch
+  step t (a decision step). A second copy of the checkpoint in `mode=full`, fed the same observations, proposes
+  its N candidates at t with their critic values (its own choice is not executed);
+- the branches: N copies of the simulation replay the trunk's actions up to t (MuJoCo is deterministic: every
+  copy's observation at t must equal the trunk's, or the check stops), copy i executes candidate i, and the base
+  continues every copy to the episode's end; the env's verdicts say which candidates ended elegant / successful.
+
+Per branch, the critic's choice (argmax Q: what JITI and Full-Guidance execute) is set against a random candidate
+(the N outcomes' mean: what random-of-N executes), the worst-Q candidate and the best any candidate reached (the
+oracle). Over the branches whose candidates ended differently, the within-state AUC is P(Q(a candidate that ended
+elegant) > Q(one of the same state that did not)), ties counting half: 0.5 means the critic cannot tell the
+base's candidates apart by how they end, whatever its AUC across episodes. The continuation is sampled (the
+base's own noise), so each outcome is one draw of that candidate's chance; the AUC stays an unbiased measure of
+how Q orders those chances.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import defaultdict
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from lerobot_jiti.critic.ranking import auc
+from lerobot_jiti.intervention import SelectionRule, select_candidates
+
+logger = logging.getLogger(__name__)
+
+#: the env verdicts a branch's candidates are compared on
+VERDICTS = ("elegant_success", "task_success")
+
+
+@dataclass(frozen=True)
+class CandidateOutcome:
+    """How one candidate of a branch ended: its critic value and the env's verdicts at the episode's end."""
+
+    index: int  # 0..N-1 in the proposing decision's order (0: the full-mode copy's own default chunk)
+    q: float
+    task_success: bool
+    elegant_success: bool
+    steps: int  # the episode's length, trunk included
+    violated: tuple[str, ...]  # the criteria the episode violated
+
+
+@dataclass(frozen=True)
+class Branch:
+    """The N candidates proposed at one state (task, init state, env step) and how each ended."""
+
+    task: str
+    init_state: int
+    step: int
+    outcomes: tuple[CandidateOutcome, ...]
+
+
+def _pick(q: np.ndarray, rule: SelectionRule) -> int:
+    """The candidate `rule` executes, by the policy's own NaN-safe selection (`intervention.select_candidates`)."""
+    index, _ = select_candidates(torch.as_tensor(q, dtype=torch.float32)[None], rule)
+    return int(index[0])
+
+
+def branch_statistics(branches: list[Branch]) -> dict[str, Any]:
+    """Per task and overall, for each verdict: the outcome rate of the critic's choice, of a random candidate,
+    of the worst-Q one and of the best reachable (oracle), the branches whose candidates ended differently, and
+    the within-state AUC over them (pooled over every elegant / inelegant pair of the same branch; also the mean
+    of the branches' own AUCs)."""
+    groups: dict[str, list[Branch]] = defaultdict(list)
+    for branch in branches:
+        groups[branch.task].append(branch)
+    groups["overall"] = list(branches)
+    result = {}
+    for name, members in groups.items():
+        figures: dict[str, Any] = {"branches": len(members)}
+        for verdict in VERDICTS:
+            chosen, worst, mean, oracle, aucs, pairs = [], [], [], [], [], []
+            for branch in members:
+                q = np.array([o.q for o in branch.outcomes], dtype=float)
+                ended = np.array([getattr(o, verdict) for o in branch.outcomes], dtype=float)
+                chosen.append(ended[_pick(q, SelectionRule.BEST)])
+                worst.append(ended[_pick(q, SelectionRule.WORST)])
+                mean.append(ended.mean())
+                oracle.append(ended.max())
+                if 0 < ended.sum() < len(ended):
+                    finite = np.where(np.isfinite(q), q, -np.inf)  # a failed score ranks last, as in selection
+                    aucs.append(auc(finite[ended == 1], finite[ended == 0]))
+                    pairs.append(int(ended.sum() * (len(ended) - ended.sum())))
+            figures[verdict] = {
+                "critic_choice": float(np.mean(chosen)) if chosen else None,
+                "random_choice": float(np.mean(mean)) if mean else None,
+                "worst_choice": float(np.mean(worst)) if worst else None,
+                "oracle": float(np.mean(oracle)) if oracle else None,
+                "mixed_branches": len(aucs),
+                "auc_within_state": float(np.average(aucs, weights=pairs)) if aucs else None,
+                "auc_within_state_mean": float(np.mean(aucs)) if aucs else None,
+            }
+        result[name] = figures
+    return result
+
+
+def _load(policy_path: Path, overrides: list[str]):
+    """A jiti checkpoint with `overrides` (validated as on the command line) and the processors lerobot-eval
+    builds for it."""
+    from lerobot.configs import PreTrainedConfig
+    from lerobot.policies import make_pre_post_processors
+
+    from lerobot_jiti.policies.jiti.modeling_jiti import JitiPolicy
+
+    config = PreTrainedConfig.from_pretrained(policy_path, cli_overrides=overrides)
+    policy = JitiPolicy.from_pretrained(policy_path, config=config).eval()
+    preprocessor, postprocessor = make_pre_post_processors(
+        policy_cfg=config, pretrained_path=str(policy_path),
+        preprocessor_overrides={"device_processor": {"device": str(config.device)}})
+    return policy, preprocessor, postprocessor
+
+
+class _Episode:
+    """N copies of one task's simulation at one init state, stepped together, observed as lerobot-eval does
+    (`preprocess_observation`, the task's description, the env's processors, then the policy's)."""
+
+    def __init__(self, env_config, task_name: str, init_state: int, copies: int, env_processors):
+        from lerobot_jiti.envs.libero_elegant.env import make_libero_elegant_env
+
+        kwargs = dict(env_config.gym_kwargs, stats_dir=None)
+        self.envs = [make_libero_elegant_env(task_name, episode_index=init_state, n_envs=1,
+                                             camera_name=env_config.camera_name, init_states=env_config.init_states,
+                                             episode_length=env_config.episode_length,
+                                             control_mode=env_config.control_mode,
+                                             camera_name_mapping=env_config.camera_name_mapping, **kwargs)
+                     for _ in range(copies)]
+        self.init_state = init_state
+        self.env_preprocessor, self.env_postprocessor = env_processors
+        self.raw: list[dict] = []
+        self.done = np.zeros(copies, bool)
+        self.infos: list[dict | None] = [None] * copies
+
+    def reset(self) -> None:
+        self.raw = []
+        for env in self.envs:
+            env.init_state_id = self.init_state  # LeRobot's LiberoEnv moves on to the next init state at each reset
+            observation, _ = env.reset()
+            self.raw.append(observation)
+        self.done[:] = False
+        self.infos = [None] * len(self.envs)
+
+    def observation(self, preprocessor) -> dict[str, Any]:
+        from lerobot.envs import preprocess_observation
+
+        stacked = {key: np.stack([raw[key] for raw in self.raw]) for key in self.raw[0]}
+        observation = preprocess_observation(stacked)
+        observation["task"] = [env.task_description for env in self.envs]
+        return preprocessor(self.env_preprocessor(observation))
+
+    def env_actions(self, normalized: torch.Tensor, postprocessor) -> np.ndarray:
+        """(B, D) normalized policy actions -> the (B, D) env actions lerobot-eval would send."""
+        from lerobot.utils.constants import ACTION
+
+        action = self.env_postprocessor({ACTION: postprocessor(normalized)})[ACTION]
+        return action.to("cpu").numpy()
+
+    def step(self, actions: np.ndarray) -> None:
+        """One step of every copy still running (a finished copy keeps its last observation and verdict)."""
+        for i, env in enumerate(self.envs):
+            if self.done[i]:
+                continue
+            observation, _, terminated, truncated, info = env.step(actions[i])
+            self.raw[i] = observation
+            if terminated or truncated:
+                self.done[i] = True
+                self.infos[i] = info
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()
+
+
+def _same_observation(a: dict, b: dict) -> bool:
+    return a.keys() == b.keys() and all(np.array_equal(a[key], b[key]) for key in a)
+
+
+def run_branching(policy_path: Path, suite: str, task_ids: list[int], init_states: list[int],
+                  branch_steps: list[int], num_candidates: int | None = None, seed: int = 1000,
+                  episode_length: int | None = None, device: str = "cpu") -> list[Branch]:
+    """Branch every (task, init state) at each of `branch_steps` (see the module docstring); `episode_length`
+    replaces the tasks' own step limits (None keeps them)."""
+    from lerobot.envs import make_env_pre_post_processors
+
+    from lerobot_jiti.envs.libero_elegant.configuration import LiberoElegantEnvConfig
+    from lerobot_jiti.envs.libero_elegant.tasks import SUITES
+
+    common = [f"--seed={seed}", f"--device={device}", "--critic_errors=raise"]
+    base, preprocessor, postprocessor = _load(policy_path, [*common, "--mode=off", "--num_candidates=1"])
+    proposing_flags = [*common, "--mode=full", "--selection=best"]
+    if num_candidates is not None:
+        proposing_flags.append(f"--num_candidates={num_candidates}")
+    proposing, _, _ = _load(policy_path, proposing_flags)
+    copies = proposing.config.num_candidates
+    chunk = base.config.n_action_steps
+    off_grid = [step for step in branch_steps if step <= 0 or step % chunk]
+    if off_grid:
+        raise ValueError(f"--branch_steps {off_grid} are not decision steps of this checkpoint: it decides every "
+                         f"{chunk} env steps, so use positive multiples of {chunk} (e.g. {chunk * 5},{chunk * 12})")
+    suite_tasks = SUITES[suite]
+    bad = [i for i in task_ids if not 0 <= i < len(suite_tasks)]
+    if bad:
+        raise ValueError(f"--env.task_ids {bad} are not tasks of {suite} (it has {len(suite_tasks)}: 0..{len(suite_tasks) - 1})")
+    env_config = LiberoElegantEnvConfig(task=suite, obs_type="state", episode_length=episode_length)
+    env_processors = make_env_pre_post_processors(env_cfg=env_config, policy_cfg=base.config)
+    branches: list[Branch] = []
+    jobs = [(suite_tasks[i], s) for i in task_ids for s in init_states]
+    torch.manual_seed(seed)
+    for task_name, init_state in tqdm(jobs, desc="trunks x branches", unit="trunk"):
+        trunk = _Episode(env_config, task_name, init_state, 1, env_processors)
+        copies_episode = _Episode(env_config, task_name, init_state, copies, env_processors)
+        try:
+            actions, observations, proposals = _run_trunk(trunk, base, proposing, preprocessor, postprocessor,
+                                                          max(branch_steps), set(branch_steps))
+            for step in sorted(branch_steps):
+                if step not in proposals:
+                    logger.info("%s init state %d ended at step %d, before branch step %d", task_name, init_state,
+                                len(actions), step)
+                    continue
+                candidates, scores = proposals[step]
+                outcomes = _run_branch(copies_episode, base, preprocessor, postprocessor, actions[:step],
+                                       observations[step], candidates)
+                branches.append(Branch(task_name, init_state, step, tuple(
+                    CandidateOutcome(i, float(scores[i]), bool(info["task_success"]), bool(info["elegant_success"]),
+                                     steps, tuple(sorted({v["criterion"] for v in info["violations"]})))
+                    for i, (info, steps) in enumerate(outcomes))))
+        finally:
+            trunk.close()
+            copies_episode.close()
+    return branches
+
+
+def _run_trunk(trunk: _Episode, base, proposing, preprocessor, postprocessor, last_step: int, branch_steps: set[int]):
+    """The base alone on one copy up to `last_step`: its env actions, the raw observation before each step, and
+    the full-mode copy's (candidates (N, H, D) normalized, scores (N,)) at each branch step reached."""
+    trunk.reset()
+    base.reset()
+    proposing.reset()
+    actions, observations, proposals = [], [], {}
+    for step in range(last_step + 1):
+        if trunk.done[0]:
+            break
+        observations.append(dict(trunk.raw[0]))
+        observation = trunk.observation(preprocessor)
+        with torch.inference_mode():
+            normalized = base.select_action(dict(observation))
+            proposing.select_action(dict(observation))  # keeps its observation history; its choice is not executed
+        if step in branch_steps:
+            decision = proposing.last_decision
+            proposals[step] = (decision.candidates[0].clone(), decision.scores[0].clone().numpy())
+        if step == last_step:
+            break
+        action = trunk.env_actions(normalized, postprocessor)
+        actions.append(action[0])
+        trunk.step(action)
+    return actions, observations, proposals
+
+
+def _run_branch(episode: _Episode, base, preprocessor, postprocessor, trunk_actions: list[np.ndarray],
+                trunk_observation: dict, candidates: torch.Tensor) -> list[tuple[dict, int]]:
+    """Every copy replays `trunk_actions`, copy i executes candidate i, then the base continues all copies to the
+    end; each copy's final info and episode length."""
+    episode.reset()
+    for action in trunk_actions:
+        episode.step(np.repeat(action[None], len(episode.envs), axis=0))
+    if episode.done.any() or not all(_same_observation(raw, trunk_observation) for raw in episode.raw):
+        raise RuntimeError(
+            f"replaying the trunk's {len(trunk_actions)} actions did not reproduce its state at init state "
+            f"{episode.init_state}: the simulation is not deterministic here (another mujoco / hf-libero than the "
+            "`libero` extra pins?), so the candidates would not start from the same state"
+        )
+    base.reset()
+    steps = len(trunk_actions)
+    horizon = candidates.shape[1]
+    while not episode.done.all():
+        observation = episode.observation(preprocessor)
+        with torch.inference_mode():
+            normalized = base.select_action(dict(observation))  # from the branch on: its history, its chunks
+        offset = steps - len(trunk_actions)
+        if offset < horizon:
+            normalized = candidates[:, offset]  # copy i executes candidate i's rows first
+        episode.step(episode.env_actions(normalized, postprocessor))
+        steps += 1
+    return [(info, int(env._steps)) for info, env in zip(episode.infos, episode.envs, strict=True)]
+
+
+def to_markdown(result: dict[str, Any]) -> str:
+    """The statistics as tables: elegant and task success by choice rule, and the within-state AUC."""
+    lines = [f"Branching check: {result['candidates']} candidates per branch, branch steps {result['branch_steps']}, "
+             f"init states {result['init_states']}.", ""]
+    for verdict in VERDICTS:
+        lines += [f"**{verdict}** (rate of the candidate each rule executes; AUC over branches whose candidates "
+                  "ended differently):", "",
+                  "| task | branches | critic (argmax Q) | random | worst Q | oracle | mixed branches | AUC within state |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for task, figures in result["statistics"].items():
+            f = figures[verdict]
+            cell = lambda value: "-" if value is None else f"{value:.2f}"  # noqa: E731
+            lines.append(f"| {task} | {figures['branches']} | {cell(f['critic_choice'])} | {cell(f['random_choice'])} | "
+                         f"{cell(f['worst_choice'])} | {cell(f['oracle'])} | {f['mixed_branches']} | "
+                         f"{cell(f['auc_within_state'])} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def branching_check(policy_path: Path, suite: str, task_ids: list[int], init_states: list[int],
+                    branch_steps: list[int], num_candidates: int | None = None, seed: int = 1000,
+                    episode_length: int | None = None) -> dict[str, Any]:
+    """Run the branches and summarize them (the `lerobot-jiti-report branch` result)."""
+    if not (policy_path / "config.json").is_file():
+        raise FileNotFoundError(f"--policy.path {policy_path} is not a checkpoint folder (no config.json)")
+    branches = run_branching(policy_path, suite, task_ids, init_states, branch_steps, num_candidates, seed,
+                             episode_length)
+    return {
+        "policy": str(policy_path), "suite": suite, "seed": seed, "init_states": init_states,
+        "episode_length": episode_length,
+        "branch_steps": branch_steps, "candidates": len(branches[0].outcomes) if branches else num_candidates,
+        "statistics": branch_statistics(branches),
+        "branches": [asdict(branch) for branch in branches],
+    }

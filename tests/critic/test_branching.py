@@ -1,0 +1,139 @@
+"""`lerobot-jiti-report branch`: the critic's choice among one state's candidates, checked by executing each.
+
+The statistics by hand; then the shipped checkpoint on a shortened T-0 episode, with every env step recorded: the
+copies replay the trunk exactly, copy i executes candidate i, and the verdicts are the envs' own.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lerobot_jiti.critic import branching
+from lerobot_jiti.critic.branching import Branch, CandidateOutcome, branch_statistics
+from lerobot_jiti.report.cli import main as report_main
+from tests.cli_calls import call_main
+
+REPO = Path(__file__).resolve().parents[2]
+SHIPPED = REPO / "examples" / "checkpoints" / "jiti_libero_elegant"
+
+
+def _branch(task: str, q: list[float], elegant: list[bool], success: list[bool] | None = None) -> Branch:
+    success = elegant if success is None else success
+    return Branch(task, 0, 8, tuple(CandidateOutcome(i, value, s, e, 100, ()) for i, (value, e, s)
+                                    in enumerate(zip(q, elegant, success, strict=True))))
+
+
+def test_statistics_by_hand():
+    branches = [
+        _branch("A", [3.0, 1.0, 2.0, 0.0], [True, False, True, False]),  # Q orders them perfectly: AUC 1
+        _branch("A", [0.0, 5.0, 1.0], [True, False, False], success=[True, True, True]),  # AUC 0, best is inelegant
+        _branch("B", [1.0, float("nan"), 2.0], [False, True, False], success=[False, True, True]),  # NaN ranks last
+        _branch("B", [1.0, 2.0], [False, False]),  # all ended alike: not in the AUC
+    ]
+    stats = branch_statistics(branches)
+    a = stats["A"]["elegant_success"]
+    assert stats["A"]["branches"] == 2 and a["mixed_branches"] == 2
+    assert a["critic_choice"] == 0.5 and a["worst_choice"] == 0.5  # each right in one branch (next test)
+    assert a["random_choice"] == pytest.approx((0.5 + 1 / 3) / 2) and a["oracle"] == 1.0
+    # pooled over pairs: branch 1 has 2 x 2 = 4 pairs all ordered right, branch 2 has 1 x 2 = 2 pairs all wrong
+    assert a["auc_within_state"] == pytest.approx(4 / 6) and a["auc_within_state_mean"] == pytest.approx(0.5)
+    b = stats["B"]["elegant_success"]
+    assert b["mixed_branches"] == 1 and b["auc_within_state"] == 0.0  # the elegant one had the failed (NaN) score
+    assert b["critic_choice"] == 0.0 and b["oracle"] == 0.5
+    assert stats["B"]["task_success"]["auc_within_state"] == pytest.approx(0.5)  # 1 vs 2 beaten by 0, NaN last
+    assert stats["overall"]["branches"] == 4 and stats["overall"]["elegant_success"]["mixed_branches"] == 3
+    assert stats["overall"]["task_success"]["critic_choice"] == pytest.approx((1 + 1 + 1 + 0) / 4)
+
+
+def test_worst_and_best_follow_the_policy_selection_rule():
+    """Branch 1 of the hand example: best = index 0 (elegant), worst = index 3 (inelegant); branch 2: best =
+    index 1 (inelegant), worst = index 0 (elegant). So both rules average 0.5 there, as asserted above."""
+    stats = branch_statistics([_branch("A", [3.0, 1.0, 2.0, 0.0], [True, False, True, False])])["A"]["elegant_success"]
+    assert (stats["critic_choice"], stats["worst_choice"]) == (1.0, 0.0)
+    stats = branch_statistics([_branch("A", [0.0, 5.0, 1.0], [True, False, False])])["A"]["elegant_success"]
+    assert (stats["critic_choice"], stats["worst_choice"]) == (0.0, 1.0)
+
+
+@pytest.fixture
+def recorded_steps(monkeypatch):
+    """Every LIBERO-Elegant env step as (env object id, step index, action), and each branch's candidates."""
+    from lerobot_jiti.envs.libero_elegant.env import LiberoElegantEnv
+
+    steps: list[tuple[int, int, np.ndarray]] = []
+    step = LiberoElegantEnv.step
+
+    def recording_step(self, action):
+        steps.append((id(self), self._steps, np.array(action)))
+        return step(self, action)
+
+    monkeypatch.setattr(LiberoElegantEnv, "step", recording_step)
+    candidates: list[np.ndarray] = []
+    run_branch = branching._run_branch
+
+    def recording_branch(episode, base, preprocessor, postprocessor, trunk_actions, trunk_observation, proposed):
+        candidates.append(episode.env_actions(proposed.reshape(-1, proposed.shape[-1]), postprocessor)
+                          .reshape(*proposed.shape[:2], -1))
+        recording_branch.episode = episode
+        return run_branch(episode, base, preprocessor, postprocessor, trunk_actions, trunk_observation, proposed)
+
+    monkeypatch.setattr(branching, "_run_branch", recording_branch)
+    return steps, candidates, recording_branch
+
+
+def test_cli_copies_replay_the_trunk_execute_one_candidate_each_and_report_the_envs_verdicts(tmp_path, recorded_steps):
+    steps, candidates, spy = recorded_steps
+    output = tmp_path / "branch.json"
+    result = call_main(report_main, "branch", f"--policy.path={SHIPPED}", "--env.task_ids=0", "--init_states=0",
+                       "--branch_steps=16", "--num_candidates=3", "--env.episode_length=40", f"--output={output}")
+    assert result.returncode == 0, result.stderr
+    report = json.loads(output.read_text())
+    assert report["candidates"] == 3 and len(report["branches"]) == 1
+    branch = report["branches"][0]
+    assert (branch["task"], branch["init_state"], branch["step"]) == ("T-0", 0, 16)
+    copies = [id(env) for env in spy.episode.envs]
+    by_copy = {copy: [action for env, _, action in steps if env == copy] for copy in copies}
+    trunk_env = next(env for env, _, _ in steps if env not in copies)
+    trunk = [action for env, _, action in steps if env == trunk_env]
+    assert len(trunk) == 16  # the trunk stops at the branch step
+    chunk = candidates[0].shape[1]
+    for i, copy in enumerate(copies):
+        actions = by_copy[copy]
+        assert len(actions) == 40  # every copy ran to the shortened episode's end, trunk included
+        np.testing.assert_array_equal(np.stack(actions[:16]), np.stack(trunk))  # the trunk, replayed exactly
+        np.testing.assert_allclose(np.stack(actions[16:16 + chunk]), candidates[0][i], atol=1e-6)
+    assert not np.allclose(np.stack(by_copy[copies[0]][16:24]), np.stack(by_copy[copies[1]][16:24]))
+    for outcome in branch["outcomes"]:
+        assert outcome["steps"] == 40 and not outcome["task_success"]  # 40 steps do not finish T-0
+        assert outcome["elegant_success"] is False and math.isfinite(outcome["q"])
+    assert [o["q"] for o in branch["outcomes"]] != [branch["outcomes"][0]["q"]] * 3  # scored one by one
+    assert report["statistics"]["T-0"]["task_success"]["critic_choice"] == 0.0
+    assert "| T-0 | 1 |" in result.stdout and result.stdout.endswith(output.with_suffix(".md").read_text())
+
+
+def test_a_trunk_that_does_not_replay_is_refused(tmp_path, monkeypatch):
+    run_branch = branching._run_branch
+
+    def perturbed(episode, base, preprocessor, postprocessor, trunk_actions, trunk_observation, proposed):
+        trunk_actions = [action + 0.01 for action in trunk_actions]  # not the trunk's actions any more
+        return run_branch(episode, base, preprocessor, postprocessor, trunk_actions, trunk_observation, proposed)
+
+    monkeypatch.setattr(branching, "_run_branch", perturbed)
+    with pytest.raises(RuntimeError, match="did not reproduce its state"):
+        branching.run_branching(SHIPPED, "libero_elegant", [0], [0], [8], num_candidates=2, episode_length=16)
+
+
+@pytest.mark.parametrize(("flags", "message"), [
+    (["--branch_steps=12"], "not decision steps of this checkpoint: it decides every 8 env steps"),
+    (["--init_states=a-b"], "--init_states must list integers"),
+    (["--env.task=libero_nothing"], "is not a LIBERO-Elegant suite"),
+    (["--env.task_ids=9"], "are not tasks of libero_elegant"),
+    (["--num_candidates=1"], "--num_candidates must be at least 2"),
+])
+def test_cli_refuses_bad_settings_with_the_reason(flags, message):
+    result = call_main(report_main, "branch", f"--policy.path={SHIPPED}", *flags)
+    assert result.returncode == 2 and message in result.stderr, result.stderr
