@@ -45,7 +45,7 @@ for kept in "$progress"/critic_*; do
     [ -d "$kept/jiti" ] && copy_missing "$kept/jiti" "$WORK/jiti_$scheme"
     [ -f "$kept/tau.json" ] && [ ! -f "$WORK/calibration/$scheme/tau.json" ] &&
         mkdir -p "$WORK/calibration/$scheme" && cp "$kept/tau.json" "$WORK/calibration/$scheme/tau.json"
-    for file in "$kept/rank_$scheme.json" "$kept/rank_$scheme.md"; do
+    for file in "$kept/rank_$scheme.json" "$kept/rank_$scheme.md" "$kept/branch_$scheme.json" "$kept/branch_$scheme.md"; do
         [ -f "$file" ] && [ ! -f "$WORK/$(basename "$file")" ] && cp "$file" "$WORK/"
     done
 done

@@ -52,7 +52,8 @@ for scheme in $CRITICS; do
     fi
     [ -f "$WORK/critic_$scheme.log" ] && tr '\r' '\n' < "$WORK/critic_$scheme.log" | grep -oE 'INFO .*( step:|Critic training data).*' \
         > "$kept.partial/training_log.txt" || true
-    for file in "$WORK/rank_$scheme.json" "$WORK/rank_$scheme.md" "$WORK/calibration/$scheme/tau.json"; do
+    for file in "$WORK/rank_$scheme.json" "$WORK/rank_$scheme.md" "$WORK/branch_$scheme.json" "$WORK/branch_$scheme.md" \
+        "$WORK/calibration/$scheme/tau.json"; do
         [ -f "$file" ] && cp "$file" "$kept.partial/"
     done
     jiti="$WORK/jiti_$scheme"

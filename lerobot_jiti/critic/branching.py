@@ -22,8 +22,10 @@ how Q orders those chances.
 
 from __future__ import annotations
 
+import json
 import logging
 from collections import defaultdict
+from collections.abc import Callable, Collection
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -189,9 +191,11 @@ def _same_observation(a: dict, b: dict) -> bool:
 
 def run_branching(policy_path: Path, suite: str, task_ids: list[int], init_states: list[int],
                   branch_steps: list[int], num_candidates: int | None = None, seed: int = 1000,
-                  episode_length: int | None = None, device: str = "cpu") -> list[Branch]:
-    """Branch every (task, init state) at each of `branch_steps` (see the module docstring); `episode_length`
-    replaces the tasks' own step limits (None keeps them)."""
+                  episode_length: int | None = None, device: str = "cpu", done: Collection[tuple[str, int]] = (),
+                  on_trunk: Callable[[str, int, list[Branch]], None] | None = None) -> list[Branch]:
+    """Branch every (task, init state) not in `done` at each of `branch_steps` (see the module docstring), calling
+    `on_trunk(task, init_state, its branches)` after each; `episode_length` replaces the tasks' own step limits
+    (None keeps them)."""
     from lerobot.envs import make_env_pre_post_processors
 
     from lerobot_jiti.envs.libero_elegant.configuration import LiberoElegantEnvConfig
@@ -216,9 +220,10 @@ def run_branching(policy_path: Path, suite: str, task_ids: list[int], init_state
     env_config = LiberoElegantEnvConfig(task=suite, obs_type="state", episode_length=episode_length)
     env_processors = make_env_pre_post_processors(env_cfg=env_config, policy_cfg=base.config)
     branches: list[Branch] = []
-    jobs = [(suite_tasks[i], s) for i in task_ids for s in init_states]
+    jobs = [(suite_tasks[i], s) for i in task_ids for s in init_states if (suite_tasks[i], s) not in done]
     torch.manual_seed(seed)
     for task_name, init_state in tqdm(jobs, desc="trunks x branches", unit="trunk"):
+        found: list[Branch] = []
         trunk = _Episode(env_config, task_name, init_state, 1, env_processors)
         copies_episode = _Episode(env_config, task_name, init_state, copies, env_processors)
         try:
@@ -232,13 +237,16 @@ def run_branching(policy_path: Path, suite: str, task_ids: list[int], init_state
                 candidates, scores = proposals[step]
                 outcomes = _run_branch(copies_episode, base, preprocessor, postprocessor, actions[:step],
                                        observations[step], candidates)
-                branches.append(Branch(task_name, init_state, step, tuple(
+                found.append(Branch(task_name, init_state, step, tuple(
                     CandidateOutcome(i, float(scores[i]), bool(info["task_success"]), bool(info["elegant_success"]),
                                      steps, tuple(sorted({v["criterion"] for v in info["violations"]})))
                     for i, (info, steps) in enumerate(outcomes))))
         finally:
             trunk.close()
             copies_episode.close()
+        branches.extend(found)
+        if on_trunk is not None:
+            on_trunk(task_name, init_state, found)
     return branches
 
 
@@ -298,8 +306,9 @@ def _run_branch(episode: _Episode, base, preprocessor, postprocessor, trunk_acti
 
 def to_markdown(result: dict[str, Any]) -> str:
     """The statistics as tables: elegant and task success by choice rule, and the within-state AUC."""
-    lines = [f"Branching check: {result['candidates']} candidates per branch, branch steps {result['branch_steps']}, "
-             f"init states {result['init_states']}.", ""]
+    settings = result["settings"]
+    lines = [f"Branching check: {result['candidates']} candidates per branch, {len(result['trunks'])} trunks "
+             f"(task, init state), branch steps {settings['branch_steps']}, seed {settings['seed']}.", ""]
     for verdict in VERDICTS:
         lines += [f"**{verdict}** (rate of the candidate each rule executes; AUC over branches whose candidates "
                   "ended differently):", "",
@@ -315,18 +324,50 @@ def to_markdown(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _result(settings: dict[str, Any], trunks: list[list], branches: list[Branch]) -> dict[str, Any]:
+    return {"settings": settings, "candidates": len(branches[0].outcomes) if branches else None,
+            "trunks": trunks, "statistics": branch_statistics(branches),
+            "branches": [asdict(branch) for branch in branches]}
+
+
+def _read_branches(records: list[dict]) -> list[Branch]:
+    return [Branch(r["task"], r["init_state"], r["step"], tuple(
+        CandidateOutcome(o["index"], o["q"], o["task_success"], o["elegant_success"], o["steps"], tuple(o["violated"]))
+        for o in r["outcomes"])) for r in records]
+
+
 def branching_check(policy_path: Path, suite: str, task_ids: list[int], init_states: list[int],
                     branch_steps: list[int], num_candidates: int | None = None, seed: int = 1000,
-                    episode_length: int | None = None) -> dict[str, Any]:
-    """Run the branches and summarize them (the `lerobot-jiti-report branch` result)."""
+                    episode_length: int | None = None, output: Path | None = None) -> dict[str, Any]:
+    """Run the branches and summarize them (the `lerobot-jiti-report branch` result).
+
+    With `output`, the JSON (and its Markdown table, .md) is rewritten atomically after every trunk, and a run
+    started again with the same settings continues after the trunks it holds (one trunk of work lost at most).
+    """
+    from lerobot_jiti.atomic import atomic_write_text
+
     if not (policy_path / "config.json").is_file():
         raise FileNotFoundError(f"--policy.path {policy_path} is not a checkpoint folder (no config.json)")
-    branches = run_branching(policy_path, suite, task_ids, init_states, branch_steps, num_candidates, seed,
-                             episode_length)
-    return {
-        "policy": str(policy_path), "suite": suite, "seed": seed, "init_states": init_states,
-        "episode_length": episode_length,
-        "branch_steps": branch_steps, "candidates": len(branches[0].outcomes) if branches else num_candidates,
-        "statistics": branch_statistics(branches),
-        "branches": [asdict(branch) for branch in branches],
-    }
+    settings = {"policy": str(policy_path.resolve()), "suite": suite, "seed": seed, "branch_steps": sorted(branch_steps),
+                "num_candidates": num_candidates, "episode_length": episode_length}
+    trunks: list[list] = []
+    branches: list[Branch] = []
+    if output is not None and output.is_file():
+        earlier = json.loads(output.read_text())
+        if earlier.get("settings") != settings:
+            raise ValueError(f"{output} holds a branching run with other settings ({earlier.get('settings')}); "
+                             "pass another --output to start a new one, or the same settings to continue it")
+        trunks, branches = earlier["trunks"], _read_branches(earlier["branches"])
+        logger.info("%s: continuing after its %d trunks", output, len(trunks))
+
+    def keep(task: str, init_state: int, new: list[Branch]) -> None:
+        trunks.append([task, init_state])
+        branches.extend(new)
+        if output is not None:
+            result = _result(settings, trunks, branches)
+            atomic_write_text(output, json.dumps(result, indent=2) + "\n")
+            atomic_write_text(output.with_suffix(".md"), to_markdown(result))
+
+    run_branching(policy_path, suite, task_ids, init_states, branch_steps, num_candidates, seed, episode_length,
+                  done={(task, init_state) for task, init_state in trunks}, on_trunk=keep)
+    return _result(settings, trunks, branches)

@@ -380,7 +380,8 @@ def branch_main(argv: list[str]) -> None:
                         help="step limit of every episode, trunk included (default: each task's own, as in "
                         "lerobot-eval); shorter only for a quick look, since it judges unfinished tasks as failures")
     parser.add_argument("--output", type=Path, default=None,
-                        help="write the JSON here (and the Markdown table beside it, .md)")
+                        help="write the JSON here (and the Markdown table beside it, .md) after every trunk; run "
+                        "again with the same settings to continue after the trunks it holds")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO)
     try:
@@ -397,10 +398,10 @@ def branch_main(argv: list[str]) -> None:
         result = branching_check(args.policy, args.suite, _int_list(args.task_ids, "--env.task_ids"),
                                  _int_list(args.init_states, "--init_states"),
                                  _int_list(args.branch_steps, "--branch_steps"), args.num_candidates, args.seed,
-                                 args.episode_length)
+                                 args.episode_length, args.output)
     except (FileNotFoundError, ValueError) as err:
         parser.error(str(err))
-    _emit(args.output, result, branch_markdown(result))
+    print(branch_markdown(result), end="")  # --output was written after every trunk
 
 
 SUBCOMMANDS = {"branch": branch_main, "compare": compare_main, "curve": curve_main, "fit": fit_main, "rank": rank_main}

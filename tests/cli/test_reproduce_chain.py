@@ -1,6 +1,6 @@
 """examples/reproduce/: the stage scripts rerun end to end at smoke size (the stage README's smoke pass, one
 evaluation episode per variant): collection, base training, the base's learning curve, critic training, the
-critics' ranking check on held-out episodes, calibration, paired evaluation of all ten variants,
+critics' ranking check on held-out episodes, calibration, the branching check, paired evaluation of all ten variants,
 results.json and the shipped checkpoint, every stage through the project's and LeRobot's own CLIs."""
 
 from __future__ import annotations
@@ -19,7 +19,8 @@ VARIANTS = {"base", "random", "full", "jiti", "jiti_binary", "jiti_n16", "jiti_m
 SMOKE = {"SEEN_TASKS": "T-0", "UNSEEN_TASKS": "G-bbq_sauce", "EPISODES_PER_TASK": "2", "BASE_STEPS": "20",
          "CRITIC_STEPS": "20", "CALIBRATION_EPISODES": "1", "EVAL_EPISODES": "1", "EVAL_BATCH": "1",
          "EVAL_TASK_IDS": "[0]", "CURVE_EPISODES": "1", "HELDOUT_EPISODES_PER_TASK": "1",
-         "CORRECTIVE_EPISODES_PER_TASK": "1"}
+         "CORRECTIVE_EPISODES_PER_TASK": "1", "BRANCH_TASK_IDS": "0", "BRANCH_INIT_STATES": "0", "BRANCH_STEPS": "8",
+         "BRANCH_EPISODE_LENGTH": "24"}
 
 
 @pytest.mark.slow
@@ -28,8 +29,8 @@ def test_the_stage_scripts_rerun_end_to_end(tmp_path):
     work = tmp_path / "work"
     env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}", WORK=str(work),
                RESULTS=str(work / "results.json"), SHIP_TO=str(tmp_path / "shipped"), **SMOKE)
-    assert [stage.stem.split("_")[0] for stage in STAGES] == ["01", "02", "02b", "03", "03b", "04", "05", "06",
-                                                                 "07"]
+    assert [stage.stem.split("_")[0] for stage in STAGES] == ["01", "02", "02b", "03", "03b", "04", "04b", "05",
+                                                                 "06", "07"]
     for stage in STAGES:
         result = subprocess.run(["bash", str(stage)], capture_output=True, text=True, env=env, timeout=900)
         assert result.returncode == 0, f"{stage.name} failed:\n{result.stderr[-4000:]}"
@@ -52,6 +53,11 @@ def test_the_stage_scripts_rerun_end_to_end(tmp_path):
         ranking = json.loads((work / f"rank_{scheme}.json").read_text())
         assert ranking["dataset"] == str(work / "data" / "heldout") and ranking["episodes"]
         assert {e["task"] for e in ranking["episodes"]} <= {"T-0", "T-1", "T-2", "T-3", "T-4", "T-5", "T-6", "T-7"}
+
+    for scheme in ("segment", "binary"):  # stage 4b: each calibrated checkpoint's candidates executed one by one
+        branch = json.loads((work / f"branch_{scheme}.json").read_text())
+        assert branch["trunks"] == [["T-0", 0]] and branch["settings"]["policy"] == str((work / f"jiti_{scheme}").resolve())
+        assert [len(b["outcomes"]) for b in branch["branches"]] in ([], [branch["candidates"]])
 
     results = json.loads((work / "results.json").read_text())
     assert set(results["variants"]) == VARIANTS

@@ -92,7 +92,7 @@ def test_cli_copies_replay_the_trunk_execute_one_candidate_each_and_report_the_e
                        "--branch_steps=16", "--num_candidates=3", "--env.episode_length=40", f"--output={output}")
     assert result.returncode == 0, result.stderr
     report = json.loads(output.read_text())
-    assert report["candidates"] == 3 and len(report["branches"]) == 1
+    assert report["candidates"] == 3 and len(report["branches"]) == 1 and report["trunks"] == [["T-0", 0]]
     branch = report["branches"][0]
     assert (branch["task"], branch["init_state"], branch["step"]) == ("T-0", 0, 16)
     copies = [id(env) for env in spy.episode.envs]
@@ -113,6 +113,31 @@ def test_cli_copies_replay_the_trunk_execute_one_candidate_each_and_report_the_e
     assert [o["q"] for o in branch["outcomes"]] != [branch["outcomes"][0]["q"]] * 3  # scored one by one
     assert report["statistics"]["T-0"]["task_success"]["critic_choice"] == 0.0
     assert "| T-0 | 1 |" in result.stdout and result.stdout.endswith(output.with_suffix(".md").read_text())
+
+
+def test_cli_continues_after_the_trunks_its_output_holds_and_refuses_other_settings(tmp_path, monkeypatch):
+    trunks = []
+    run_trunk = branching._run_trunk
+
+    def counting(trunk, *args):
+        trunks.append(trunk.init_state)
+        return run_trunk(trunk, *args)
+
+    monkeypatch.setattr(branching, "_run_trunk", counting)
+    output = tmp_path / "branch.json"
+    flags = [f"--policy.path={SHIPPED}", "--branch_steps=8", "--num_candidates=2", "--env.episode_length=16",
+             f"--output={output}"]
+    first = call_main(report_main, "branch", *flags, "--init_states=0")
+    assert first.returncode == 0, first.stderr
+    again = call_main(report_main, "branch", *flags, "--init_states=0-1")  # a stopped run, started again wider
+    assert again.returncode == 0, again.stderr
+    assert trunks == [0, 1]  # init state 0 was not run twice
+    report = json.loads(output.read_text())
+    assert report["trunks"] == [["T-0", 0], ["T-0", 1]] and [b["init_state"] for b in report["branches"]] == [0, 1]
+    assert report["statistics"]["overall"]["branches"] == 2
+    other = call_main(report_main, "branch", *flags[:-1], "--seed=7", f"--output={output}")
+    assert other.returncode == 2 and "holds a branching run with other settings" in other.stderr
+    assert json.loads(output.read_text()) == report  # left as it was
 
 
 def test_a_trunk_that_does_not_replay_is_refused(tmp_path, monkeypatch):
