@@ -75,14 +75,18 @@ def branch_statistics(branches: list[Branch]) -> dict[str, Any]:
     """Per task and overall, for each verdict: the outcome rate of the critic's choice, of a random candidate,
     of the worst-Q one and of the best reachable (oracle), the branches whose candidates ended differently, and
     the within-state AUC over them (pooled over every elegant / inelegant pair of the same branch; also the mean
-    of the branches' own AUCs)."""
+    of the branches' own AUCs); and the median spread of Q (max - min) among one state's candidates."""
     groups: dict[str, list[Branch]] = defaultdict(list)
     for branch in branches:
         groups[branch.task].append(branch)
     groups["overall"] = list(branches)
     result = {}
     for name, members in groups.items():
-        figures: dict[str, Any] = {"branches": len(members)}
+        ranges = [float(np.ptp(q)) for q in (np.array([o.q for o in b.outcomes], dtype=float) for b in members)
+                  if np.isfinite(q).all()]
+        # how far apart Q puts one state's candidates: set it against how much Q moves between states
+        figures: dict[str, Any] = {"branches": len(members),
+                                   "q_range_within_state_median": float(np.median(ranges)) if ranges else None}
         for verdict in VERDICTS:
             chosen, worst, mean, oracle, aucs, pairs = [], [], [], [], [], []
             for branch in members:
@@ -321,7 +325,10 @@ def to_markdown(result: dict[str, Any]) -> str:
                          f"{cell(f['worst_choice'])} | {cell(f['oracle'])} | {f['mixed_branches']} | "
                          f"{cell(f['auc_within_state'])} |")
         lines.append("")
-    return "\n".join(lines)
+    lines.append("Median spread of Q among one state's candidates (max - min): " + ", ".join(
+        f"{task} {'-' if f['q_range_within_state_median'] is None else format(f['q_range_within_state_median'], '.3f')}"
+        for task, f in result["statistics"].items()) + ".")
+    return "\n".join(lines) + "\n"
 
 
 def _result(settings: dict[str, Any], trunks: list[list], branches: list[Branch]) -> dict[str, Any]:

@@ -47,6 +47,8 @@ def test_statistics_by_hand():
     assert b["critic_choice"] == 0.0 and b["oracle"] == 0.5
     assert stats["B"]["task_success"]["auc_within_state"] == pytest.approx(0.5)  # 1 vs 2 beaten by 0, NaN last
     assert stats["overall"]["branches"] == 4 and stats["overall"]["elegant_success"]["mixed_branches"] == 3
+    assert stats["A"]["q_range_within_state_median"] == pytest.approx((3.0 + 5.0) / 2)  # ranges 3 and 5
+    assert stats["B"]["q_range_within_state_median"] == 1.0  # the branch with a failed score is left out
     assert stats["overall"]["task_success"]["critic_choice"] == pytest.approx((1 + 1 + 1 + 0) / 4)
 
 
