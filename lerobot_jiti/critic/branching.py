@@ -41,6 +41,37 @@ logger = logging.getLogger(__name__)
 
 #: the env verdicts a branch's candidates are compared on
 VERDICTS = ("elegant_success", "task_success")
+#: permutations of the within-state AUC's test (seeded: the same branches always give the same p)
+PERMUTATIONS = 4000
+
+
+def _pooled_auc(q: np.ndarray, ended: list[np.ndarray], rows: list[np.ndarray]) -> np.ndarray:
+    """Pooled within-state AUC of P orderings at once: q (P, total candidates) holds each branch's candidates at
+    `rows[b]`; ended[b] marks which of them ended well. Pairs are pooled over branches, ties count half."""
+    wins = np.zeros(q.shape[0])
+    pairs = 0
+    for good, index in zip(ended, rows, strict=True):
+        values = q[:, index]
+        positive, negative = values[:, good], values[:, ~good]
+        diff = positive[:, :, None] - negative[:, None, :]
+        wins += (diff > 0).sum(axis=(1, 2)) + 0.5 * (diff == 0).sum(axis=(1, 2))
+        pairs += positive.shape[1] * negative.shape[1]
+    return wins / pairs
+
+
+def _auc_permutation_p(mixed: list[tuple[np.ndarray, np.ndarray]], seed: int = 0) -> float:
+    """Two-sided p of the pooled within-state AUC against Q carrying no information on the outcome: the same
+    statistic with each branch's Q values shuffled among its own candidates (PERMUTATIONS times, + 1 / + 1)."""
+    rng = np.random.default_rng(seed)
+    sizes = [len(q) for q, _ in mixed]
+    starts = np.cumsum([0, *sizes[:-1]])
+    rows = [np.arange(start, start + size) for start, size in zip(starts, sizes, strict=True)]
+    ended = [good for _, good in mixed]
+    observed = _pooled_auc(np.concatenate([q for q, _ in mixed])[None], ended, rows)[0]
+    shuffled = np.concatenate([rng.permuted(np.tile(q, (PERMUTATIONS, 1)), axis=1) for q, _ in mixed], axis=1)
+    null = _pooled_auc(shuffled, ended, rows)
+    extreme = np.abs(null - 0.5) >= abs(observed - 0.5) - 1e-12
+    return float((extreme.sum() + 1) / (PERMUTATIONS + 1))
 
 
 @dataclass(frozen=True)
@@ -75,7 +106,8 @@ def branch_statistics(branches: list[Branch]) -> dict[str, Any]:
     """Per task and overall, for each verdict: the outcome rate of the critic's choice, of a random candidate,
     of the worst-Q one and of the best reachable (oracle), the branches whose candidates ended differently, and
     the within-state AUC over them (pooled over every elegant / inelegant pair of the same branch; also the mean
-    of the branches' own AUCs); and the median spread of Q (max - min) among one state's candidates."""
+    of the branches' own AUCs, and its two-sided permutation p against a Q that carries no information on the
+    outcome); and the median spread of Q (max - min) among one state's candidates."""
     groups: dict[str, list[Branch]] = defaultdict(list)
     for branch in branches:
         groups[branch.task].append(branch)
@@ -88,7 +120,7 @@ def branch_statistics(branches: list[Branch]) -> dict[str, Any]:
         figures: dict[str, Any] = {"branches": len(members),
                                    "q_range_within_state_median": float(np.median(ranges)) if ranges else None}
         for verdict in VERDICTS:
-            chosen, worst, mean, oracle, aucs, pairs = [], [], [], [], [], []
+            chosen, worst, mean, oracle, aucs, pairs, mixed = [], [], [], [], [], [], []
             for branch in members:
                 q = np.array([o.q for o in branch.outcomes], dtype=float)
                 ended = np.array([getattr(o, verdict) for o in branch.outcomes], dtype=float)
@@ -100,6 +132,7 @@ def branch_statistics(branches: list[Branch]) -> dict[str, Any]:
                     finite = np.where(np.isfinite(q), q, -np.inf)  # a failed score ranks last, as in selection
                     aucs.append(auc(finite[ended == 1], finite[ended == 0]))
                     pairs.append(int(ended.sum() * (len(ended) - ended.sum())))
+                    mixed.append((finite, ended == 1))
             figures[verdict] = {
                 "critic_choice": float(np.mean(chosen)) if chosen else None,
                 "random_choice": float(np.mean(mean)) if mean else None,
@@ -108,6 +141,7 @@ def branch_statistics(branches: list[Branch]) -> dict[str, Any]:
                 "mixed_branches": len(aucs),
                 "auc_within_state": float(np.average(aucs, weights=pairs)) if aucs else None,
                 "auc_within_state_mean": float(np.mean(aucs)) if aucs else None,
+                "auc_within_state_p": _auc_permutation_p(mixed) if mixed else None,
             }
         result[name] = figures
     return result
@@ -316,14 +350,15 @@ def to_markdown(result: dict[str, Any]) -> str:
     for verdict in VERDICTS:
         lines += [f"**{verdict}** (rate of the candidate each rule executes; AUC over branches whose candidates "
                   "ended differently):", "",
-                  "| task | branches | critic (argmax Q) | random | worst Q | oracle | mixed branches | AUC within state |",
+                  "| task | branches | critic (argmax Q) | random | worst Q | oracle | mixed branches | AUC within state "
+                  "(permutation p) |",
                   "|---|---|---|---|---|---|---|---|"]
         for task, figures in result["statistics"].items():
             f = figures[verdict]
             cell = lambda value: "-" if value is None else f"{value:.2f}"  # noqa: E731
             lines.append(f"| {task} | {figures['branches']} | {cell(f['critic_choice'])} | {cell(f['random_choice'])} | "
                          f"{cell(f['worst_choice'])} | {cell(f['oracle'])} | {f['mixed_branches']} | "
-                         f"{cell(f['auc_within_state'])} |")
+                         f"{cell(f['auc_within_state'])} ({cell(f['auc_within_state_p'])}) |")
         lines.append("")
     lines.append("Median spread of Q among one state's candidates (max - min): " + ", ".join(
         f"{task} {'-' if f['q_range_within_state_median'] is None else format(f['q_range_within_state_median'], '.3f')}"
@@ -377,4 +412,8 @@ def branching_check(policy_path: Path, suite: str, task_ids: list[int], init_sta
 
     run_branching(policy_path, suite, task_ids, init_states, branch_steps, num_candidates, seed, episode_length,
                   done={(task, init_state) for task, init_state in trunks}, on_trunk=keep)
-    return _result(settings, trunks, branches)
+    result = _result(settings, trunks, branches)
+    if output is not None:  # also when every trunk was done before: the statistics of this release
+        atomic_write_text(output, json.dumps(result, indent=2) + "\n")
+        atomic_write_text(output.with_suffix(".md"), to_markdown(result))
+    return result

@@ -52,6 +52,19 @@ def test_statistics_by_hand():
     assert stats["overall"]["task_success"]["critic_choice"] == pytest.approx((1 + 1 + 1 + 0) / 4)
 
 
+def test_the_within_state_auc_is_tested_against_shuffled_q():
+    informative = [_branch("A", [float(i), float(i) + 0.5, 0.0, 0.1], [True, True, False, False]) for i in range(1, 9)]
+    stats = branch_statistics(informative)["A"]["elegant_success"]
+    assert stats["auc_within_state"] == 1.0 and stats["auc_within_state_p"] < 0.01  # 8 branches all ordered right
+    rng = np.random.default_rng(1)
+    noise = [_branch("A", list(rng.normal(size=6)), [True, False, True, False, False, True]) for _ in range(8)]
+    stats = branch_statistics(noise)["A"]["elegant_success"]
+    assert stats["auc_within_state_p"] > 0.05  # Q unrelated to the outcome
+    assert branch_statistics(noise)["A"]["elegant_success"]["auc_within_state_p"] == stats["auc_within_state_p"]
+    one = branch_statistics([_branch("A", [1.0, 0.0], [True, False])])["A"]["elegant_success"]
+    assert one["auc_within_state"] == 1.0 and one["auc_within_state_p"] == 1.0  # one pair: any order as likely
+
+
 def test_worst_and_best_follow_the_policy_selection_rule():
     """Branch 1 of the hand example: best = index 0 (elegant), worst = index 3 (inelegant); branch 2: best =
     index 1 (inelegant), worst = index 0 (elegant). So both rules average 0.5 there, as asserted above."""
@@ -115,6 +128,11 @@ def test_cli_copies_replay_the_trunk_execute_one_candidate_each_and_report_the_e
     assert [o["q"] for o in branch["outcomes"]] != [branch["outcomes"][0]["q"]] * 3  # scored one by one
     assert report["statistics"]["T-0"]["task_success"]["critic_choice"] == 0.0
     assert "| T-0 | 1 |" in result.stdout and result.stdout.endswith(output.with_suffix(".md").read_text())
+    output.with_suffix(".md").unlink()
+    again = call_main(report_main, "branch", f"--policy.path={SHIPPED}", "--env.task_ids=0", "--init_states=0",
+                      "--branch_steps=16", "--num_candidates=3", "--env.episode_length=40", f"--output={output}")
+    assert again.returncode == 0 and json.loads(output.read_text()) == report  # nothing left to run: rewritten alike
+    assert output.with_suffix(".md").is_file()
 
 
 def test_cli_continues_after_the_trunks_its_output_holds_and_refuses_other_settings(tmp_path, monkeypatch):
