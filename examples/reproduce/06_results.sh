@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Stage 6: every figure into examples/reproduce/results.json (+ .md): per variant and task SR / ESR with 95 %
 # Wilson intervals, interventions and decision latency; McNemar tests JITI vs base, Full-Guidance,
-# the binary-reward critic, random choice and median / worst Q, JITI with N = 16 vs N = 8, and JITI vs base on the unseen objects.
+# the binary-reward critic, random choice and median / worst Q, random choice vs Full-Guidance (both choose at
+# every decision: a random candidate against the critic's best), JITI with N = 16 vs N = 8, and JITI vs base on
+# the unseen objects.
 # Reads the variants stage 5 completed in EVAL_DIR; a pair is tested when both of its variants are there (a
 # subset run with VARIANTS, e.g. base, jiti and full, gets the pairs among them).
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
@@ -11,8 +13,8 @@ for name in $ALL_VARIANTS; do
     completed "$name" && variants+=("--variant=$name=$EVAL_DIR/$name")
 done
 pairs=()
-for pair in jiti:base jiti:full jiti:jiti_binary jiti:random jiti_n16:jiti jiti:jiti_median jiti:jiti_worst \
-    jiti_unseen:base_unseen; do
+for pair in jiti:base jiti:full jiti:jiti_binary jiti:random random:full jiti_n16:jiti jiti:jiti_median \
+    jiti:jiti_worst jiti_unseen:base_unseen; do
     completed "${pair%%:*}" && completed "${pair#*:}" && pairs+=("--pair=$pair")
 done
 lerobot-jiti-report compare "${variants[@]}" "${pairs[@]}" --output="${RESULTS:-$repo/examples/reproduce/results.json}"

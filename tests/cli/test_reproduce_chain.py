@@ -66,7 +66,8 @@ def test_the_stage_scripts_rerun_end_to_end(tmp_path):
     assert results["variants"]["full"]["overall"]["interventions_per_episode"] == results["variants"]["full"][
         "overall"]["decisions_per_episode"]  # Full-Guidance intervenes at every decision
     assert {(p["first"], p["second"]) for p in results["pairs"]} == {
-        ("jiti", "base"), ("jiti", "full"), ("jiti", "jiti_binary"), ("jiti", "random"), ("jiti_n16", "jiti"),
+        ("jiti", "base"), ("jiti", "full"), ("jiti", "jiti_binary"), ("jiti", "random"), ("random", "full"),
+        ("jiti_n16", "jiti"),
         ("jiti", "jiti_median"), ("jiti", "jiti_worst"), ("jiti_unseen", "base_unseen")}
     assert all(p["esr"]["pairs"] == 1 for p in results["pairs"])
     commands = results["provenance"]["commands"]
