@@ -6,6 +6,7 @@ a crash mid-write leaves the previous version in place.
 
 from __future__ import annotations
 
+import json
 import os
 from collections.abc import Callable
 from pathlib import Path
@@ -25,3 +26,9 @@ def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
 
 def atomic_write_text(path: Path, text: str) -> None:
     atomic_write(path, lambda tmp: tmp.write_text(text))
+
+
+def write_result(output: Path, result: dict, markdown: str) -> None:
+    """A report's result as JSON at `output` and its Markdown table beside it (.md), each atomically."""
+    atomic_write_text(output, json.dumps(result, indent=2) + "\n")
+    atomic_write_text(Path(output).with_suffix(".md"), markdown)

@@ -164,20 +164,21 @@ def _load(policy_path: Path, overrides: list[str]):
 
 
 class _Episode:
-    """N copies of one task's simulation at one init state, stepped together, observed as lerobot-eval does
-    (`preprocess_observation`, the task's description, the env's processors, then the policy's)."""
+    """N copies of one task's simulation, reset together to `init_state` and stepped together, observed as
+    lerobot-eval does (`preprocess_observation`, the task's description, the env's processors, then the policy's)."""
 
-    def __init__(self, env_config, task_name: str, init_state: int, copies: int, env_processors):
+    def __init__(self, env_config, task_name: str, copies: int, env_processors):
         from lerobot_jiti.envs.libero_elegant.env import make_libero_elegant_env
 
         kwargs = dict(env_config.gym_kwargs, stats_dir=None)
-        self.envs = [make_libero_elegant_env(task_name, episode_index=init_state, n_envs=1,
+        self.envs = [make_libero_elegant_env(task_name, episode_index=0, n_envs=1,
                                              camera_name=env_config.camera_name, init_states=env_config.init_states,
                                              episode_length=env_config.episode_length,
                                              control_mode=env_config.control_mode,
                                              camera_name_mapping=env_config.camera_name_mapping, **kwargs)
                      for _ in range(copies)]
-        self.init_state = init_state
+        self.task_name = task_name
+        self.init_state = 0  # the LIBERO init state the next reset() goes to
         self.env_preprocessor, self.env_postprocessor = env_processors
         self.raw: list[dict] = []
         self.done = np.zeros(copies, bool)
@@ -237,8 +238,9 @@ def run_branching(policy_path: Path, suite: str, task_ids: list[int], init_state
     from lerobot.envs import make_env_pre_post_processors
 
     from lerobot_jiti.envs.libero_elegant.configuration import LiberoElegantEnvConfig
-    from lerobot_jiti.envs.libero_elegant.tasks import SUITES
+    from lerobot_jiti.envs.libero_elegant.tasks import suite_tasks
 
+    tasks = [task.name for _, task in suite_tasks(suite, task_ids)]  # refuses unknown suites and ids first
     common = [f"--seed={seed}", f"--device={device}", "--critic_errors=raise"]
     base, preprocessor, postprocessor = _load(policy_path, [*common, "--mode=off", "--num_candidates=1"])
     proposing_flags = [*common, "--mode=full", "--selection=best"]
@@ -251,41 +253,54 @@ def run_branching(policy_path: Path, suite: str, task_ids: list[int], init_state
     if off_grid:
         raise ValueError(f"--branch_steps {off_grid} are not decision steps of this checkpoint: it decides every "
                          f"{chunk} env steps, so use positive multiples of {chunk} (e.g. {chunk * 5},{chunk * 12})")
-    suite_tasks = SUITES[suite]
-    bad = [i for i in task_ids if not 0 <= i < len(suite_tasks)]
-    if bad:
-        raise ValueError(f"--env.task_ids {bad} are not tasks of {suite} (it has {len(suite_tasks)}: 0..{len(suite_tasks) - 1})")
     env_config = LiberoElegantEnvConfig(task=suite, obs_type="state", episode_length=episode_length)
     env_processors = make_env_pre_post_processors(env_cfg=env_config, policy_cfg=base.config)
     branches: list[Branch] = []
-    jobs = [(suite_tasks[i], s) for i in task_ids for s in init_states if (suite_tasks[i], s) not in done]
+    jobs = {name: [s for s in init_states if (name, s) not in done] for name in tasks}
     torch.manual_seed(seed)
-    for task_name, init_state in tqdm(jobs, desc="trunks x branches", unit="trunk"):
-        found: list[Branch] = []
-        trunk = _Episode(env_config, task_name, init_state, 1, env_processors)
-        copies_episode = _Episode(env_config, task_name, init_state, copies, env_processors)
+    progress = tqdm(total=sum(map(len, jobs.values())), desc="trunks x branches", unit="trunk")
+    for task_name, states in jobs.items():
+        if not states:
+            continue
+        # one trunk and N copies per task, reset to each init state in turn (building LIBERO is the slow part)
+        trunk = _Episode(env_config, task_name, 1, env_processors)
+        copies_episode = _Episode(env_config, task_name, copies, env_processors)
         try:
-            actions, observations, proposals = _run_trunk(trunk, base, proposing, preprocessor, postprocessor,
-                                                          max(branch_steps), set(branch_steps))
-            for step in sorted(branch_steps):
-                if step not in proposals:
-                    logger.info("%s init state %d ended at step %d, before branch step %d", task_name, init_state,
-                                len(actions), step)
-                    continue
-                candidates, scores = proposals[step]
-                outcomes = _run_branch(copies_episode, base, preprocessor, postprocessor, actions[:step],
-                                       observations[step], candidates)
-                found.append(Branch(task_name, init_state, step, tuple(
-                    CandidateOutcome(i, float(scores[i]), bool(info["task_success"]), bool(info["elegant_success"]),
-                                     steps, tuple(sorted({v["criterion"] for v in info["violations"]})))
-                    for i, (info, steps) in enumerate(outcomes))))
+            for init_state in states:
+                trunk.init_state = copies_episode.init_state = init_state
+                found = _branch_trunk(trunk, copies_episode, base, proposing, preprocessor, postprocessor,
+                                      branch_steps)
+                branches.extend(found)
+                if on_trunk is not None:
+                    on_trunk(task_name, init_state, found)
+                progress.update()
         finally:
             trunk.close()
             copies_episode.close()
-        branches.extend(found)
-        if on_trunk is not None:
-            on_trunk(task_name, init_state, found)
+    progress.close()
     return branches
+
+
+def _branch_trunk(trunk: _Episode, copies: _Episode, base, proposing, preprocessor, postprocessor,
+                  branch_steps: list[int]) -> list[Branch]:
+    """The branches of one trunk (the episodes' task and init state): every branch step it reaches."""
+    task_name, init_state = trunk.task_name, trunk.init_state
+    actions, observations, proposals = _run_trunk(trunk, base, proposing, preprocessor, postprocessor,
+                                                  max(branch_steps), set(branch_steps))
+    found = []
+    for step in sorted(branch_steps):
+        if step not in proposals:
+            logger.info("%s init state %d ended at step %d, before branch step %d", task_name, init_state,
+                        len(actions), step)
+            continue
+        candidates, scores = proposals[step]
+        outcomes = _run_branch(copies, base, preprocessor, postprocessor, actions[:step], observations[step],
+                               candidates)
+        found.append(Branch(task_name, init_state, step, tuple(
+            CandidateOutcome(i, float(scores[i]), bool(info["task_success"]), bool(info["elegant_success"]),
+                             steps, tuple(sorted({v["criterion"] for v in info["violations"]})))
+            for i, (info, steps) in enumerate(outcomes))))
+    return found
 
 
 def _run_trunk(trunk: _Episode, base, proposing, preprocessor, postprocessor, last_step: int, branch_steps: set[int]):
@@ -386,7 +401,7 @@ def branching_check(policy_path: Path, suite: str, task_ids: list[int], init_sta
     With `output`, the JSON (and its Markdown table, .md) is rewritten atomically after every trunk, and a run
     started again with the same settings continues after the trunks it holds (one trunk of work lost at most).
     """
-    from lerobot_jiti.atomic import atomic_write_text
+    from lerobot_jiti.atomic import write_result
 
     if not (policy_path / "config.json").is_file():
         raise FileNotFoundError(f"--policy.path {policy_path} is not a checkpoint folder (no config.json)")
@@ -402,18 +417,17 @@ def branching_check(policy_path: Path, suite: str, task_ids: list[int], init_sta
         trunks, branches = earlier["trunks"], _read_branches(earlier["branches"])
         logger.info("%s: continuing after its %d trunks", output, len(trunks))
 
+    def save() -> dict[str, Any]:
+        result = _result(settings, trunks, branches)
+        if output is not None:
+            write_result(output, result, to_markdown(result))
+        return result
+
     def keep(task: str, init_state: int, new: list[Branch]) -> None:
         trunks.append([task, init_state])
         branches.extend(new)
-        if output is not None:
-            result = _result(settings, trunks, branches)
-            atomic_write_text(output, json.dumps(result, indent=2) + "\n")
-            atomic_write_text(output.with_suffix(".md"), to_markdown(result))
+        save()
 
     run_branching(policy_path, suite, task_ids, init_states, branch_steps, num_candidates, seed, episode_length,
                   done={(task, init_state) for task, init_state in trunks}, on_trunk=keep)
-    result = _result(settings, trunks, branches)
-    if output is not None:  # also when every trunk was done before: the statistics of this release
-        atomic_write_text(output, json.dumps(result, indent=2) + "\n")
-        atomic_write_text(output.with_suffix(".md"), to_markdown(result))
-    return result
+    return save()  # also when every trunk was done before: the statistics of this release

@@ -24,6 +24,7 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
+from lerobot_jiti.atomic import write_result
 from lerobot_jiti.cli_parser import FlagParser
 from lerobot_jiti.envs.libero_elegant.constraints import CRITERIA
 from lerobot_jiti.envs.libero_elegant.outcome import FAILURE_MODES
@@ -185,18 +186,10 @@ def plot_q_traces(eval_dir: Path, indices: list[int]) -> list[Path]:
     return written
 
 
-def _write_result(output: Path, result: dict, markdown: str) -> None:
-    """A sub-command's result as JSON at `output` and its Markdown table beside it (.md), each atomically."""
-    from lerobot_jiti.atomic import atomic_write_text
-
-    atomic_write_text(output, json.dumps(result, indent=2) + "\n")
-    atomic_write_text(output.with_suffix(".md"), markdown)
-
-
 def _emit(output: Path | None, result: dict, markdown: str) -> None:
     """Print a sub-command's Markdown table; with --output, write the JSON and the table there first."""
     if output is not None:
-        _write_result(output, result, markdown)
+        write_result(output, result, markdown)
     print(markdown, end="")
 
 
@@ -264,7 +257,7 @@ def curve_main(argv: list[str]) -> None:
     except (FileNotFoundError, ValueError) as err:
         parser.error(str(err))
     markdown = curve_markdown(result)
-    _write_result(args.output, result, markdown)
+    write_result(args.output, result, markdown)
     plot_curve(result, args.output.with_suffix(".png"))
     print(markdown, end="")
     print(f"plot: {args.output.with_suffix('.png')}")
@@ -387,10 +380,7 @@ def branch_main(argv: list[str]) -> None:
     try:
         from lerobot_jiti.critic.branching import branching_check
         from lerobot_jiti.critic.branching import to_markdown as branch_markdown
-        from lerobot_jiti.envs.libero_elegant.tasks import SUITES
 
-        if args.suite not in SUITES:
-            raise ValueError(f"--env.task {args.suite!r} is not a LIBERO-Elegant suite; use one of {', '.join(SUITES)}")
         if args.episode_length is not None and args.episode_length < 1:
             raise ValueError(f"--env.episode_length must be at least 1, got {args.episode_length}")
         if args.num_candidates is not None and args.num_candidates < 2:

@@ -175,8 +175,8 @@ def test_a_trunk_that_does_not_replay_is_refused(tmp_path, monkeypatch):
 @pytest.mark.parametrize(("flags", "message"), [
     (["--branch_steps=12"], "not decision steps of this checkpoint: it decides every 8 env steps"),
     (["--init_states=a-b"], "--init_states must list integers"),
-    (["--env.task=libero_nothing"], "is not a LIBERO-Elegant suite"),
-    (["--env.task_ids=9"], "are not tasks of libero_elegant"),
+    (["--env.task=libero_nothing"], "unknown LIBERO-Elegant suite --env.task='libero_nothing'"),
+    (["--env.task_ids=9"], "unknown task id(s) [9] for --env.task=libero_elegant; valid --env.task_ids: 0=T-0"),
     (["--num_candidates=1"], "--num_candidates must be at least 2"),
 ])
 def test_cli_refuses_bad_settings_with_the_reason(flags, message):
