@@ -276,14 +276,14 @@ class JitiPolicy(PreTrainedPolicy):
         variants evaluated with one seed are paired in their noise as well as their initial states.
         """
         started = time.perf_counter()
+        selection = SelectionRule(self.config.selection)
         if (not self._critic_weights_loaded and self.controller.mode is not JitiMode.OFF
-                and SelectionRule(self.config.selection) is not SelectionRule.RANDOM):
+                and selection is not SelectionRule.RANDOM):
             self._warn_once("untrained", "No --policy.critic_path and no --policy.path: the Elegance Critic is "
                             "randomly initialised, so its choices are no better than chance. Train one with "
                             "`lerobot-train --policy.type=jiti`.")
         encoding = self.sampler.encode(batch)
         features = None if self.controller.mode is JitiMode.OFF else self.features.of_encoding(encoding, batch)
-        selection = SelectionRule(self.config.selection)
         noise = self._decision_noise(batch, encoding.batch_size, selection)
         decision = decide_chunk(self.sampler, encoding, features, noise, self.controller, self._score, selection)
         if bool(decision.fell_back.any()):
