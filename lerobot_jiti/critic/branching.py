@@ -164,7 +164,7 @@ def _load(policy_path: Path, overrides: list[str]):
 
 
 class _Episode:
-    """N copies of one task's simulation, reset together to `init_state` and stepped together, observed as
+    """N copies of one task's simulation, reset together to one init state and stepped together, observed as
     lerobot-eval does (`preprocess_observation`, the task's description, the env's processors, then the policy's)."""
 
     def __init__(self, env_config, task_name: str, copies: int, env_processors):
@@ -178,16 +178,16 @@ class _Episode:
                                              camera_name_mapping=env_config.camera_name_mapping, **kwargs)
                      for _ in range(copies)]
         self.task_name = task_name
-        self.init_state = 0  # the LIBERO init state the next reset() goes to
         self.env_preprocessor, self.env_postprocessor = env_processors
         self.raw: list[dict] = []
         self.done = np.zeros(copies, bool)
         self.infos: list[dict | None] = [None] * copies
 
-    def reset(self) -> None:
+    def reset(self, init_state: int) -> None:
+        """Every copy to LIBERO init state `init_state` (building the envs is slow, so one _Episode serves them all)."""
         self.raw = []
         for env in self.envs:
-            env.init_state_id = self.init_state  # LeRobot's LiberoEnv moves on to the next init state at each reset
+            env.init_state_id = init_state  # LeRobot's LiberoEnv moves on to the next init state at each reset
             observation, _ = env.reset()
             self.raw.append(observation)
         self.done[:] = False
@@ -267,9 +267,8 @@ def run_branching(policy_path: Path, suite: str, task_ids: list[int], init_state
         copies_episode = _Episode(env_config, task_name, copies, env_processors)
         try:
             for init_state in states:
-                trunk.init_state = copies_episode.init_state = init_state
-                found = _branch_trunk(trunk, copies_episode, base, proposing, preprocessor, postprocessor,
-                                      branch_steps)
+                found = _branch_trunk(trunk, copies_episode, init_state, base, proposing, preprocessor,
+                                      postprocessor, branch_steps)
                 branches.extend(found)
                 if on_trunk is not None:
                     on_trunk(task_name, init_state, found)
@@ -281,11 +280,11 @@ def run_branching(policy_path: Path, suite: str, task_ids: list[int], init_state
     return branches
 
 
-def _branch_trunk(trunk: _Episode, copies: _Episode, base, proposing, preprocessor, postprocessor,
+def _branch_trunk(trunk: _Episode, copies: _Episode, init_state: int, base, proposing, preprocessor, postprocessor,
                   branch_steps: list[int]) -> list[Branch]:
-    """The branches of one trunk (the episodes' task and init state): every branch step it reaches."""
-    task_name, init_state = trunk.task_name, trunk.init_state
-    actions, observations, proposals = _run_trunk(trunk, base, proposing, preprocessor, postprocessor,
+    """The branches of one trunk (the episodes' task at `init_state`): every branch step it reaches."""
+    task_name = trunk.task_name
+    actions, observations, proposals = _run_trunk(trunk, init_state, base, proposing, preprocessor, postprocessor,
                                                   max(branch_steps), set(branch_steps))
     found = []
     for step in sorted(branch_steps):
@@ -294,8 +293,8 @@ def _branch_trunk(trunk: _Episode, copies: _Episode, base, proposing, preprocess
                         len(actions), step)
             continue
         candidates, scores = proposals[step]
-        outcomes = _run_branch(copies, base, preprocessor, postprocessor, actions[:step], observations[step],
-                               candidates)
+        outcomes = _run_branch(copies, init_state, base, preprocessor, postprocessor, actions[:step],
+                               observations[step], candidates)
         found.append(Branch(task_name, init_state, step, tuple(
             CandidateOutcome(i, float(scores[i]), bool(info["task_success"]), bool(info["elegant_success"]),
                              steps, tuple(sorted({v["criterion"] for v in info["violations"]})))
@@ -303,10 +302,11 @@ def _branch_trunk(trunk: _Episode, copies: _Episode, base, proposing, preprocess
     return found
 
 
-def _run_trunk(trunk: _Episode, base, proposing, preprocessor, postprocessor, last_step: int, branch_steps: set[int]):
+def _run_trunk(trunk: _Episode, init_state: int, base, proposing, preprocessor, postprocessor, last_step: int,
+               branch_steps: set[int]):
     """The base alone on one copy up to `last_step`: its env actions, the raw observation before each step, and
     the full-mode copy's (candidates (N, H, D) normalized, scores (N,)) at each branch step reached."""
-    trunk.reset()
+    trunk.reset(init_state)
     base.reset()
     proposing.reset()
     actions, observations, proposals = [], [], {}
@@ -329,17 +329,17 @@ def _run_trunk(trunk: _Episode, base, proposing, preprocessor, postprocessor, la
     return actions, observations, proposals
 
 
-def _run_branch(episode: _Episode, base, preprocessor, postprocessor, trunk_actions: list[np.ndarray],
+def _run_branch(episode: _Episode, init_state: int, base, preprocessor, postprocessor, trunk_actions: list[np.ndarray],
                 trunk_observation: dict, candidates: torch.Tensor) -> list[tuple[dict, int]]:
     """Every copy replays `trunk_actions`, copy i executes candidate i, then the base continues all copies to the
     end; each copy's final info and episode length."""
-    episode.reset()
+    episode.reset(init_state)
     for action in trunk_actions:
         episode.step(np.repeat(action[None], len(episode.envs), axis=0))
     if episode.done.any() or not all(_same_observation(raw, trunk_observation) for raw in episode.raw):
         raise RuntimeError(
             f"replaying the trunk's {len(trunk_actions)} actions did not reproduce its state at init state "
-            f"{episode.init_state}: the simulation is not deterministic here (another mujoco / hf-libero than the "
+            f"{init_state}: the simulation is not deterministic here (another mujoco / hf-libero than the "
             "`libero` extra pins?), so the candidates would not start from the same state"
         )
     base.reset()

@@ -90,11 +90,13 @@ def recorded_steps(monkeypatch):
     candidates: list[np.ndarray] = []
     run_branch = branching._run_branch
 
-    def recording_branch(episode, base, preprocessor, postprocessor, trunk_actions, trunk_observation, proposed):
+    def recording_branch(episode, init_state, base, preprocessor, postprocessor, trunk_actions, trunk_observation,
+                         proposed):
         candidates.append(episode.env_actions(proposed.reshape(-1, proposed.shape[-1]), postprocessor)
                           .reshape(*proposed.shape[:2], -1))
         recording_branch.episode = episode
-        return run_branch(episode, base, preprocessor, postprocessor, trunk_actions, trunk_observation, proposed)
+        return run_branch(episode, init_state, base, preprocessor, postprocessor, trunk_actions, trunk_observation,
+                          proposed)
 
     monkeypatch.setattr(branching, "_run_branch", recording_branch)
     return steps, candidates, recording_branch
@@ -139,9 +141,9 @@ def test_cli_continues_after_the_trunks_its_output_holds_and_refuses_other_setti
     trunks = []
     run_trunk = branching._run_trunk
 
-    def counting(trunk, *args):
-        trunks.append(trunk.init_state)
-        return run_trunk(trunk, *args)
+    def counting(trunk, init_state, *args):
+        trunks.append(init_state)
+        return run_trunk(trunk, init_state, *args)
 
     monkeypatch.setattr(branching, "_run_trunk", counting)
     output = tmp_path / "branch.json"
@@ -163,9 +165,10 @@ def test_cli_continues_after_the_trunks_its_output_holds_and_refuses_other_setti
 def test_a_trunk_that_does_not_replay_is_refused(tmp_path, monkeypatch):
     run_branch = branching._run_branch
 
-    def perturbed(episode, base, preprocessor, postprocessor, trunk_actions, trunk_observation, proposed):
+    def perturbed(episode, init_state, base, preprocessor, postprocessor, trunk_actions, trunk_observation, proposed):
         trunk_actions = [action + 0.01 for action in trunk_actions]  # not the trunk's actions any more
-        return run_branch(episode, base, preprocessor, postprocessor, trunk_actions, trunk_observation, proposed)
+        return run_branch(episode, init_state, base, preprocessor, postprocessor, trunk_actions, trunk_observation,
+                          proposed)
 
     monkeypatch.setattr(branching, "_run_branch", perturbed)
     with pytest.raises(RuntimeError, match="did not reproduce its state"):
