@@ -47,15 +47,15 @@ PERMUTATIONS = 4000
 
 def _pooled_auc(q: np.ndarray, ended: list[np.ndarray], rows: list[np.ndarray]) -> np.ndarray:
     """Pooled within-state AUC of P orderings at once: q (P, total candidates) holds each branch's candidates at
-    `rows[b]`; ended[b] marks which of them ended well. Pairs are pooled over branches, ties count half."""
+    `rows[b]`; ended[b] marks which of them ended well. Pairs are pooled over branches, ties count half, compared
+    as `ranking.auc` compares them (two failed scores, -inf, tie; their difference would be NaN)."""
     wins = np.zeros(q.shape[0])
     pairs = 0
     for good, index in zip(ended, rows, strict=True):
         values = q[:, index]
-        positive, negative = values[:, good], values[:, ~good]
-        diff = positive[:, :, None] - negative[:, None, :]
-        wins += (diff > 0).sum(axis=(1, 2)) + 0.5 * (diff == 0).sum(axis=(1, 2))
-        pairs += positive.shape[1] * negative.shape[1]
+        positive, negative = values[:, good][:, :, None], values[:, ~good][:, None, :]
+        wins += (positive > negative).sum(axis=(1, 2)) + 0.5 * (positive == negative).sum(axis=(1, 2))
+        pairs += positive.shape[1] * negative.shape[2]
     return wins / pairs
 
 

@@ -65,6 +65,17 @@ def test_the_within_state_auc_is_tested_against_shuffled_q():
     assert one["auc_within_state"] == 1.0 and one["auc_within_state_p"] == 1.0  # one pair: any order as likely
 
 
+def test_the_permutation_statistic_is_the_reported_auc_when_scores_failed():
+    """Two failed scores (NaN, ranked last as -inf) tie as in `ranking.auc`, in the observed statistic the
+    permutation p is computed on as in the reported within-state AUC."""
+    failed = [_branch("A", [float("nan"), float("nan"), 1.0, 0.0], [True, False, True, False]) for _ in range(3)]
+    figures = branch_statistics(failed)["A"]["elegant_success"]
+    mixed = [(np.array([-np.inf, -np.inf, 1.0, 0.0]), np.array([True, False, True, False]))] * 3
+    rows = [np.arange(4 * b, 4 * b + 4) for b in range(3)]
+    observed = branching._pooled_auc(np.concatenate([q for q, _ in mixed])[None], [g for _, g in mixed], rows)[0]
+    assert observed == pytest.approx(figures["auc_within_state"]) == pytest.approx((0.5 + 0 + 1 + 1) / 4)
+
+
 def test_worst_and_best_follow_the_policy_selection_rule():
     """Branch 1 of the hand example: best = index 0 (elegant), worst = index 3 (inelegant); branch 2: best =
     index 1 (inelegant), worst = index 0 (elegant). So both rules average 0.5 there, as asserted above."""
