@@ -12,16 +12,18 @@
 # -72, CQL difference -66, TD targets below zero although every reward is >= 0); the base's candidates are
 # also exactly what JITI ranks at inference. The feature cache then holds 4 base candidates per frame.
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
-for scheme in $CRITICS; do
-    out="$WORK/critic_$scheme" data="$WORK/data/critic" repo_id="local/libero_elegant_critic"
+for name in $CRITICS; do
+    scheme="$(critic_scheme "$name")"
+    heads="$(critic_heads "$name")"
+    out="$WORK/critic_$name" data="$WORK/data/critic" repo_id="local/libero_elegant_critic"
     [ -f "$out/checkpoints/last/pretrained_model/model.safetensors" ] && continue
     [ "$scheme" = binary ] && { data="$WORK/data/critic_binary"; repo_id="local/libero_elegant_critic_binary"; }
     rm -rf "$out"
     lerobot-train --config_path="$repo/policies/jiti_critic_train_state.json" \
         --policy.base_policy_path="$BASE" --policy.device="${DEVICE:-cpu}" \
-        --policy.reward_scheme="$scheme" --policy.num_candidates="$NUM_CANDIDATES" \
+        --policy.reward_scheme="$scheme" --policy.critic_ensemble_size="$heads" --policy.num_candidates="$NUM_CANDIDATES" \
         --dataset.repo_id="$repo_id" --dataset.root="$data" \
         --steps="$CRITIC_STEPS" --save_freq="$CRITIC_STEPS" --log_freq=200 --num_workers=1 \
-        --output_dir="$out" --wandb.enable=false >"$WORK/critic_$scheme.log" 2>&1 \
-        || { tail -20 "$WORK/critic_$scheme.log" >&2; exit 1; }
+        --output_dir="$out" --wandb.enable=false >"$WORK/critic_$name.log" 2>&1 \
+        || { tail -20 "$WORK/critic_$name.log" >&2; exit 1; }
 done

@@ -14,7 +14,8 @@ for name in $ALL_VARIANTS; do
 done
 pairs=()
 for pair in jiti:base jiti:full jiti:jiti_binary jiti:random random:full jiti_n16:jiti jiti:jiti_median \
-    jiti:jiti_worst jiti_unseen:base_unseen; do
+    jiti:jiti_worst jiti_unseen:base_unseen full_ensemble10:full full_ensemble10:random jiti_ensemble10:jiti \
+    jiti_ensemble10:base; do
     completed "${pair%%:*}" && completed "${pair#*:}" && pairs+=("--pair=$pair")
 done
 lerobot-jiti-report compare "${variants[@]}" "${pairs[@]}" --output="${RESULTS:-$repo/examples/reproduce/results.json}"

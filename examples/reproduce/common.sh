@@ -30,7 +30,7 @@ EVAL_EPISODES="${EVAL_EPISODES:-50}"           # per task: LIBERO's 50 init stat
 ABLATION_EPISODES="${ABLATION_EPISODES:-$((EVAL_EPISODES < 20 ? EVAL_EPISODES : 20))}"  # per task, the first init states
 EVAL_DIR="${EVAL_DIR:-$WORK/eval}"          # stage 5 writes eval/<variant>/, stage 6 reads it
 # Stage 5's variants (the names of its eval/<variant>/ folders), in the order stage 6 reports them.
-ALL_VARIANTS="base random full jiti jiti_binary jiti_n16 jiti_median jiti_worst base_unseen jiti_unseen"
+ALL_VARIANTS="base random full jiti jiti_binary jiti_n16 jiti_median jiti_worst base_unseen jiti_unseen full_ensemble10 jiti_ensemble10"
 EVAL_BATCH="${EVAL_BATCH:-10}"                 # parallel envs per lerobot-eval
 # Step the batch's envs in subprocesses? On the 2-core CPU one process is twice as fast (10 episodes of one
 # task: 64 s vs 129 s; the 10 subprocesses spend the difference importing and building LIBERO); with many cores
@@ -38,7 +38,26 @@ EVAL_BATCH="${EVAL_BATCH:-10}"                 # parallel envs per lerobot-eval
 ASYNC_ENVS="${ASYNC_ENVS:-false}"
 EVAL_SEED="${EVAL_SEED:-1000}"                 # one seed for every variant: paired episodes and noise
 NUM_CANDIDATES="${NUM_CANDIDATES:-8}"
-CRITICS="${CRITICS:-segment binary}"            # reward schemes whose critics stages 3-4 train and calibrate
+# The critics stages 3-4b train, check and calibrate, by name: a reward scheme (`segment`: the method; `binary`: the
+# ablation), optionally with `_ensemble<E>` for E Q heads instead of the recipe's 2 (selection and TD targets take
+# their minimum: the SAC-N pessimism of An et al. 2021, against an argmax that finds the heads' over-estimates),
+# e.g. CRITICS=segment_ensemble10. critic_scheme / critic_heads read a name (and refuse a malformed one).
+CRITICS="${CRITICS:-segment binary segment_ensemble10}"
+critic_scheme() {
+    critic_heads "$1" >/dev/null || return 2
+    case "${1%%_*}" in
+        segment | binary) echo "${1%%_*}" ;;
+        *) echo "CRITICS names '$1': a critic's name is segment or binary, optionally with _ensemble<E>" >&2; return 2 ;;
+    esac
+}
+critic_heads() {
+    local name="$1" heads=2
+    [[ "$name" == *_* ]] && heads="${name#*_ensemble}"
+    if [[ "$name" == *_* && ( "$name" != *_ensemble* || ! "$heads" =~ ^[1-9][0-9]*$ ) ]]; then
+        echo "CRITICS names '$name': the suffix must be _ensemble<E>, E a positive number of Q heads" >&2; return 2
+    fi
+    echo "$heads"
+}
 EVAL_TASK_IDS="${EVAL_TASK_IDS:-}"              # e.g. [0] to evaluate only the suites' first task (smoke runs)
 TASK_FLAG=()
 if [ -n "$EVAL_TASK_IDS" ]; then TASK_FLAG=(--env.task_ids="$EVAL_TASK_IDS"); fi
@@ -135,9 +154,10 @@ print(",".join(str(i) for i in range(len(tasks.SUITES[sys.argv[2]]))))' "$repo/l
 }
 
 BASE="$WORK/base/checkpoints/last/pretrained_model"
-CRITIC_SEGMENT="$WORK/critic_segment/checkpoints/last/pretrained_model"
-CRITIC_BINARY="$WORK/critic_binary/checkpoints/last/pretrained_model"
-# The critics with their calibrated tau / k (stage 4): what `lerobot-eval --policy.path=...` runs as JITI.
+# critic_checkpoint NAME: the trained critic NAME of CRITICS (stage 3); $WORK/jiti_NAME is it with its calibrated
+# tau / k (stage 4): what `lerobot-eval --policy.path=...` runs as JITI.
+critic_checkpoint() { echo "$WORK/critic_$1/checkpoints/last/pretrained_model"; }
 JITI_SEGMENT="$WORK/jiti_segment"
 JITI_BINARY="$WORK/jiti_binary"
+JITI_SEGMENT_ENSEMBLE10="$WORK/jiti_segment_ensemble10"
 mkdir -p "$WORK"

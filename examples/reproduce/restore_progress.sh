@@ -41,11 +41,11 @@ for log in "$progress"/curve_logs/*.jsonl.gz; do
 done
 for kept in "$progress"/critic_*; do
     [ -d "$kept" ] || continue
-    scheme="${kept##*/critic_}"
-    [ -d "$kept/jiti" ] && copy_missing "$kept/jiti" "$WORK/jiti_$scheme"
-    [ -f "$kept/tau.json" ] && [ ! -f "$WORK/calibration/$scheme/tau.json" ] &&
-        mkdir -p "$WORK/calibration/$scheme" && cp "$kept/tau.json" "$WORK/calibration/$scheme/tau.json"
-    for file in "$kept/rank_$scheme.json" "$kept/rank_$scheme.md" "$kept/branch_$scheme.json" "$kept/branch_$scheme.md"; do
+    name="${kept##*/critic_}"
+    [ -d "$kept/jiti" ] && copy_missing "$kept/jiti" "$WORK/jiti_$name"
+    [ -f "$kept/tau.json" ] && [ ! -f "$WORK/calibration/$name/tau.json" ] &&
+        mkdir -p "$WORK/calibration/$name" && cp "$kept/tau.json" "$WORK/calibration/$name/tau.json"
+    for file in "$kept/rank_$name.json" "$kept/rank_$name.md" "$kept/branch_$name.json" "$kept/branch_$name.md"; do
         [ -f "$file" ] && [ ! -f "$WORK/$(basename "$file")" ] && cp "$file" "$WORK/"
     done
 done

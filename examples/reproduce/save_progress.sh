@@ -42,21 +42,21 @@ fi
 for file in learning_curve.json learning_curve.md learning_curve.png; do
     [ -f "$WORK/$file" ] && cp "$WORK/$file" "$progress/$file"
 done
-for scheme in $CRITICS; do
-    kept="$progress/critic_$scheme"
+for name in $CRITICS; do
+    kept="$progress/critic_$name"
     rm -rf "$kept.partial" && mkdir -p "$kept.partial"
     # a critic trained in this $WORK is kept afresh (nothing of an earlier critic lingers); in a $WORK that
     # restore_progress.sh rebuilt (no training log) what is kept stays, and what $WORK has replaces it
-    if [ ! -f "$WORK/critic_$scheme.log" ] && [ -d "$kept" ]; then
+    if [ ! -f "$WORK/critic_$name.log" ] && [ -d "$kept" ]; then
         rmdir "$kept.partial" && cp -r "$kept" "$kept.partial"
     fi
-    [ -f "$WORK/critic_$scheme.log" ] && tr '\r' '\n' < "$WORK/critic_$scheme.log" | grep -oE 'INFO .*( step:|Critic training data).*' \
+    [ -f "$WORK/critic_$name.log" ] && tr '\r' '\n' < "$WORK/critic_$name.log" | grep -oE 'INFO .*( step:|Critic training data).*' \
         > "$kept.partial/training_log.txt" || true
-    for file in "$WORK/rank_$scheme.json" "$WORK/rank_$scheme.md" "$WORK/branch_$scheme.json" "$WORK/branch_$scheme.md" \
-        "$WORK/calibration/$scheme/tau.json"; do
+    for file in "$WORK/rank_$name.json" "$WORK/rank_$name.md" "$WORK/branch_$name.json" "$WORK/branch_$name.md" \
+        "$WORK/calibration/$name/tau.json"; do
         [ -f "$file" ] && cp "$file" "$kept.partial/"
     done
-    jiti="$WORK/jiti_$scheme"
+    jiti="$WORK/jiti_$name"
     if [ -f "$jiti/model.safetensors" ]; then
         rm -rf "$kept.partial/jiti" && cp -r "$jiti" "$kept.partial/jiti"
         find "$kept.partial/jiti" -name train_config.json -delete

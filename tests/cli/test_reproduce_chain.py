@@ -1,6 +1,6 @@
 """examples/reproduce/: the stage scripts rerun end to end at smoke size (the stage README's smoke pass, one
 evaluation episode per variant): collection, base training, the base's learning curve, critic training, the
-critics' ranking check on held-out episodes, calibration, the branching check, paired evaluation of all ten variants,
+critics' ranking check on held-out episodes, calibration, the branching check, paired evaluation of all twelve variants,
 results.json and the shipped checkpoint, every stage through the project's and LeRobot's own CLIs."""
 
 from __future__ import annotations
@@ -15,7 +15,9 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 STAGES = sorted((REPO / "examples" / "reproduce").glob("0*.sh"))
-VARIANTS = {"base", "random", "full", "jiti", "jiti_binary", "jiti_n16", "jiti_median", "jiti_worst", "base_unseen", "jiti_unseen"}
+VARIANTS = {"base", "random", "full", "jiti", "jiti_binary", "jiti_n16", "jiti_median", "jiti_worst", "base_unseen",
+            "jiti_unseen", "full_ensemble10", "jiti_ensemble10"}
+CRITICS = ("segment", "binary", "segment_ensemble10")
 SMOKE = {"SEEN_TASKS": "T-0", "UNSEEN_TASKS": "G-bbq_sauce", "EPISODES_PER_TASK": "2", "BASE_STEPS": "20",
          "CRITIC_STEPS": "20", "CALIBRATION_EPISODES": "1", "EVAL_EPISODES": "1", "EVAL_BATCH": "1",
          "EVAL_TASK_IDS": "[0]", "CURVE_EPISODES": "1", "HELDOUT_EPISODES_PER_TASK": "1",
@@ -49,14 +51,14 @@ def test_the_stage_scripts_rerun_end_to_end(tmp_path):
     assert base_data["total_episodes"] == len(clean) and base_data["total_frames"] == sum(e["length"] for e in clean)
     settings = json.loads((work / "data" / "corrective" / "meta" / "elegance_collection.json").read_text())
     assert settings["noise_hold"] == 8 and settings["noise_max"] == 0.15
-    for scheme in ("segment", "binary"):  # stage 3b: each critic ranked on the 8 held-out episodes
-        ranking = json.loads((work / f"rank_{scheme}.json").read_text())
+    for name in CRITICS:  # stage 3b: each critic ranked on the 8 held-out episodes
+        ranking = json.loads((work / f"rank_{name}.json").read_text())
         assert ranking["dataset"] == str(work / "data" / "heldout") and ranking["episodes"]
         assert {e["task"] for e in ranking["episodes"]} <= {"T-0", "T-1", "T-2", "T-3", "T-4", "T-5", "T-6", "T-7"}
 
-    for scheme in ("segment", "binary"):  # stage 4b: each calibrated checkpoint's candidates executed one by one
-        branch = json.loads((work / f"branch_{scheme}.json").read_text())
-        assert branch["trunks"] == [["T-0", 0]] and branch["settings"]["policy"] == str((work / f"jiti_{scheme}").resolve())
+    for name in CRITICS:  # stage 4b: each calibrated checkpoint's candidates executed one by one
+        branch = json.loads((work / f"branch_{name}.json").read_text())
+        assert branch["trunks"] == [["T-0", 0]] and branch["settings"]["policy"] == str((work / f"jiti_{name}").resolve())
         assert [len(b["outcomes"]) for b in branch["branches"]] in ([], [branch["candidates"]])
 
     results = json.loads((work / "results.json").read_text())
@@ -68,11 +70,16 @@ def test_the_stage_scripts_rerun_end_to_end(tmp_path):
     assert {(p["first"], p["second"]) for p in results["pairs"]} == {
         ("jiti", "base"), ("jiti", "full"), ("jiti", "jiti_binary"), ("jiti", "random"), ("random", "full"),
         ("jiti_n16", "jiti"),
-        ("jiti", "jiti_median"), ("jiti", "jiti_worst"), ("jiti_unseen", "base_unseen")}
+        ("jiti", "jiti_median"), ("jiti", "jiti_worst"), ("jiti_unseen", "base_unseen"),
+        ("full_ensemble10", "full"), ("full_ensemble10", "random"), ("jiti_ensemble10", "jiti"), ("jiti_ensemble10", "base")}
     assert all(p["esr"]["pairs"] == 1 for p in results["pairs"])
     commands = results["provenance"]["commands"]
     assert set(commands) == VARIANTS and all(c.startswith("lerobot-eval ") for c in commands.values())
     assert "--policy.num_candidates=16" in commands["jiti_n16"]
+    for name, heads in (("segment", 2), ("segment_ensemble10", 10)):  # stage 3 gave each critic its Q heads
+        config = json.loads((work / f"jiti_{name}" / "config.json").read_text())
+        assert config["critic_ensemble_size"] == heads and config["reward_scheme"] == "segment"
+    assert "jiti_segment_ensemble10" in commands["full_ensemble10"] and "--policy.mode=full" in commands["full_ensemble10"]
     assert "--policy.mode=full" in commands["full"] and "libero_elegant_unseen" in commands["jiti_unseen"]
     assert all("--env.task_ids=[0]" in c.replace("\\", "") for c in commands.values())  # one lerobot-eval per task
 

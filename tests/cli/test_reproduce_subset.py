@@ -66,6 +66,17 @@ def test_stage_5_refuses_a_variant_name_it_does_not_have(tmp_path):
     assert not (tmp_path / "eval").exists()  # refused before any evaluation started
 
 
+def test_the_critic_stages_refuse_a_critic_name_they_cannot_read(tmp_path):
+    for name, reason in (("segmnt", "a critic's name is segment or binary"),
+                         ("segment_ensemble", "the suffix must be _ensemble<E>"),
+                         ("segment_heads10", "the suffix must be _ensemble<E>")):
+        for stage in ("03_train_critic.sh", "03b_rank_critic.sh", "04_calibrate.sh"):
+            result = _stage(stage, tmp_path, CRITICS=name)
+            assert result.returncode == 2, (stage, name, result.stderr[-2000:])
+            assert f"CRITICS names '{name}': {reason}" in result.stderr, (stage, name, result.stderr[-2000:])
+    assert not (tmp_path / "work" / "critic_segmnt").exists()  # refused before lerobot-train started
+
+
 def test_a_subset_resumes_in_its_own_folder_and_stage_6_tests_only_its_pairs(tmp_path):
     eval_dir = _completed_eval_dir(tmp_path)
     resumed = _stage("05_evaluate.sh", tmp_path, VARIANTS=",".join(SUBSET), EVAL_DIR=str(eval_dir))
