@@ -4,7 +4,7 @@
 # the learning curve (JSON, table, plot) and every checkpoint's per-episode evaluation log, gzipped; after
 # stages 3-4, per critic: its training diagnostics (the logged lines), its ranking check (stage 3b) and the
 # calibrated, self-contained JITI checkpoint (critic + embedded base, ~9 MB; the base is the same file as
-# base/ when both are the newest, one blob in git) with its tau.json, which is all
+# base/ when both are the newest, one blob in git; none over KEEP_CHECKPOINT_MB) with its tau.json, which is all
 # stage 5 needs; after stage 5, every finished task of every variant (logs gzipped). restore_progress.sh puts
 # it back into a fresh $WORK. Goes to examples/reproduce/progress/ (PROGRESS= to change); run it after any stage from 2 on,
 # commit the folder.
@@ -12,6 +12,10 @@
 # (a run continued from the kept weights starts a fresh optimizer; with $WORK kept, stage 2 resumes exactly).
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
 progress="${PROGRESS:-$repo/examples/reproduce/progress}"
+# the largest calibrated checkpoint kept in git (MB, the folder without its train_config.json): the 2-head critics
+# with their embedded base are ~9 MB; a wider one (e.g. segment_ensemble10, 18 MB) is left out with a notice
+KEEP_CHECKPOINT_MB="${KEEP_CHECKPOINT_MB:-10}"
+[[ "$KEEP_CHECKPOINT_MB" =~ ^[0-9]+$ ]] || { echo "KEEP_CHECKPOINT_MB must be a whole number of MB (got '$KEEP_CHECKPOINT_MB')" >&2; exit 2; }
 mkdir -p "$progress"
 last="$(ls -d "$WORK"/base/checkpoints/[0-9]* 2>/dev/null | sort | tail -1 || true)"
 if [ -n "$last" ]; then
@@ -58,8 +62,14 @@ for name in $CRITICS; do
     done
     jiti="$WORK/jiti_$name"
     if [ -f "$jiti/model.safetensors" ]; then
-        rm -rf "$kept.partial/jiti" && cp -r "$jiti" "$kept.partial/jiti"
-        find "$kept.partial/jiti" -name train_config.json -delete
+        size="$(du -sb --exclude=train_config.json "$jiti" | cut -f1)"
+        if [ "$size" -le $((KEEP_CHECKPOINT_MB * 1000000)) ]; then
+            rm -rf "$kept.partial/jiti" && cp -r "$jiti" "$kept.partial/jiti"
+            find "$kept.partial/jiti" -name train_config.json -delete
+        else
+            echo "jiti_$name is $((size / 1000000)) MB, over KEEP_CHECKPOINT_MB=$KEEP_CHECKPOINT_MB: not kept (its diagnostics" \
+                "and tau.json are); stages 3-4 rebuild it from the re-collected data, or raise KEEP_CHECKPOINT_MB" >&2
+        fi
     fi
     if [ -n "$(ls -A "$kept.partial")" ]; then  # a $WORK without this critic keeps what was saved before
         rm -rf "$kept" && mv "$kept.partial" "$kept"

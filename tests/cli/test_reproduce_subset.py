@@ -154,3 +154,24 @@ def test_save_then_restore_carries_evaluated_tasks_and_the_critic_to_a_fresh_wor
     assert again.returncode == 0, again.stderr[-2000:]
     assert (progress / "critic_segment" / "training_log.txt").exists()
     assert (progress / "eval" / "full" / "tasks" / "0" / "eval_info.json").exists()
+
+
+def test_save_progress_leaves_out_a_calibrated_checkpoint_over_the_size_limit(tmp_path):
+    """A calibrated checkpoint larger than KEEP_CHECKPOINT_MB is not copied into PROGRESS (git keeps small files
+    only), with a notice naming it; its tau.json still is, and one within the limit is kept."""
+    work, progress = tmp_path / "work", tmp_path / "progress"
+    for name, size in (("segment", 600_000), ("segment_ensemble10", 1_400_000)):
+        (work / f"jiti_{name}").mkdir(parents=True)
+        (work / f"jiti_{name}" / "model.safetensors").write_bytes(b"w" * size)
+        (work / "calibration" / name).mkdir(parents=True)
+        (work / "calibration" / name / "tau.json").write_text('{"tau": 1.5}')
+    settings = dict(PROGRESS=str(progress), CRITICS="segment segment_ensemble10", KEEP_CHECKPOINT_MB="1")
+    saved = _stage("save_progress.sh", tmp_path, **settings)
+    assert saved.returncode == 0, saved.stderr[-2000:]
+    assert (progress / "critic_segment" / "jiti" / "model.safetensors").stat().st_size == 600_000
+    assert not (progress / "critic_segment_ensemble10" / "jiti").exists()
+    assert (progress / "critic_segment_ensemble10" / "tau.json").read_text() == '{"tau": 1.5}'
+    assert "jiti_segment_ensemble10 is 1 MB, over KEEP_CHECKPOINT_MB=1: not kept" in saved.stderr
+
+    refused = _stage("save_progress.sh", tmp_path, **settings | {"KEEP_CHECKPOINT_MB": "ten"})
+    assert refused.returncode == 2 and "KEEP_CHECKPOINT_MB must be a whole number" in refused.stderr
