@@ -5,7 +5,6 @@
 # per-episode values ($WORK/rank_<critic>.json / .md). Seconds per critic after the base's features.
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
 for name in $CRITICS; do
-    critic_scheme "$name" >/dev/null
     [ -f "$WORK/rank_$name.json" ] && continue
     lerobot-jiti-report rank --policy.path "$(critic_checkpoint "$name")" --dataset.root "$WORK/data/heldout" \
         --window "${RANK_WINDOW:-20}" --output "$WORK/rank_$name.json"

@@ -7,8 +7,7 @@
 # tau. Each critic is calibrated on its own q values (the segment and binary critics' q scales differ).
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
 for name in $CRITICS; do
-    critic_scheme "$name" >/dev/null
-    critic="$(critic_checkpoint "$name")" calibrated="$WORK/jiti_$name" out="$WORK/calibration/$name"
+    critic="$(critic_checkpoint "$name")" calibrated="$(calibrated_checkpoint "$name")" out="$WORK/calibration/$name"
     eval_jiti_per_task "$out" libero_elegant "${CALIBRATION_EPISODES:-10}" --policy.path="$critic" \
         --policy.device="${DEVICE:-cpu}" --policy.mode=jiti --policy.threshold=inf \
         --policy.num_candidates="$NUM_CANDIDATES" --env.init_states=false --env.hard_reset=true --seed=77

@@ -11,6 +11,5 @@ flags=(--env.task=libero_elegant --env.task_ids="${BRANCH_TASK_IDS:-0-7}" --init
     --branch_steps="${BRANCH_STEPS:-48,120}" --seed="$EVAL_SEED")
 [ -n "${BRANCH_EPISODE_LENGTH:-}" ] && flags+=(--env.episode_length="$BRANCH_EPISODE_LENGTH")
 for name in $CRITICS; do
-    critic_scheme "$name" >/dev/null
-    lerobot-jiti-report branch --policy.path="$WORK/jiti_$name" "${flags[@]}" --output="$WORK/branch_$name.json"
+    lerobot-jiti-report branch --policy.path="$(calibrated_checkpoint "$name")" "${flags[@]}" --output="$WORK/branch_$name.json"
 done

@@ -41,7 +41,8 @@ NUM_CANDIDATES="${NUM_CANDIDATES:-8}"
 # The critics stages 3-4b train, check and calibrate, by name: a reward scheme (`segment`: the method; `binary`: the
 # ablation), optionally with `_ensemble<E>` for E Q heads instead of the recipe's 2 (selection and TD targets take
 # their minimum: the SAC-N pessimism of An et al. 2021, against an argmax that finds the heads' over-estimates),
-# e.g. CRITICS=segment_ensemble10. critic_scheme / critic_heads read a name (and refuse a malformed one).
+# e.g. CRITICS=segment_ensemble10. critic_scheme / critic_heads read a name; every name is checked once, below,
+# so a malformed one is refused before any stage starts its work.
 CRITICS="${CRITICS:-segment binary segment_ensemble10}"
 critic_scheme() {
     critic_heads "$1" >/dev/null || return 2
@@ -58,6 +59,7 @@ critic_heads() {
     fi
     echo "$heads"
 }
+for _critic in $CRITICS; do critic_scheme "$_critic" >/dev/null || exit 2; done
 EVAL_TASK_IDS="${EVAL_TASK_IDS:-}"              # e.g. [0] to evaluate only the suites' first task (smoke runs)
 TASK_FLAG=()
 if [ -n "$EVAL_TASK_IDS" ]; then TASK_FLAG=(--env.task_ids="$EVAL_TASK_IDS"); fi
@@ -154,10 +156,11 @@ print(",".join(str(i) for i in range(len(tasks.SUITES[sys.argv[2]]))))' "$repo/l
 }
 
 BASE="$WORK/base/checkpoints/last/pretrained_model"
-# critic_checkpoint NAME: the trained critic NAME of CRITICS (stage 3); $WORK/jiti_NAME is it with its calibrated
-# tau / k (stage 4): what `lerobot-eval --policy.path=...` runs as JITI.
+# critic_checkpoint NAME: the trained critic NAME of CRITICS (stage 3); calibrated_checkpoint NAME: it with its
+# calibrated tau / k (stage 4), what `lerobot-eval --policy.path=...` runs as JITI.
 critic_checkpoint() { echo "$WORK/critic_$1/checkpoints/last/pretrained_model"; }
-JITI_SEGMENT="$WORK/jiti_segment"
-JITI_BINARY="$WORK/jiti_binary"
-JITI_SEGMENT_ENSEMBLE10="$WORK/jiti_segment_ensemble10"
+calibrated_checkpoint() { echo "$WORK/jiti_$1"; }
+JITI_SEGMENT="$(calibrated_checkpoint segment)"
+JITI_BINARY="$(calibrated_checkpoint binary)"
+JITI_SEGMENT_ENSEMBLE10="$(calibrated_checkpoint segment_ensemble10)"
 mkdir -p "$WORK"

@@ -42,7 +42,7 @@ done
 for kept in "$progress"/critic_*; do
     [ -d "$kept" ] || continue
     name="${kept##*/critic_}"
-    [ -d "$kept/jiti" ] && copy_missing "$kept/jiti" "$WORK/jiti_$name"
+    [ -d "$kept/jiti" ] && copy_missing "$kept/jiti" "$(calibrated_checkpoint "$name")"
     [ -f "$kept/tau.json" ] && [ ! -f "$WORK/calibration/$name/tau.json" ] &&
         mkdir -p "$WORK/calibration/$name" && cp "$kept/tau.json" "$WORK/calibration/$name/tau.json"
     for file in "$kept/rank_$name.json" "$kept/rank_$name.md" "$kept/branch_$name.json" "$kept/branch_$name.md"; do

@@ -60,7 +60,7 @@ for name in $CRITICS; do
         "$WORK/calibration/$name/tau.json"; do
         [ -f "$file" ] && cp "$file" "$kept.partial/"
     done
-    jiti="$WORK/jiti_$name"
+    jiti="$(calibrated_checkpoint "$name")"
     if [ -f "$jiti/model.safetensors" ]; then
         size="$(du -sb --exclude=train_config.json "$jiti" | cut -f1)"
         if [ "$size" -le $((KEEP_CHECKPOINT_MB * 1000000)) ]; then
