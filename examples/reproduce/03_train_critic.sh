@@ -15,13 +15,17 @@ source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
 for name in $CRITICS; do
     scheme="$(critic_scheme "$name")"
     heads="$(critic_heads "$name")"
+    time_scale="$(critic_time_scale "$name")"
+    time_flag=()
+    [ -z "$time_scale" ] || time_flag=(--policy.critic_time_scale="$time_scale")
     out="$WORK/critic_$name" data="$WORK/data/critic" repo_id="local/libero_elegant_critic"
     [ -f "$out/checkpoints/last/pretrained_model/model.safetensors" ] && continue
     [ "$scheme" = binary ] && { data="$WORK/data/critic_binary"; repo_id="local/libero_elegant_critic_binary"; }
     rm -rf "$out"
     lerobot-train --config_path="$repo/policies/jiti_critic_train_state.json" \
         --policy.base_policy_path="$BASE" --policy.device="${DEVICE:-cpu}" \
-        --policy.reward_scheme="$scheme" --policy.critic_ensemble_size="$heads" --policy.num_candidates="$NUM_CANDIDATES" \
+        --policy.reward_scheme="$scheme" --policy.critic_ensemble_size="$heads" "${time_flag[@]}" \
+        --policy.num_candidates="$NUM_CANDIDATES" \
         --dataset.repo_id="$repo_id" --dataset.root="$data" \
         --steps="$CRITIC_STEPS" --save_freq="$CRITIC_STEPS" --log_freq=200 --num_workers=1 \
         --output_dir="$out" --wandb.enable=false >"$WORK/critic_$name.log" 2>&1 \

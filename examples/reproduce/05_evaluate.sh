@@ -7,7 +7,8 @@
 # JITI with the binary-reward critic (its own calibration), JITI with N = 16 candidates (same tau / k), JITI
 # with median / worst Q (case study), base / JITI on the unseen objects, and Full-Guidance / JITI with the
 # 10-head segment critic (segment_ensemble10 of CRITICS: its minimum over more heads against the argmax's
-# over-estimates). The ablations run on the first
+# over-estimates) and with the segment critic that also reads the elapsed time (segment_time: the time left
+# under the step limit, against Full-Guidance's hold-on time-outs). The ablations run on the first
 # ABLATION_EPISODES init states of each task (by default 20, a subset of the main episodes, still paired). Each
 # task of a variant is its own lerobot-eval run (eval_jiti_per_task in common.sh), so a stopped stage resumes
 # at the task it was on. VARIANTS (comma-separated names of ALL_VARIANTS, default all; another name is refused
@@ -38,3 +39,5 @@ evaluate jiti_median "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT" --policy.sele
 evaluate jiti_worst "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT" --policy.selection=worst
 evaluate full_ensemble10 "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_ENSEMBLE10" --policy.mode=full
 evaluate jiti_ensemble10 "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_ENSEMBLE10"
+evaluate full_time "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_TIME" --policy.mode=full
+evaluate jiti_time "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_TIME"

@@ -7,8 +7,9 @@ a violation. This measures exactly that on episodes written by `lerobot-jiti-col
 - each episode's key moment is its first violation (a violation episode) or its release (an elegant one:
   task-successful, every criterion met); episodes with neither are left out;
 - the recorded chunks starting in the `window` frames before that moment (each `critic_chunk_length` long,
-  inside the episode) are scored by the critic on the frozen base's features of their first frame, exactly as
-  at training (`JitiPolicy.features.of_frame`, the critic's min-ensemble);
+  inside the episode) are scored by the critic on the frozen base's features of their first frame (with its
+  `frame_index` as the elapsed time, for a critic with `critic_time_scale`), exactly as at training
+  (`JitiPolicy.features.of_frame` and `critic_input`, the critic's min-ensemble);
 - per task, the AUC is the probability that an elegant episode's mean Q over its window exceeds a violation
   episode's (Mann-Whitney, ties count half): 1.0 ranks every elegant episode first, 0.5 is chance. The same
   over single chunks (`auc_chunks`) and per violated criterion are reported too.
@@ -92,8 +93,9 @@ def critic_values(policy, preprocessor, dataset, starts: list[int], batch_size: 
     normalized = normalize_actions(preprocessor, actions)  # (T, D) in the base's action space
     values: dict[int, float] = {}
     for chunk_starts in _batches(sorted(set(starts)), batch_size):
-        batch = preprocessor(default_collate([dataset[i] for i in chunk_starts]))
-        features = policy.features.of_frame(batch)  # (B, F)
+        frames = default_collate([dataset[i] for i in chunk_starts])
+        elapsed = frames["frame_index"].reshape(-1)  # (B,) steps since the episode began, as in training
+        features = policy.features.critic_input(policy.features.of_frame(preprocessor(frames)), elapsed)
         chunks = torch.stack([normalized[i : i + chunk_length] for i in chunk_starts]).unsqueeze(1)  # (B, 1, K, D)
         scores = policy.critic.score(features, chunks.to(features.device))[:, 0]
         values.update(zip(chunk_starts, scores.cpu().tolist(), strict=True))

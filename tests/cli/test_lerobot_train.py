@@ -122,6 +122,37 @@ def test_two_processes_share_one_feature_cache(tiny_smolvla, reward_dataset, tmp
     assert (tmp_path / "train" / "checkpoints" / "000004" / "pretrained_model" / "model.safetensors").is_file()
 
 
+def test_a_critic_reading_elapsed_time_trains_and_evaluates_through_the_clis(tiny_smolvla, reward_dataset, tmp_path):
+    """`--policy.critic_time_scale` through lerobot-train (the checkpoint keeps it: its Q network reads one input
+    more, and its model card says so) and lerobot-eval (full guidance: every decision scored); a scale that is
+    not a positive number of steps is refused in one line."""
+    output_dir = tmp_path / "train"
+    trained = call_lerobot_script(
+        lerobot_train_main, "--policy.type=jiti", *jiti_train_args(tiny_smolvla, reward_dataset, tmp_path),
+        "--policy.critic_time_scale=20", f"--output_dir={output_dir}", "--batch_size=8", "--steps=2",
+        "--save_freq=2")
+    assert trained.returncode == 0, trained.stderr[-4000:]
+    checkpoint = output_dir / "checkpoints" / "last" / "pretrained_model"
+    assert json.loads((checkpoint / "config.json").read_text())["critic_time_scale"] == 20
+    plain_input = json.loads((checkpoint / "config.json").read_text())["critic_feature_dim"]
+    assert load_file(checkpoint / "model.safetensors")["critic.refinement.net.0.weight"].shape == (plain_input + 1,)
+    assert "| elapsed-time input | steps since reset / 20.0" in (checkpoint / "README.md").read_text()
+
+    eval_dir = tmp_path / "eval"
+    evaluated = call_lerobot_script(
+        lerobot_eval_main, f"--policy.path={checkpoint}", "--policy.device=cpu", "--policy.mode=full",
+        f"--policy.stats_dir={eval_dir}", "--env.type=jiti_reach", "--env.episode_length=20", "--eval.n_episodes=1",
+        "--eval.batch_size=1", "--eval.use_async_envs=false", f"--output_dir={eval_dir}")
+    assert evaluated.returncode == 0, evaluated.stderr[-4000:]
+    (episode,) = [json.loads(line) for line in (eval_dir / "jiti_episodes.jsonl").read_text().splitlines()]
+    assert episode["steps"] == [0, 10] and episode["interventions"] == 2 and all(math.isfinite(q) for q in episode["q"])
+
+    refused = call_lerobot_script(
+        lerobot_train_main, "--policy.type=jiti", *jiti_train_args(tiny_smolvla, reward_dataset, tmp_path),
+        "--policy.critic_time_scale=-5", f"--output_dir={tmp_path / 'refused'}", "--steps=1")
+    assert refused.returncode != 0 and "--policy.critic_time_scale must be a positive number" in refused.stderr
+
+
 def _readme_command(starts_with: str) -> list[str]:
     """The README's shell command that starts with `starts_with` (backslash continuations joined), as argv."""
     import shlex

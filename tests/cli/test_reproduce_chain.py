@@ -1,6 +1,6 @@
 """examples/reproduce/: the stage scripts rerun end to end at smoke size (the stage README's smoke pass, one
 evaluation episode per variant): collection, base training, the base's learning curve, critic training, the
-critics' ranking check on held-out episodes, calibration, the branching check, paired evaluation of all twelve variants,
+critics' ranking check on held-out episodes, calibration, the branching check, paired evaluation of all fourteen variants,
 results.json and the shipped checkpoint, every stage through the project's and LeRobot's own CLIs."""
 
 from __future__ import annotations
@@ -16,8 +16,8 @@ import pytest
 REPO = Path(__file__).resolve().parents[2]
 STAGES = sorted((REPO / "examples" / "reproduce").glob("0*.sh"))
 VARIANTS = {"base", "random", "full", "jiti", "jiti_binary", "jiti_n16", "jiti_median", "jiti_worst", "base_unseen",
-            "jiti_unseen", "full_ensemble10", "jiti_ensemble10"}
-CRITICS = ("segment", "binary", "segment_ensemble10")
+            "jiti_unseen", "full_ensemble10", "jiti_ensemble10", "full_time", "jiti_time"}
+CRITICS = ("segment", "binary", "segment_ensemble10", "segment_time")
 SMOKE = {"SEEN_TASKS": "T-0", "UNSEEN_TASKS": "G-bbq_sauce", "EPISODES_PER_TASK": "2", "BASE_STEPS": "20",
          "CRITIC_STEPS": "20", "CALIBRATION_EPISODES": "1", "EVAL_EPISODES": "1", "EVAL_BATCH": "1",
          "EVAL_TASK_IDS": "[0]", "CURVE_EPISODES": "1", "HELDOUT_EPISODES_PER_TASK": "1",
@@ -71,14 +71,17 @@ def test_the_stage_scripts_rerun_end_to_end(tmp_path):
         ("jiti", "base"), ("jiti", "full"), ("jiti", "jiti_binary"), ("jiti", "random"), ("random", "full"),
         ("jiti_n16", "jiti"),
         ("jiti", "jiti_median"), ("jiti", "jiti_worst"), ("jiti_unseen", "base_unseen"),
-        ("full_ensemble10", "full"), ("full_ensemble10", "random"), ("jiti_ensemble10", "jiti"), ("jiti_ensemble10", "base")}
+        ("full_ensemble10", "full"), ("full_ensemble10", "random"), ("jiti_ensemble10", "jiti"), ("jiti_ensemble10", "base"),
+        ("full_time", "full"), ("full_time", "random"), ("jiti_time", "jiti"), ("jiti_time", "base")}
     assert all(p["esr"]["pairs"] == 1 for p in results["pairs"])
     commands = results["provenance"]["commands"]
     assert set(commands) == VARIANTS and all(c.startswith("lerobot-eval ") for c in commands.values())
     assert "--policy.num_candidates=16" in commands["jiti_n16"]
-    for name, heads in (("segment", 2), ("segment_ensemble10", 10)):  # stage 3 gave each critic its Q heads
-        config = json.loads((work / f"jiti_{name}" / "config.json").read_text())
+    for name, heads, time_scale in (("segment", 2, None), ("segment_ensemble10", 10, None), ("segment_time", 2, 520)):
+        config = json.loads((work / f"jiti_{name}" / "config.json").read_text())  # stage 3's heads and time input
         assert config["critic_ensemble_size"] == heads and config["reward_scheme"] == "segment"
+        assert config["critic_time_scale"] == time_scale
+    assert "jiti_segment_time" in commands["jiti_time"] and "--policy.mode=full" in commands["full_time"]
     assert "jiti_segment_ensemble10" in commands["full_ensemble10"] and "--policy.mode=full" in commands["full_ensemble10"]
     assert "--policy.mode=full" in commands["full"] and "libero_elegant_unseen" in commands["jiti_unseen"]
     assert all("--env.task_ids=[0]" in c.replace("\\", "") for c in commands.values())  # one lerobot-eval per task

@@ -94,3 +94,24 @@ def test_rank_cli_on_the_shipped_critic_agrees_with_a_direct_computation(tmp_pat
 def test_rank_cli_refuses_a_dataset_without_verdicts(tmp_path):
     result = call_main(report_main, "rank", f"--policy.path={JITI}", f"--dataset.root={tmp_path}")  # the installed one: above
     assert result.returncode == 2 and "needs the monitors' verdicts per episode" in result.stderr
+
+
+@pytest.mark.parametrize("time_scale", [None, 24.0], ids=["features", "features+elapsed-time"])
+def test_ranked_chunks_are_scored_as_training_scores_them(time_scale, tiny_smolvla, reward_dataset, tmp_path):
+    """critic_values (what `rank` reports) gives each recorded chunk the Q that critic training computes for the
+    same frame and chunk: the same features and, for a critic with the elapsed-time input, the same time."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from lerobot_jiti.critic.ranking import critic_values
+    from lerobot_jiti.policies.jiti.base_loading import load_processors
+    from tests.policies.test_critic_training import REPO_ID, make_policy, training_batch
+
+    policy = make_policy(tiny_smolvla, reward_dataset, tmp_path / "cache", critic_time_scale=time_scale).eval()
+    batch = training_batch(policy, reward_dataset, batch_size=96)
+    transitions = policy.training_data.transitions(batch)
+    inside = transitions.has_next  # chunks that lie inside their episode, as rank's windows do
+    trained = policy.critic.score(transitions.features[inside], transitions.actions[inside].unsqueeze(1))[:, 0]
+    preprocessor, _ = load_processors(tiny_smolvla, device="cpu")
+    starts = batch["index"].long()[inside].tolist()
+    ranked = critic_values(policy, preprocessor, LeRobotDataset(REPO_ID, root=reward_dataset), starts)
+    torch.testing.assert_close(torch.tensor([ranked[s] for s in starts]), trained, atol=1e-4, rtol=1e-4)

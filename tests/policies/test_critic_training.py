@@ -192,6 +192,8 @@ def test_optimizer_groups_carry_the_papers_learning_rates(tiny_smolvla):
         ({"history_window": 0}, r"^--policy\.history_window \(k\) must be >= 1, got 0$"),
         ({"threshold": float("nan")}, r"^--policy\.threshold \(tau\) must be >= 0, got nan$"),
         ({"perturbation_scale": 0.0}, r"^--policy\.perturbation_scale must be > 0, got 0\.0$"),
+        ({"critic_time_scale": 0.0}, r"^--policy\.critic_time_scale must be a positive number of env steps"),
+        ({"critic_time_scale": float("nan")}, r"^--policy\.critic_time_scale must be a positive number"),
     ],
 )
 def test_contradictory_training_settings_are_refused(settings, message):
@@ -286,8 +288,11 @@ def _binary_table(episode_index: list[int], successful: set[int], discount: floa
     from lerobot_jiti.policies.jiti.training import FrameTable
 
     episodes = np.asarray(episode_index)
+    starts = np.r_[True, episodes[1:] != episodes[:-1]]
+    frames = np.arange(len(episodes)) - np.maximum.accumulate(np.where(starts, np.arange(len(episodes)), 0))
     rewards = binary_rewards(episodes, successful)
     return FrameTable(rewards=torch.from_numpy(rewards), episode_index=torch.from_numpy(episodes),
+                      frame_index=torch.from_numpy(frames),
                       mc_returns=torch.from_numpy(monte_carlo_returns(rewards, episodes, discount)),
                       actions=torch.zeros(len(episodes), 2))
 
@@ -313,10 +318,12 @@ def test_binary_chunk_reward_counts_the_success_of_the_dataset_last_frame_once()
     torch.testing.assert_close(rewards + discount**k * bootstrap, table.mc_returns, atol=1e-5, rtol=1e-5)
 
 
-def test_cached_and_live_training_give_the_same_loss(tiny_smolvla, reward_dataset, tmp_path):
+@pytest.mark.parametrize("time_scale", [None, 24.0], ids=["features", "features+elapsed-time"])
+def test_cached_and_live_training_give_the_same_loss(time_scale, tiny_smolvla, reward_dataset, tmp_path):
     """The feature cache and the live base give the same Cal-QL loss on one batch, the chunks that end their
-    episode (no s_{t+K}) included: both use s_t's features in place of the missing next state."""
-    policy = make_policy(tiny_smolvla, reward_dataset, tmp_path / "cache")
+    episode (no s_{t+K}) included: both use s_t's features (and its elapsed time) in place of the missing next
+    state."""
+    policy = make_policy(tiny_smolvla, reward_dataset, tmp_path / "cache", critic_time_scale=time_scale)
     batch = training_batch(policy, reward_dataset, batch_size=96)
     assert (~batch["observation.state_is_pad"][:, 1]).any() and batch["observation.state_is_pad"][:, 1].any()
     torch.manual_seed(0)
@@ -327,3 +334,27 @@ def test_cached_and_live_training_give_the_same_loss(tiny_smolvla, reward_datase
     torch.testing.assert_close(live_loss, cached_loss, atol=1e-4, rtol=1e-4)
     for key in ("td_loss", "cql_diff", "q_policy"):
         assert live_info[key] == pytest.approx(cached_info[key], rel=1e-4, abs=1e-4), key
+
+
+def test_the_time_input_is_each_end_s_frame_index_over_the_scale(tiny_smolvla, reward_dataset, tmp_path):
+    """With critic_time_scale, s_t's input ends with frame_index / scale and s_{t+K}'s with (frame_index + K) /
+    scale, or s_t's own where the chunk ends its episode; the observation's features before it are the cache's,
+    and the feature cache is the same file as without the time input (the time is appended, never cached)."""
+    plain = make_policy(tiny_smolvla, reward_dataset, tmp_path / "cache")
+    policy = make_policy(tiny_smolvla, reward_dataset, tmp_path / "cache", critic_time_scale=24.0)
+    assert len(list((tmp_path / "cache").glob("*.safetensors"))) == 1
+    assert policy.training_data.feature_cache.fingerprint == plain.training_data.feature_cache.fingerprint
+    batch = training_batch(policy, reward_dataset, batch_size=96)
+    transitions = policy.training_data.transitions(batch)
+    index = batch["index"].long()
+    frames = LeRobotDataset(REPO_ID, root=reward_dataset).hf_dataset.with_format("numpy")["frame_index"]
+    frame = torch.as_tensor(frames[index.numpy()], dtype=torch.float32)  # each s_t's step in its episode
+    assert frame.max() > 3
+    has_next = ~batch["observation.state_is_pad"][:, 1]
+    assert has_next.any() and (~has_next).any()
+    torch.testing.assert_close(transitions.features[:, -1], frame / 24.0)
+    torch.testing.assert_close(transitions.next_features[:, -1], torch.where(has_next, frame + 3, frame) / 24.0)
+    cache = policy.training_data.feature_cache.features
+    torch.testing.assert_close(transitions.features[:, :-1], cache[index])
+    torch.testing.assert_close(transitions.next_features[has_next, :-1], cache[index[has_next] + 3])
+    assert plain.training_data.transitions(batch).features.shape[1] == transitions.features.shape[1] - 1

@@ -84,6 +84,37 @@ def test_an_episode_decides_alike_in_any_batch(tiny_smolvla, selection):
     assert [s["chosen_index"] for s in alone.episode_statistics] == [s["chosen_index"] for s in together.episode_statistics]
 
 
+def test_the_critic_reads_the_steps_since_reset_with_a_time_scale(tiny_smolvla, monkeypatch):
+    """With critic_time_scale the critic's input is the observation's features with t / scale appended, t the
+    steps executed since reset() at each decision (0, 10, 20 for a base executing 10 rows); a reset restarts it."""
+    policy = make_policy(tiny_smolvla, mode="full", num_candidates=3, critic_time_scale=40.0)
+    assert policy.critic.feature_dim == policy.features.dim + 1
+    seen = []
+    score = policy.critic.score
+    monkeypatch.setattr(policy.critic, "score", lambda features, candidates: seen.append(features) or score(
+        features, candidates))
+    batch = smolvla_batch(tiny_smolvla)
+    run_decisions(policy, batch, 25)
+    run_decisions(policy, batch, 1)
+    assert [f[:, -1].tolist() for f in seen] == [[0.0, 0.0], [0.25, 0.25], [0.5, 0.5], [0.0, 0.0]]
+    features = policy.features.of_encoding(policy.sampler.encode(policy.sampler.observe(dict(batch))), batch)
+    torch.testing.assert_close(seen[-1][:, :-1], features)  # the observation's features themselves, unchanged
+
+
+def test_without_a_time_scale_the_critic_reads_the_features_alone(tiny_smolvla):
+    policy = make_policy(tiny_smolvla, mode="full", num_candidates=3)
+    assert policy.critic.feature_dim == policy.features.dim
+
+
+def test_predict_action_chunk_is_refused_for_a_critic_reading_elapsed_time(tiny_smolvla):
+    """The async server's entry point executes an unknown number of a chunk's rows, so the step count the
+    critic reads would drift silently: refused, naming what works."""
+    policy = make_policy(tiny_smolvla, critic_time_scale=40.0)
+    with pytest.raises(ValueError, match="predict_action_chunk cannot know.*select_action"):
+        policy.predict_action_chunk(smolvla_batch(tiny_smolvla))
+    assert make_policy(tiny_smolvla).predict_action_chunk(smolvla_batch(tiny_smolvla)).shape[1] == 10
+
+
 def test_off_mode_equals_the_base_policy(tiny_smolvla):
     policy = make_policy(tiny_smolvla, mode="off", num_candidates=1)
     batch = smolvla_batch(tiny_smolvla)

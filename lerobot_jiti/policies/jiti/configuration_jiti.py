@@ -136,6 +136,12 @@ class JitiConfig(PreTrainedConfig):
     critic_ensemble_size: int = 2
     # LayerNorm in the Q heads (stabilises offline Q-learning).
     critic_layer_norm: bool = True
+    # Elapsed-time input: when set, the critic also reads t / critic_time_scale, t the env steps since the
+    # episode began (the dataset's `frame_index` in training; steps executed since `reset()` when acting), so its
+    # values can depend on the time left under an episode's step limit (Pardo et al. 2018, "Time Limits in
+    # Reinforcement Learning": without it, the same state early and near the limit must get one value). Use the
+    # env's step budget (LIBERO-Elegant: 520, its longest task's, T-4). None: no time input (the paper's critic).
+    critic_time_scale: float | None = None
     # Size of the state features, filled in from the base at construction and checked when loading a
     # critic; leave unset.
     critic_feature_dim: int | None = None
@@ -347,6 +353,11 @@ class JitiConfig(PreTrainedConfig):
         _as_settings_error(check_trigger_settings, self.history_window, self.threshold)
         if self.critic_ensemble_size < 1:
             raise JitiSettingsError(f"--policy.critic_ensemble_size must be >= 1, got {self.critic_ensemble_size}")
+        if self.critic_time_scale is not None and not self.critic_time_scale > 0:
+            raise JitiSettingsError(
+                f"--policy.critic_time_scale must be a positive number of env steps (e.g. the episode's step budget), "
+                f"got {self.critic_time_scale}; leave it unset for a critic without the elapsed-time input"
+            )
         if not self.critic_hidden_dims or any(d < 1 for d in self.critic_hidden_dims):
             raise JitiSettingsError(f"--policy.critic_hidden_dims must be positive sizes, got {self.critic_hidden_dims}")
         _as_settings_error(check_perturbation_scale, self.perturbation_scale)

@@ -4,7 +4,9 @@ Either the frozen base's own encoding of the observation (`critic_feature_source
 SmolVLA, the observation encoding of diffusion) or, when the base exposes none (or `observation` is asked
 for), a summary of the observation itself (`sampling/observation_features.py`). Training reads the same
 features from one-time-step frames of the dataset, and optionally the base's candidate chunks there (Cal-QL's
-policy samples with `policy_samples=base`).
+policy samples with `policy_samples=base`). With `critic_time_scale` the critic's input is those features with
+the episode's elapsed steps appended (`critic_input`): the time is not a feature of the observation, so the
+feature cache keeps the observation's features alone and every path appends the time the same way.
 """
 
 from __future__ import annotations
@@ -27,9 +29,12 @@ class CriticFeatures:
         sampler: its candidate sampler (encodes observations, decodes chunks).
         source: `auto` (the base's features where the sampler has them, else the observation summary), `base`
             or `observation`.
+        time_scale: `critic_time_scale`: elapsed env steps are divided by it and appended to the features the
+            critic reads (`critic_input`); None appends nothing.
     """
 
-    def __init__(self, base: PreTrainedPolicy, sampler: CandidateSampler, source: str):
+    def __init__(self, base: PreTrainedPolicy, sampler: CandidateSampler, source: str,
+                 time_scale: float | None = None):
         if source == "base" and not sampler.provides_features:
             raise ValueError(
                 f"--policy.critic_feature_source=base, but the {sampler.name} sampler of a {base.config.type} base "
@@ -39,11 +44,28 @@ class CriticFeatures:
         self._sampler = sampler
         use_summary = source == "observation" or (source == "auto" and not sampler.provides_features)
         self._summary = ObservationSummary(base.config.input_features) if use_summary else None
+        self._time_scale = time_scale
 
     @property
     def dim(self) -> int:
-        """F, the feature size."""
+        """F, the size of the observation's features (what the feature cache holds per frame)."""
         return self._sampler.feature_dim if self._summary is None else self._summary.feature_dim
+
+    @property
+    def input_dim(self) -> int:
+        """The size of what the critic reads: F, plus one for the elapsed time with `critic_time_scale`."""
+        return self.dim + (self._time_scale is not None)
+
+    def critic_input(self, features: Tensor, elapsed_steps: Tensor) -> Tensor:
+        """(B, input_dim) critic input from (B, F) observation features and (B,) env steps since each episode
+        began (frame t of an episode, or the t-th step since `reset()`): the features as they are, or with
+        t / critic_time_scale appended."""
+        if self._time_scale is None:
+            return features
+        elapsed = elapsed_steps.to(device=features.device, dtype=features.dtype).reshape(-1, 1)
+        if elapsed.shape[0] != features.shape[0]:
+            raise ValueError(f"{elapsed.shape[0]} elapsed-step counts for {features.shape[0]} feature rows")
+        return torch.cat([features, elapsed / self._time_scale], dim=1)
 
     @property
     def source_name(self) -> str:

@@ -80,6 +80,7 @@ Intervention* (CVPR 2026).
 | chunk length K | {config.critic_chunk_length} |
 | discount gamma | {config.discount} (gamma^K across a chunk) |
 | critic | {config.critic_refinement} refinement, {config.critic_ensemble_size} Q heads {list(config.critic_hidden_dims)} |
+| elapsed-time input | {'steps since reset / ' + str(config.critic_time_scale) + ' (act through select_action)' if config.critic_time_scale else 'none'} |
 | Cal-QL | alpha {config.cql_alpha}{' (Lagrange, gap ' + str(config.cql_target_action_gap) + ')' if config.cql_lagrange else ' (fixed)'}, calibration {config.calql_calibration}, policy samples `{config.policy_samples}` |
 | learning rates | Q {config.optimizer_lr}, refinement {config.optimizer_refinement_lr}, actor {config.optimizer_actor_lr}, temperature {config.optimizer_temperature_lr} |
 

@@ -70,10 +70,10 @@ class JitiPolicy(PreTrainedPolicy):
         self.sampler: CandidateSampler = make_sampler(
             base, config.sampler, config.allow_fallback_sampler, config.perturbation_scale
         )
-        self.features = CriticFeatures(base, self.sampler, config.critic_feature_source)
+        self.features = CriticFeatures(base, self.sampler, config.critic_feature_source, config.critic_time_scale)
         self._fill_in_from_base()
         self.critic = EleganceCritic(
-            feature_dim=self.features.dim,
+            feature_dim=self.features.input_dim,
             action_dim=self.sampler.action_dim,
             chunk_length=config.critic_chunk_length,
             hidden_dims=config.critic_hidden_dims,
@@ -229,7 +229,18 @@ class JitiPolicy(PreTrainedPolicy):
         """The chunk JITI would execute now: (B, H, D) normalized actions, H = `config.n_action_steps` (the base's
         n_action_steps, not its longer chunk_size: the rows past H are never executed, so never scored or chosen
         among). Makes one decision. LeRobot's async policy server slices this to `actions_per_chunk`: with a jiti
-        policy use actions_per_chunk <= H (a larger value gets H rows)."""
+        policy use actions_per_chunk <= H (a larger value gets H rows).
+
+        Refused for a critic with the elapsed-time input (`critic_time_scale`): the time it reads is the steps
+        executed since `reset()`, which only `select_action` sees; of a chunk returned here the caller may execute
+        any number of rows (the async server overlaps and slices them), so the time would be silently wrong."""
+        if self.config.critic_time_scale is not None:
+            raise ValueError(
+                "this jiti critic reads the episode's elapsed steps (critic_time_scale), which predict_action_chunk "
+                "cannot know (the caller decides how many of a chunk's rows execute): act through select_action "
+                "(lerobot-eval, and lerobot-rollout's synchronous inference), or use a critic trained without "
+                "--policy.critic_time_scale"
+            )
         return self._decide(self._observe(batch, kwargs))
 
     def _observe(self, batch: dict[str, Any], kwargs: dict) -> dict[str, Any]:
@@ -283,7 +294,10 @@ class JitiPolicy(PreTrainedPolicy):
                             "randomly initialised, so its choices are no better than chance. Train one with "
                             "`lerobot-train --policy.type=jiti`.")
         encoding = self.sampler.encode(batch)
-        features = None if self.controller.mode is JitiMode.OFF else self.features.of_encoding(encoding, batch)
+        features = None
+        if self.controller.mode is not JitiMode.OFF:  # every row's episode has run self._step steps so far
+            elapsed = torch.full((encoding.batch_size,), self._step, dtype=torch.float32)
+            features = self.features.critic_input(self.features.of_encoding(encoding, batch), elapsed)
         noise = self._decision_noise(batch, encoding.batch_size, selection)
         decision = decide_chunk(self.sampler, encoding, features, noise, self.controller, self._score, selection)
         if bool(decision.fell_back.any()):

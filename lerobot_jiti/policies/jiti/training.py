@@ -38,12 +38,14 @@ class FrameTable:
         rewards: (T,) rewards under the configured scheme.
         mc_returns: (T,) Monte-Carlo returns V_mu(s_t).
         episode_index: (T,) episode of each frame.
+        frame_index: (T,) each frame's step in its episode (0 at its first frame): the critic's elapsed time.
         actions: (T, D) raw (unnormalized) actions.
     """
 
     rewards: Tensor
     mc_returns: Tensor
     episode_index: Tensor
+    frame_index: Tensor
     actions: Tensor
 
     @property
@@ -117,7 +119,7 @@ def check_dataset_fits_base(dataset_meta: Any, base_config: Any) -> None:
 
 def read_frame_table(dataset: Any, reward_scheme: str, binary_success_key: str | None, discount: float) -> FrameTable:
     """Read rewards, episodes and actions of every frame of a LeRobotDataset; compute rewards and MC returns."""
-    columns = [ACTION, "episode_index", "index"]
+    columns = [ACTION, "episode_index", "frame_index", "index"]
     for key in (REWARD, binary_success_key):
         if key and key in dataset.hf_dataset.column_names:
             columns.append(key)
@@ -129,6 +131,7 @@ def read_frame_table(dataset: Any, reward_scheme: str, binary_success_key: str |
             "re-save it with LeRobot's dataset tools"
         )
     episode_index = np.asarray(table["episode_index"]).astype(np.int64)
+    frame_index = np.asarray(table["frame_index"]).astype(np.int64)
     actions = torch.from_numpy(np.asarray(table[ACTION], dtype=np.float32))
     if reward_scheme == "segment":
         rewards = np.asarray(table[REWARD], dtype=np.float32).reshape(-1)
@@ -149,6 +152,7 @@ def read_frame_table(dataset: Any, reward_scheme: str, binary_success_key: str |
         rewards=torch.from_numpy(rewards),
         mc_returns=torch.from_numpy(returns),
         episode_index=torch.from_numpy(episode_index),
+        frame_index=torch.from_numpy(frame_index),
         actions=actions,
     )
 

@@ -91,15 +91,15 @@ class CriticTrainingData:
         """The chunk transitions of a lerobot-train batch (keys shaped by the config's delta indices).
 
         Where s_{t+K} lies past the episode's end (LeRobot pads with the clamped last frame) s_t stands in for it,
-        cached or not; `has_next` masks its bootstrap out of the target.
+        cached or not, its elapsed time included; `has_next` masks its bootstrap out of the target.
         """
         config = self._config
         k = config.critic_chunk_length
         device = batch[ACTION].device
         index = batch_frame_index(batch, self.frame_table)
         has_next = next_state_mask(batch)
+        next_index = torch.where(has_next.cpu(), index + k, index)
         if self.feature_cache is not None:
-            next_index = torch.where(has_next.cpu(), index + k, index)
             cache = self.feature_cache
             features, next_features = cache.features[index].to(device), cache.features[next_index].to(device)
             candidates = next_candidates = None
@@ -112,6 +112,9 @@ class CriticTrainingData:
             next_features = without_next_state(has_next, features, next_features)
             if candidates is not None and next_candidates is not None:
                 next_candidates = without_next_state(has_next, candidates, next_candidates)
+        elapsed = self.frame_table.frame_index
+        features = self._features.critic_input(features, elapsed[index])
+        next_features = self._features.critic_input(next_features, elapsed[next_index])
         return ChunkTransitions(
             features=features,
             next_features=next_features,
