@@ -261,6 +261,24 @@ def test_critic_path_loads_weights_and_checks_the_base(tiny_smolvla, tiny_smolvl
         make_policy(
             tiny_smolvla, critic_path=str(tmp_path / "critic"), critic_chunk_length=5, mode="full", num_candidates=2
         )
+    with pytest.raises(ValueError, match="critic_time_scale: critic None vs this policy 400.0"):
+        make_policy(tiny_smolvla, critic_path=str(tmp_path / "critic"), critic_time_scale=400.0)
+
+
+def test_a_checkpoint_is_read_with_the_time_input_it_was_trained_with(tiny_smolvla, tmp_path):
+    """An override of critic_time_scale on a saved critic (lerobot-eval --policy.path=... --policy.critic_time_scale=)
+    is refused: without the input the weights would not fit, on another scale they would fit and misread time."""
+    make_policy(tiny_smolvla, critic_time_scale=520.0).save_pretrained(tmp_path / "timed")
+    make_policy(tiny_smolvla).save_pretrained(tmp_path / "plain")
+    for folder, override, trained in (("timed", 400.0, "with critic_time_scale=520.0"),
+                                      ("timed", None, "with critic_time_scale=520.0"),
+                                      ("plain", 520.0, r"without the elapsed-time input \(critic_time_scale unset\)")):
+        config = JitiConfig.from_pretrained(tmp_path / folder)
+        config.critic_time_scale = override
+        with pytest.raises(ValueError, match=f"trained {trained}, so --policy.critic_time_scale={override} cannot"):
+            JitiPolicy.from_pretrained(tmp_path / folder, config=config)
+    config = JitiConfig.from_pretrained(tmp_path / "timed")
+    assert JitiPolicy.from_pretrained(tmp_path / "timed", config=config).config.critic_time_scale == 520.0
 
 
 # --- bad inputs ------------------------------------------------------------------------------------------

@@ -33,7 +33,8 @@ from lerobot_jiti.policies.jiti.model_card import build_model_card
 logger = logging.getLogger(__name__)
 
 #: config fields a critic must share with the policy it is loaded into (`--policy.critic_path`)
-CRITIC_SHAPE_FIELDS = ("critic_chunk_length", "critic_action_dim", "critic_feature_dim", "critic_refinement")
+CRITIC_SHAPE_FIELDS = ("critic_chunk_length", "critic_action_dim", "critic_feature_dim", "critic_refinement",
+                       "critic_time_scale")
 
 
 def read_jiti_config(folder: Path) -> JitiConfig:
@@ -47,6 +48,20 @@ def read_jiti_config(folder: Path) -> JitiConfig:
     if not isinstance(config, JitiConfig):
         raise ValueError(f"{folder} holds a {config.type!r} policy, not a jiti checkpoint")
     return config
+
+
+def check_same_time_input(saved: JitiConfig, config: JitiConfig, folder: Path) -> None:
+    """Refuse a `--policy.critic_time_scale` that differs from the one the checkpoint's critic was trained with:
+    without the input (or with it) the weights would not fit, and on another scale they would fit and read every
+    elapsed time wrongly, silently."""
+    if config.critic_time_scale != saved.critic_time_scale:
+        trained = (f"with critic_time_scale={saved.critic_time_scale}" if saved.critic_time_scale is not None
+                   else "without the elapsed-time input (critic_time_scale unset)")
+        raise ValueError(
+            f"the critic of {folder} was trained {trained}, so --policy.critic_time_scale={config.critic_time_scale} "
+            "cannot be used with it: remove the flag (the checkpoint's own value applies), or train a critic with "
+            "the time input you want"
+        )
 
 
 def check_safetensors(path: Path) -> None:
