@@ -14,6 +14,10 @@ os.environ.setdefault("TOKENIZERS_PARALLELISM", "false")
 # What the plugin keeps in the user's data folder (the annotator's default labels) goes to a throw-away one; each
 # test gets its own below (`user_data_home`), this one serves session- and module-scoped fixtures.
 os.environ["LEROBOT_JITI_DATA"] = tempfile.mkdtemp(prefix="lerobot-jiti-data-")
+# Likewise the cache (the critic's feature caches of the tests' datasets, in the CLIs they start too): never the
+# user's ~/.cache/lerobot-jiti, where every test session left a feature cache per synthetic dataset behind. A test
+# that sets LEROBOT_JITI_CACHE itself still does.
+os.environ["LEROBOT_JITI_CACHE"] = tempfile.mkdtemp(prefix="lerobot-jiti-cache-")
 # Under pytest-xdist the workers share the cores: each gets its share of intra-op threads (torch, MKL, OpenMP, in
 # the test process and in the CLIs it starts), set before anything imports torch, so that two workers on two
 # cores do not each start a thread per core.
