@@ -180,3 +180,22 @@ def test_a_refused_setting_on_a_saved_checkpoint_is_one_error_line(tiny_smolvla,
     assert result.stderr.strip().splitlines()[-1] == (
         "error: --policy.selection=worst has no effect with --policy.mode=off; remove it")
     assert "Traceback" not in result.stderr and not (tmp_path / "eval").exists()
+
+
+def test_lerobot_eval_refuses_an_override_of_the_saved_critics_definition_in_one_line(tiny_smolvla, tmp_path):
+    """`--policy.path=<jiti checkpoint> --policy.critic_ensemble_size=3`: the critic was trained with 2 heads, so its
+    weights cannot be read as 3. The installed script ends with the flag to remove, before any env is made."""
+    checkpoint = tmp_path / "ckpt"
+    JitiPolicy(JitiConfig(base_policy_path=str(tiny_smolvla), device="cpu", push_to_hub=False)).save_pretrained(
+        checkpoint)
+    result = subprocess.run(
+        [LEROBOT_EVAL, f"--policy.path={checkpoint}", "--policy.critic_ensemble_size=3", "--env.type=jiti_reach",
+         "--eval.n_episodes=1", f"--output_dir={tmp_path / 'eval'}"],
+        capture_output=True, text=True, env={**os.environ, "HF_HUB_OFFLINE": "1"}, timeout=600,
+    )
+    assert result.returncode == 1
+    assert result.stderr.strip().splitlines()[-1] == (
+        f"error: the critic of {checkpoint} was trained with other settings than this command gives "
+        "(critic_ensemble_size: critic 2 vs this policy 3): remove --policy.critic_ensemble_size (the checkpoint's "
+        "own values apply), or train a critic with the settings you want")
+    assert "Traceback" not in result.stderr and not (tmp_path / "eval").exists()

@@ -255,14 +255,15 @@ def test_critic_path_loads_weights_and_checks_the_base(tiny_smolvla, tiny_smolvl
     # the checkpoint's Cal-QL state comes along (training continues from it), not a fresh one
     for a, b in zip(trained.calql.state_dict().values(), loaded.calql.state_dict().values(), strict=True):
         torch.testing.assert_close(a, b)
-    with pytest.raises(ValueError, match="critic_action_dim: critic 7 vs this policy 6"):
+    with pytest.raises(JitiSettingsError, match="critic_action_dim: critic 7 vs this policy 6"):
         make_policy(tiny_smolvla_6d, critic_path=str(tmp_path / "critic"), mode="full", num_candidates=2)
-    with pytest.raises(ValueError, match="critic_chunk_length: critic 10 vs this policy 5"):
-        make_policy(
-            tiny_smolvla, critic_path=str(tmp_path / "critic"), critic_chunk_length=5, mode="full", num_candidates=2
-        )
-    with pytest.raises(ValueError, match="critic_time_scale: critic None vs this policy 400.0"):
-        make_policy(tiny_smolvla, critic_path=str(tmp_path / "critic"), critic_time_scale=400.0)
+    for setting, message in ((dict(critic_chunk_length=5), "critic_chunk_length: critic 10 vs this policy 5"),
+                             (dict(critic_time_scale=400.0), "critic_time_scale: critic None vs this policy 400.0"),
+                             (dict(critic_hidden_dims=(64, 64)), r"critic_hidden_dims: critic \[256, 256\] vs this"),
+                             (dict(critic_ensemble_size=3), "critic_ensemble_size: critic 2 vs this policy 3"),
+                             (dict(critic_feature_source="observation"), "critic_feature_dim: critic 64 vs this policy 104")):
+        with pytest.raises(JitiSettingsError, match=message):
+            make_policy(tiny_smolvla, critic_path=str(tmp_path / "critic"), mode="full", num_candidates=2, **setting)
 
 
 def test_a_checkpoint_is_read_with_the_time_input_it_was_trained_with(tiny_smolvla, tmp_path):
@@ -270,15 +271,50 @@ def test_a_checkpoint_is_read_with_the_time_input_it_was_trained_with(tiny_smolv
     is refused: without the input the weights would not fit, on another scale they would fit and misread time."""
     make_policy(tiny_smolvla, critic_time_scale=520.0).save_pretrained(tmp_path / "timed")
     make_policy(tiny_smolvla).save_pretrained(tmp_path / "plain")
-    for folder, override, trained in (("timed", 400.0, "with critic_time_scale=520.0"),
-                                      ("timed", None, "with critic_time_scale=520.0"),
-                                      ("plain", 520.0, r"without the elapsed-time input \(critic_time_scale unset\)")):
+    for folder, override in (("timed", 400.0), ("timed", None), ("plain", 520.0)):
         config = JitiConfig.from_pretrained(tmp_path / folder)
+        trained = config.critic_time_scale
         config.critic_time_scale = override
-        with pytest.raises(ValueError, match=f"trained {trained}, so --policy.critic_time_scale={override} cannot"):
+        with pytest.raises(JitiSettingsError, match=(
+                rf"trained with other settings than this command gives \(critic_time_scale: critic {trained} vs "
+                rf"this policy {override}\): remove --policy.critic_time_scale \(the checkpoint's own values apply\)")):
             JitiPolicy.from_pretrained(tmp_path / folder, config=config)
     config = JitiConfig.from_pretrained(tmp_path / "timed")
     assert JitiPolicy.from_pretrained(tmp_path / "timed", config=config).config.critic_time_scale == 520.0
+
+
+@pytest.mark.parametrize(
+    ("override", "refused"),
+    [
+        (dict(critic_chunk_length=5), ["critic_chunk_length: critic 10 vs this policy 5"]),
+        (dict(critic_hidden_dims=[64, 64]), ["critic_hidden_dims: critic [256, 256] vs this policy [64, 64]"]),
+        (dict(critic_ensemble_size=3, critic_layer_norm=False),
+         ["critic_ensemble_size: critic 2 vs this policy 3", "critic_layer_norm: critic True vs this policy False"]),
+        (dict(critic_feature_source="observation"),
+         ["critic_feature_source: critic base vs this policy observation"]),
+        (dict(critic_state_embedding_dim=128), ["critic_state_embedding_dim: critic 256 vs this policy 128"]),
+    ],
+    ids=["chunk-length", "hidden-dims", "heads-and-layer-norm", "feature-source", "state-embedding"],
+)
+def test_an_override_of_what_defines_the_saved_critic_is_refused_by_name(tiny_smolvla, tmp_path, override, refused):
+    """`--policy.path=<checkpoint> --policy.<field>=...` for a field of CRITIC_DEFINITION_FIELDS: one error that
+    names each flag, instead of a weight-size error from torch or (feature source, time scale) weights that load
+    and misread every input. Settings of the decision (mode, threshold, N) stay free to change."""
+    make_policy(tiny_smolvla, critic_feature_source="base").save_pretrained(tmp_path / "ckpt")
+    config = JitiConfig.from_pretrained(tmp_path / "ckpt")
+    for field, value in override.items():
+        setattr(config, field, value)
+    with pytest.raises(JitiSettingsError) as refusal:
+        JitiPolicy.from_pretrained(tmp_path / "ckpt", config=config)
+    message = str(refusal.value)
+    assert f"({'; '.join(refused)})" in message
+    assert f"remove {', '.join(f'--policy.{field}' for field in override)} (the checkpoint's own values apply)" in message
+    config = JitiConfig.from_pretrained(tmp_path / "ckpt")
+    config.mode, config.threshold, config.num_candidates = "full", 0.5, 3
+    config.critic_hidden_dims = (256, 256)  # a tuple where the saved config holds a list: the same network
+    config.critic_feature_source = "auto"  # resolves to the base's features, as the checkpoint's "base"
+    policy = JitiPolicy.from_pretrained(tmp_path / "ckpt", config=config)
+    assert policy.config.num_candidates == 3 and policy.predict_action_chunk(smolvla_batch(tiny_smolvla)).shape[1] == 10
 
 
 # --- bad inputs ------------------------------------------------------------------------------------------

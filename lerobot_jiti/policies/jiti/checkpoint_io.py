@@ -27,14 +27,20 @@ from lerobot_jiti.policies.jiti.base_loading import (
     refer_to_embedded_base,
     resolve_checkpoint_folder,
 )
-from lerobot_jiti.policies.jiti.configuration_jiti import JitiConfig
+from lerobot_jiti.policies.jiti.configuration_jiti import JitiConfig, JitiSettingsError
 from lerobot_jiti.policies.jiti.model_card import build_model_card
 
 logger = logging.getLogger(__name__)
 
-#: config fields a critic must share with the policy it is loaded into (`--policy.critic_path`)
-CRITIC_SHAPE_FIELDS = ("critic_chunk_length", "critic_action_dim", "critic_feature_dim", "critic_refinement",
-                       "critic_time_scale")
+#: config fields that define a trained critic, its architecture and what it reads: a critic is loaded only into a
+#: policy that has the same ones (`--policy.critic_path`, or `--policy.path` with command-line overrides). Some would
+#: fail as a weight-size mismatch deep inside torch; others (the time scale, the feature source, an equal-sized
+#: refinement model) would fit and silently misread every input.
+CRITIC_DEFINITION_FIELDS = (
+    "critic_chunk_length", "critic_action_dim", "critic_feature_dim", "critic_feature_source", "critic_time_scale",
+    "critic_refinement", "critic_refinement_model", "critic_refinement_tokens", "critic_state_embedding_dim",
+    "critic_hidden_dims", "critic_ensemble_size", "critic_layer_norm",
+)
 
 
 def read_jiti_config(folder: Path) -> JitiConfig:
@@ -50,17 +56,45 @@ def read_jiti_config(folder: Path) -> JitiConfig:
     return config
 
 
-def check_same_time_input(saved: JitiConfig, config: JitiConfig, folder: Path) -> None:
-    """Refuse a `--policy.critic_time_scale` that differs from the one the checkpoint's critic was trained with:
-    without the input (or with it) the weights would not fit, and on another scale they would fit and read every
-    elapsed time wrongly, silently."""
-    if config.critic_time_scale != saved.critic_time_scale:
-        trained = (f"with critic_time_scale={saved.critic_time_scale}" if saved.critic_time_scale is not None
-                   else "without the elapsed-time input (critic_time_scale unset)")
-        raise ValueError(
-            f"the critic of {folder} was trained {trained}, so --policy.critic_time_scale={config.critic_time_scale} "
-            "cannot be used with it: remove the flag (the checkpoint's own value applies), or train a critic with "
-            "the time input you want"
+def _same_setting(field: str, trained: object, given: object) -> bool:
+    """Whether a critic trained with `trained` for `field` reads its input as one configured with `given` does.
+    Lists and tuples compare by content (a config read from JSON holds lists). `critic_feature_source="auto"`
+    matches either explicit source: which one it resolves to depends on the base, and a base whose features have
+    another size than the critic's is refused by `critic_feature_dim`."""
+    if isinstance(trained, list | tuple) and isinstance(given, list | tuple):
+        return list(trained) == list(given)
+    if field == "critic_feature_source" and "auto" in (trained, given):
+        return True
+    return trained == given
+
+
+def critic_definition_mismatches(trained: JitiConfig, config: JitiConfig) -> list[str]:
+    """`field: trained value vs given value` for every `CRITIC_DEFINITION_FIELDS` entry where `config` differs
+    from the config the critic was trained with; a field `config` leaves unset (None, filled in from the base at
+    construction) is checked there instead."""
+    def shown(value: object) -> str:  # one spelling for a JSON list and a config tuple
+        return str(list(value)) if isinstance(value, list | tuple) else str(value)
+
+    return [
+        f"{field}: critic {shown(getattr(trained, field))} vs this policy {shown(getattr(config, field))}"
+        for field in CRITIC_DEFINITION_FIELDS
+        if not (field in ("critic_feature_dim", "critic_action_dim") and getattr(config, field) is None)
+        and not _same_setting(field, getattr(trained, field), getattr(config, field))
+    ]
+
+
+def check_same_critic_definition(saved: JitiConfig, config: JitiConfig, folder: Path) -> None:
+    """Refuse command-line overrides (`--policy.path=... --policy.<field>=...`) of what defines the checkpoint's
+    critic. LeRobot's scripts apply them to the saved config before building the policy; without this check, a
+    size mismatch would fail inside torch, and another time scale or feature source would load and silently
+    misread every input."""
+    mismatches = critic_definition_mismatches(saved, config)
+    if mismatches:
+        flags = ", ".join(f"--policy.{entry.split(':')[0]}" for entry in mismatches)
+        raise JitiSettingsError(
+            f"the critic of {folder} was trained with other settings than this command gives "
+            f"({'; '.join(mismatches)}): remove {flags} (the checkpoint's own values apply), or train a critic "
+            "with the settings you want"
         )
 
 
@@ -92,18 +126,14 @@ def read_safetensors(path: Path) -> dict[str, Tensor]:
 
 def critic_checkpoint_weights(critic_path: str, config: JitiConfig) -> Path:
     """The weights file of the jiti checkpoint `critic_path` (`--policy.critic_path`), after checking that its
-    critic was built for the same K, action size, feature size and refinement head as `config`'s."""
+    critic was built as `config` builds one (`CRITIC_DEFINITION_FIELDS`: K, action and feature size, time input,
+    feature source, network)."""
     folder = resolve_checkpoint_folder(critic_path, what="critic checkpoint")
-    critic_config = read_jiti_config(folder)
-    mismatches = [
-        f"{field}: critic {getattr(critic_config, field)} vs this policy {getattr(config, field)}"
-        for field in CRITIC_SHAPE_FIELDS
-        if getattr(critic_config, field) != getattr(config, field)
-    ]
+    mismatches = critic_definition_mismatches(read_jiti_config(folder), config)
     if mismatches:
-        raise ValueError(
-            f"critic checkpoint {critic_path!r} does not match this base policy ({'; '.join(mismatches)}). "
-            "Train a critic for this base, or use the base and K it was trained with."
+        raise JitiSettingsError(
+            f"critic checkpoint {critic_path!r} does not match this policy ({'; '.join(mismatches)}). "
+            "Give the flags the critic was trained with, or train a critic for this base and these settings."
         )
     return folder / SAFETENSORS_SINGLE_FILE
 

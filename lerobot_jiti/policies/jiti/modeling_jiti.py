@@ -37,7 +37,7 @@ from lerobot_jiti.intervention import InterventionController, JitiMode, Selectio
 from lerobot_jiti.policies.jiti.base_loading import EMBEDDED_BASE_DIR, load_base_policy, resolve_checkpoint_folder
 from lerobot_jiti.policies.jiti.checkpoint_io import (
     check_safetensors,
-    check_same_time_input,
+    check_same_critic_definition,
     critic_checkpoint_weights,
     load_critic_state,
     read_jiti_config,
@@ -392,7 +392,7 @@ class JitiPolicy(PreTrainedPolicy):
         if config is None:
             config = read_jiti_config(folder)
         else:  # LeRobot's scripts pass the checkpoint's config with the command line's overrides applied
-            check_same_time_input(read_jiti_config(folder), config, folder)
+            check_same_critic_definition(read_jiti_config(folder), config, folder)
         check_safetensors(folder / SAFETENSORS_SINGLE_FILE)  # a clear error for bad weights before building anything
         if (folder / EMBEDDED_BASE_DIR).is_dir():
             config.base_policy_path = str(folder / EMBEDDED_BASE_DIR)
