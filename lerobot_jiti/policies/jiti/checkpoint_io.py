@@ -56,31 +56,29 @@ def read_jiti_config(folder: Path) -> JitiConfig:
     return config
 
 
-def _same_setting(field: str, trained: object, given: object) -> bool:
-    """Whether a critic trained with `trained` for `field` reads its input as one configured with `given` does.
-    Lists and tuples compare by content (a config read from JSON holds lists). `critic_feature_source="auto"`
-    matches either explicit source: which one it resolves to depends on the base, and a base whose features have
-    another size than the critic's is refused by `critic_feature_dim`."""
-    if isinstance(trained, list | tuple) and isinstance(given, list | tuple):
-        return list(trained) == list(given)
-    if field == "critic_feature_source" and "auto" in (trained, given):
-        return True
-    return trained == given
+def _comparable(value: object) -> object:
+    """One form for a JSON list and a config tuple (a config read from JSON holds lists), compared and shown."""
+    return list(value) if isinstance(value, list | tuple) else value
 
 
-def critic_definition_mismatches(trained: JitiConfig, config: JitiConfig) -> list[str]:
-    """`field: trained value vs given value` for every `CRITIC_DEFINITION_FIELDS` entry where `config` differs
-    from the config the critic was trained with; a field `config` leaves unset (None, filled in from the base at
-    construction) is checked there instead."""
-    def shown(value: object) -> str:  # one spelling for a JSON list and a config tuple
-        return str(list(value)) if isinstance(value, list | tuple) else str(value)
+def critic_definition_mismatches(trained: JitiConfig, config: JitiConfig) -> dict[str, str]:
+    """`{field: "critic <trained value> vs this policy <given value>"}` for every `CRITIC_DEFINITION_FIELDS` entry
+    where `config` differs from the config the critic was trained with. A base-derived size that `config` leaves
+    unset (None) is checked at construction instead, against the base. `critic_feature_source="auto"` matches
+    either explicit source: which one it resolves to depends on the base, and a base whose features have another
+    size than the critic's is refused by `critic_feature_dim`."""
+    mismatches = {}
+    for field in CRITIC_DEFINITION_FIELDS:
+        saved, given = _comparable(getattr(trained, field)), _comparable(getattr(config, field))
+        unset_size = field in ("critic_feature_dim", "critic_action_dim") and given is None
+        auto_source = field == "critic_feature_source" and "auto" in (saved, given)
+        if saved != given and not unset_size and not auto_source:
+            mismatches[field] = f"critic {saved} vs this policy {given}"
+    return mismatches
 
-    return [
-        f"{field}: critic {shown(getattr(trained, field))} vs this policy {shown(getattr(config, field))}"
-        for field in CRITIC_DEFINITION_FIELDS
-        if not (field in ("critic_feature_dim", "critic_action_dim") and getattr(config, field) is None)
-        and not _same_setting(field, getattr(trained, field), getattr(config, field))
-    ]
+
+def _listed(mismatches: dict[str, str]) -> str:
+    return "; ".join(f"{field}: {difference}" for field, difference in mismatches.items())
 
 
 def check_same_critic_definition(saved: JitiConfig, config: JitiConfig, folder: Path) -> None:
@@ -90,10 +88,10 @@ def check_same_critic_definition(saved: JitiConfig, config: JitiConfig, folder: 
     misread every input."""
     mismatches = critic_definition_mismatches(saved, config)
     if mismatches:
-        flags = ", ".join(f"--policy.{entry.split(':')[0]}" for entry in mismatches)
+        flags = ", ".join(f"--policy.{field}" for field in mismatches)
         raise JitiSettingsError(
             f"the critic of {folder} was trained with other settings than this command gives "
-            f"({'; '.join(mismatches)}): remove {flags} (the checkpoint's own values apply), or train a critic "
+            f"({_listed(mismatches)}): remove {flags} (the checkpoint's own values apply), or train a critic "
             "with the settings you want"
         )
 
@@ -132,7 +130,7 @@ def critic_checkpoint_weights(critic_path: str, config: JitiConfig) -> Path:
     mismatches = critic_definition_mismatches(read_jiti_config(folder), config)
     if mismatches:
         raise JitiSettingsError(
-            f"critic checkpoint {critic_path!r} does not match this policy ({'; '.join(mismatches)}). "
+            f"critic checkpoint {critic_path!r} does not match this policy ({_listed(mismatches)}). "
             "Give the flags the critic was trained with, or train a critic for this base and these settings."
         )
     return folder / SAFETENSORS_SINGLE_FILE
