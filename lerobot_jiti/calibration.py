@@ -114,7 +114,8 @@ def calibrate(q_sequences: list[list[float]], target_rate: float, history_window
 
 def write_calibrated_checkpoint(checkpoint: Path, window: dict, output: Path, embed_base: bool = False) -> Path:
     """A copy of a jiti checkpoint whose config runs JITI with the calibrated k and tau (never in place);
-    with `embed_base`, the base policy it wraps is copied in as well (`base_policy/`)."""
+    with `embed_base`, the base policy it wraps is copied in as well (`base_policy/`). Its model card (README.md)
+    is written again from the new config, so it states the tau, k and base the copy runs with."""
     from lerobot.configs import PreTrainedConfig
 
     from lerobot_jiti.policies.jiti.base_loading import (
@@ -124,6 +125,7 @@ def write_calibrated_checkpoint(checkpoint: Path, window: dict, output: Path, em
         resolve_checkpoint_folder,
     )
     from lerobot_jiti.policies.jiti.configuration_jiti import JitiConfig
+    from lerobot_jiti.policies.jiti.model_card import write_model_card
 
     config_file = checkpoint / "config.json"
     if not config_file.is_file():
@@ -150,6 +152,7 @@ def write_calibrated_checkpoint(checkpoint: Path, window: dict, output: Path, em
             refer_to_embedded_base(config)
         (partial / "config.json").write_text(json.dumps(config, indent=4) + "\n")
         PreTrainedConfig.from_pretrained(partial)  # the edited config must still validate
+        write_model_card(partial)  # the copied card named the old tau
     except Exception:
         shutil.rmtree(partial, ignore_errors=True)
         raise

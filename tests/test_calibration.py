@@ -78,6 +78,10 @@ def test_calibrated_tau_gives_the_target_rate_on_the_same_observations(tiny_smol
     assert (config.threshold, config.history_window) == (window["threshold"], window["history_window"])
     assert PreTrainedConfig.from_pretrained(tmp_path / "checkpoint").threshold == math.inf  # source untouched
     assert (tmp_path / "calibrated" / "base_policy" / "model.safetensors").is_file() and config.embed_base_policy
+    card = (tmp_path / "calibrated" / "README.md").read_text()  # the card states what the copy runs with
+    assert f"threshold tau = {window['threshold']}" in card and f"history window k = {window['history_window']}" in card
+    assert "threshold tau = inf" in (tmp_path / "checkpoint" / "README.md").read_text()
+    assert "# JITI Elegance Critic for the embedded base policy (`base_policy/` of this repo)" in card
     acting = JitiPolicy.from_pretrained(tmp_path / "calibrated")
     assert Path(acting.config.base_policy_path) == tmp_path / "calibrated" / "base_policy"  # self-contained
     rows = run_episode(acting, batch, decisions=12)

@@ -7,7 +7,9 @@ side by side with confidence intervals and McNemar tests (`report/compare.py`); 
 chunks match the recorded ones, per task, without simulating (`report/fit.py`); `lerobot-jiti-report rank
 --policy.path JITI --dataset.root DATASET` checks that a critic ranks elegant chunks above violating ones across
 episodes (`critic/ranking.py`); `lerobot-jiti-report branch --policy.path JITI` checks, by executing every candidate
-of one state in its own copy of the simulation, that it picks those that end elegant (`critic/branching.py`).
+of one state in its own copy of the simulation, that it picks those that end elegant (`critic/branching.py`);
+`lerobot-jiti-report card --policy.path JITI --results COMPARE.json` writes a checkpoint's model card with those
+figures (`policies/jiti/model_card.py`).
 
 Reads what the unchanged `lerobot-eval` wrote (`eval_info.json`: per-episode successes per task) plus the
 per-episode records this plugin adds next to it: `libero_elegant_episodes.jsonl` (written by the env wrapper
@@ -394,7 +396,38 @@ def branch_main(argv: list[str]) -> None:
     print(branch_markdown(result), end="")  # --output was written after every trunk
 
 
-SUBCOMMANDS = {"branch": branch_main, "compare": compare_main, "curve": curve_main, "fit": fit_main, "rank": rank_main}
+def card_main(argv: list[str]) -> None:
+    parser = FlagParser(
+        prog="lerobot-jiti-report card",
+        description="Write a jiti checkpoint's model card (its README.md, what `hf upload` publishes) again from the "
+        "checkpoint's own config (base, reward scheme, calibrated tau / k), with the figures of a `lerobot-jiti-report "
+        "compare` result as its Evaluation section. The README is replaced atomically; nothing else changes.",
+    )
+    parser.add_argument("--policy.path", dest="policy", type=Path, required=True,
+                        help="the jiti checkpoint folder whose README.md to write (e.g. one written by "
+                        "lerobot-jiti-calibrate --save)")
+    parser.add_argument("--results", type=Path, default=None,
+                        help="the JSON that `lerobot-jiti-report compare --output` wrote for this checkpoint's "
+                        "variants (default: none, the card says it is not evaluated yet)")
+    args = parser.parse_args(argv)
+    from lerobot_jiti.policies.jiti.model_card import write_model_card
+
+    try:
+        comparison = None
+        if args.results is not None:
+            try:
+                comparison = json.loads(args.results.read_text())
+            except (OSError, json.JSONDecodeError) as err:
+                raise ValueError(f"--results {args.results} is not a readable JSON file ({err}): pass the --output "
+                                 "of `lerobot-jiti-report compare`") from None
+        path = write_model_card(args.policy, comparison)
+    except (FileNotFoundError, ValueError) as err:
+        parser.error(str(err))
+    print(path)
+
+
+SUBCOMMANDS = {"branch": branch_main, "card": card_main, "compare": compare_main, "curve": curve_main, "fit": fit_main,
+               "rank": rank_main}
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -409,7 +442,8 @@ def main(argv: list[str] | None = None) -> None:
         "task); for the jiti policy its intervention summary (interventions per episode, rate, decision latency). "
         "Sub-commands (each with --help): `compare` (variants on paired episodes, McNemar tests), `curve` (a "
         "learning curve from per-checkpoint evaluations), `fit` (checkpoints' sampled chunks against a dataset), `rank` (a critic's AUC, elegant vs violating chunks), "
-        "`branch` (does the critic pick, among one state's candidates, those that end elegant? by simulation).",
+        "`branch` (does the critic pick, among one state's candidates, those that end elegant? by simulation), "
+        "`card` (a checkpoint's model card with a `compare` result's figures).",
     )
     parser.add_argument("eval_dir", type=Path, help="the --output_dir of the lerobot-eval run")
     parser.add_argument(

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import pytest
 
+from lerobot_jiti.report.compare import to_markdown as comparison_markdown
+
 REPO = Path(__file__).resolve().parents[2]
 STAGES = sorted((REPO / "examples" / "reproduce").glob("0*.sh"))
 VARIANTS = {"base", "random", "full", "jiti", "jiti_binary", "jiti_n16", "jiti_median", "jiti_worst", "base_unseen",
@@ -100,3 +102,6 @@ def test_the_stage_scripts_rerun_end_to_end(tmp_path):
     shipped = json.loads((tmp_path / "shipped" / "config.json").read_text())
     assert shipped["type"] == "jiti" and shipped["mode"] == "jiti" and shipped["threshold"] > 0
     assert not list((tmp_path / "shipped").rglob("train_config.json"))
+    card = (tmp_path / "shipped" / "README.md").read_text()  # stage 7's model card: the run's calibration and figures
+    assert f"threshold tau = {shipped['threshold']}" in card
+    assert comparison_markdown(json.loads((work / "results.json").read_text())) in card

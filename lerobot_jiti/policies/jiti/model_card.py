@@ -3,8 +3,9 @@
 
 It states what a user needs before running the critic on a robot: which base policy it was trained for,
 on which data and reward scheme, the Cal-QL settings, the JITI defaults the checkpoint runs with, and
-evaluation numbers when `lerobot-eval` results (`eval_info.json`) were written into the training output
-folder. Built locally (no Hub validation call), so it also works offline.
+evaluation numbers: those of `lerobot-eval` (`eval_info.json`) written into the training output folder, or a
+`lerobot-jiti-report compare` result of the checkpoint against the base alone on paired episodes
+(`lerobot-jiti-report card`, `write_model_card`). Built locally (no Hub validation call), so it also works offline.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from __future__ import annotations
 import json
 import logging
 from pathlib import Path
+
 from huggingface_hub import ModelCard, ModelCardData
 
 from lerobot_jiti.policies.jiti.configuration_jiti import JitiConfig
@@ -33,9 +35,11 @@ def find_eval_results(output_dir: str | Path | None) -> dict | None:
 
 
 def build_model_card(
-    config: JitiConfig, dataset_repo_id: str | None, eval_results: dict | None, license: str | None, tags: list[str] | None
+    config: JitiConfig, dataset_repo_id: str | None, eval_results: dict | None, license: str | None,
+    tags: list[str] | None, comparison: dict | None = None,
 ) -> ModelCard:
-    """A Markdown model card with YAML metadata for a jiti critic checkpoint."""
+    """A Markdown model card with YAML metadata for a jiti critic checkpoint; `comparison` (a `lerobot-jiti-report
+    compare` result) takes the place of `eval_results` in its Evaluation section."""
     card_data = ModelCardData(
         license=license or "apache-2.0",
         library_name="lerobot",
@@ -45,9 +49,20 @@ def build_model_card(
         model_name="jiti",
     )
     repo_id = config.repo_id or "<this repo>"
-    base = config.base_policy_path
+    # an embedded base travels in the repo's base_policy/ folder; otherwise the path or Hub id it was trained for
+    base = (f"the embedded base policy (`{config.base_policy_path}/` of this repo)" if config.embed_base_policy
+            else f"`{config.base_policy_path}`")
     dataset = f"`{dataset_repo_id}`" if dataset_repo_id else "not recorded in a local save (a Hub push names it)"
-    if eval_results:
+    if comparison:
+        from lerobot_jiti.report.compare import to_markdown as comparison_markdown
+
+        evaluation = (
+            "Measured with the unchanged `lerobot-eval` on paired episodes and compared with `lerobot-jiti-report "
+            "compare` (`base`: this checkpoint with `--policy.mode=off`, the base alone; `full`: "
+            "`--policy.mode=full`, best of N at every decision; McNemar exact tests on the discordant pairs):\n\n"
+            + comparison_markdown(comparison)
+        )
+    elif eval_results:
         rows = "\n".join(f"| {key} | {value} |" for key, value in eval_results.items() if not isinstance(value, list))
         evaluation = f"Results of `lerobot-eval` found in the training output folder:\n\n| metric | value |\n|---|---|\n{rows}\n"
     else:
@@ -59,10 +74,10 @@ def build_model_card(
 {card_data.to_yaml()}
 ---
 
-# JITI Elegance Critic for `{base}`
+# JITI Elegance Critic for {base}
 
 An **Elegance Critic** Q(s, action chunk) trained offline with **Cal-QL** on the frozen features of the base
-policy `{base}`, used by **Just-in-Time Intervention** (lerobot-jiti): at each new chunk the base's own chunk
+policy {base}, used by **Just-in-Time Intervention** (lerobot-jiti): at each new chunk the base's own chunk
 is scored; when the critic's value fluctuates, {config.num_candidates} candidate chunks are sampled from the base
 and the best-scored one is executed. The base policy is never retrained.
 
@@ -73,7 +88,7 @@ Intervention* (CVPR 2026).
 
 | setting | value |
 |---|---|
-| base policy | `{base}` (revision `{config.base_policy_revision or 'default'}`) |
+| base policy | {base} (revision `{config.base_policy_revision or 'default'}`) |
 | base embedded in this repo | {config.embed_base_policy} |
 | dataset | {dataset} |
 | reward scheme | `{config.reward_scheme}` |
@@ -101,3 +116,23 @@ lerobot-rollout --policy.path={repo_id} --robot.type=so100_follower ...
 ```
 """
     return ModelCard(body)
+
+
+def write_model_card(checkpoint: Path, comparison: dict | None = None) -> Path:
+    """Write `checkpoint/README.md` again from the checkpoint's own config (atomically), with `comparison`'s figures
+    as its Evaluation section: what a saved or calibrated jiti folder needs before `hf upload`."""
+    from lerobot.configs import PreTrainedConfig
+
+    from lerobot_jiti.atomic import atomic_write_text
+
+    if not (Path(checkpoint) / "config.json").is_file():
+        raise FileNotFoundError(f"{checkpoint} has no config.json: pass a saved jiti checkpoint folder")
+    config = PreTrainedConfig.from_pretrained(checkpoint)
+    if not isinstance(config, JitiConfig):
+        raise ValueError(f"{checkpoint} holds a {config.type!r} policy, not a jiti checkpoint")
+    if comparison is not None and not isinstance(comparison.get("variants"), dict):
+        raise ValueError("the results to put in the card are not a `lerobot-jiti-report compare` result (no "
+                         "'variants'): pass the --output JSON that `lerobot-jiti-report compare` wrote")
+    path = Path(checkpoint) / "README.md"
+    atomic_write_text(path, build_model_card(config, None, None, None, None, comparison).content)
+    return path
