@@ -61,11 +61,15 @@ def test_card_refuses_bad_input_in_one_line(tmp_path):
     not_json.write_text("SR 70 %")
     no_variants = tmp_path / "eval_info.json"
     no_variants.write_text(json.dumps({"overall": {"pc_success": 70.0}}))
+    a_list = tmp_path / "episodes.json"
+    a_list.write_text(json.dumps([{"task": "T-0", "elegant_success": True}]))
     cases = [
         ([f"--policy.path={tmp_path}"], "has no config.json"),
+        ([f"--policy.path={SHIPPED / 'base_policy'}"], "'diffusion' policy, not a jiti checkpoint"),
         ([f"--policy.path={SHIPPED}", f"--results={not_json}"], "is not a readable JSON file"),
         ([f"--policy.path={SHIPPED}", f"--results={tmp_path / 'missing.json'}"], "is not a readable JSON file"),
         ([f"--policy.path={SHIPPED}", f"--results={no_variants}"], "not a `lerobot-jiti-report compare` result"),
+        ([f"--policy.path={SHIPPED}", f"--results={a_list}"], "not a `lerobot-jiti-report compare` result"),
     ]
     for args, message in cases:
         result = _card(*args)

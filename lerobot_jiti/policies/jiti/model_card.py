@@ -130,7 +130,7 @@ def write_model_card(checkpoint: Path, comparison: dict | None = None) -> Path:
     config = PreTrainedConfig.from_pretrained(checkpoint)
     if not isinstance(config, JitiConfig):
         raise ValueError(f"{checkpoint} holds a {config.type!r} policy, not a jiti checkpoint")
-    if comparison is not None and not isinstance(comparison.get("variants"), dict):
+    if comparison is not None and not (isinstance(comparison, dict) and isinstance(comparison.get("variants"), dict)):
         raise ValueError("the results to put in the card are not a `lerobot-jiti-report compare` result (no "
                          "'variants'): pass the --output JSON that `lerobot-jiti-report compare` wrote")
     path = Path(checkpoint) / "README.md"
