@@ -116,8 +116,6 @@ def write_calibrated_checkpoint(checkpoint: Path, window: dict, output: Path, em
     """A copy of a jiti checkpoint whose config runs JITI with the calibrated k and tau (never in place);
     with `embed_base`, the base policy it wraps is copied in as well (`base_policy/`). Its model card (README.md)
     is written again from the new config, so it states the tau, k and base the copy runs with."""
-    from lerobot.configs import PreTrainedConfig
-
     from lerobot_jiti.policies.jiti.base_loading import (
         EMBEDDED_BASE_DIR,
         embed_base_checkpoint,
@@ -151,8 +149,8 @@ def write_calibrated_checkpoint(checkpoint: Path, window: dict, output: Path, em
         if embed_base:  # loading prefers the embedded copy
             refer_to_embedded_base(config)
         (partial / "config.json").write_text(json.dumps(config, indent=4) + "\n")
-        PreTrainedConfig.from_pretrained(partial)  # the edited config must still validate
-        write_model_card(partial)  # the copied card named the old tau
+        # reads the edited config back, so it must still validate; the copied card named the old tau
+        write_model_card(partial)
     except Exception:
         shutil.rmtree(partial, ignore_errors=True)
         raise

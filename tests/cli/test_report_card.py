@@ -34,9 +34,8 @@ def test_card_states_the_checkpoint_settings_and_the_comparison(tmp_path):
     config["threshold"], config["history_window"] = 0.75, 3  # what a new calibration would write
     (checkpoint / "config.json").write_text(json.dumps(config, indent=4))
     before = _digests(checkpoint)
-    comparison = {"variants": {"base": json.loads(SHIPPED_RESULTS.read_text())["variants"]["base"],
-                               "jiti": json.loads(SHIPPED_RESULTS.read_text())["variants"]["jiti"]},
-                  "pairs": []}
+    shipped_variants = json.loads(SHIPPED_RESULTS.read_text())["variants"]
+    comparison = {"variants": {name: shipped_variants[name] for name in ("base", "jiti")}, "pairs": []}
     results = tmp_path / "compare.json"
     results.write_text(json.dumps(comparison))
 

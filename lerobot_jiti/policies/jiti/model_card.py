@@ -121,15 +121,10 @@ lerobot-rollout --policy.path={repo_id} --robot.type=so100_follower ...
 def write_model_card(checkpoint: Path, comparison: dict | None = None) -> Path:
     """Write `checkpoint/README.md` again from the checkpoint's own config (atomically), with `comparison`'s figures
     as its Evaluation section: what a saved or calibrated jiti folder needs before `hf upload`."""
-    from lerobot.configs import PreTrainedConfig
-
     from lerobot_jiti.atomic import atomic_write_text
+    from lerobot_jiti.policies.jiti.checkpoint_io import read_jiti_config  # (checkpoint_io imports this module)
 
-    if not (Path(checkpoint) / "config.json").is_file():
-        raise FileNotFoundError(f"{checkpoint} has no config.json: pass a saved jiti checkpoint folder")
-    config = PreTrainedConfig.from_pretrained(checkpoint)
-    if not isinstance(config, JitiConfig):
-        raise ValueError(f"{checkpoint} holds a {config.type!r} policy, not a jiti checkpoint")
+    config = read_jiti_config(Path(checkpoint))
     if comparison is not None and not (isinstance(comparison, dict) and isinstance(comparison.get("variants"), dict)):
         raise ValueError("the results to put in the card are not a `lerobot-jiti-report compare` result (no "
                          "'variants'): pass the --output JSON that `lerobot-jiti-report compare` wrote")
