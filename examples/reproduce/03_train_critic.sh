@@ -11,6 +11,10 @@
 # importance weights degenerate (measured with the actor: log density of random chunks +71.7, actor entropy
 # -72, CQL difference -66, TD targets below zero although every reward is >= 0); the base's candidates are
 # also exactly what JITI ranks at inference. The feature cache then holds 4 base candidates per frame.
+# A _ranked critic (see CRITICS in common.sh) starts from its plain critic's weights and Cal-QL state
+# (--policy.critic_path) and trains RANKED_CRITIC_STEPS more updates with Cal-QL plus the within-state ranking loss
+# on stage 4c's training branches (--policy.branch_data; never its held-out ones): run stages 3 and 4 for the plain
+# critic, then 4c, then stages 3-5 with CRITICS=segment_ranked.
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
 for name in $CRITICS; do
     scheme="$(critic_scheme "$name")"
@@ -21,13 +25,23 @@ for name in $CRITICS; do
     out="$WORK/critic_$name" data="$WORK/data/critic" repo_id="local/libero_elegant_critic"
     [ -f "$out/checkpoints/last/pretrained_model/model.safetensors" ] && continue
     [ "$scheme" = binary ] && { data="$WORK/data/critic_binary"; repo_id="local/libero_elegant_critic_binary"; }
+    ranked_flags=() steps="$CRITIC_STEPS" from="$(critic_ranked_from "$name")"
+    if [ -n "$from" ]; then
+        branch_data="$(branch_data_files train)"
+        [ -f "$(critic_checkpoint "$from")/model.safetensors" ] && [ -n "$branch_data" ] || {
+            echo "critic $name trains on from critic $from (stage 3) with stage 4c's branching data" \
+                "($WORK/branch_data/train_*.json): run those first" >&2; exit 2; }
+        ranked_flags=(--policy.critic_path="$(critic_checkpoint "$from")" --policy.branch_data="$branch_data"
+            --policy.branch_ranking_weight="${RANKING_WEIGHT:-1.0}")
+        steps="$RANKED_CRITIC_STEPS"
+    fi
     rm -rf "$out"
     lerobot-train --config_path="$repo/policies/jiti_critic_train_state.json" \
         --policy.base_policy_path="$BASE" --policy.device="${DEVICE:-cpu}" \
         --policy.reward_scheme="$scheme" --policy.critic_ensemble_size="$heads" "${time_flag[@]}" \
-        --policy.num_candidates="$NUM_CANDIDATES" \
+        --policy.num_candidates="$NUM_CANDIDATES" "${ranked_flags[@]}" \
         --dataset.repo_id="$repo_id" --dataset.root="$data" \
-        --steps="$CRITIC_STEPS" --save_freq="$CRITIC_STEPS" --log_freq=200 --num_workers=1 \
+        --steps="$steps" --save_freq="$steps" --log_freq=200 --num_workers=1 \
         --output_dir="$out" --wandb.enable=false >"$WORK/critic_$name.log" 2>&1 \
         || { tail -20 "$WORK/critic_$name.log" >&2; exit 1; }
 done

@@ -8,7 +8,9 @@
 # with median / worst Q (case study), base / JITI on the unseen objects, and Full-Guidance / JITI with the
 # 10-head segment critic (segment_ensemble10 of CRITICS: its minimum over more heads against the argmax's
 # over-estimates) and with the segment critic that also reads the elapsed time (segment_time: the time left
-# under the step limit, against Full-Guidance's hold-on time-outs). The ablations run on the first
+# under the step limit, against Full-Guidance's hold-on time-outs), and Full-Guidance / JITI with the segment
+# critic trained on with the within-state ranking loss (segment_ranked: stage 4c's branching data). The ablations
+# run on the first
 # ABLATION_EPISODES init states of each task (by default 20, a subset of the main episodes, still paired). Each
 # task of a variant is its own lerobot-eval run (eval_jiti_per_task in common.sh), so a stopped stage resumes
 # at the task it was on. VARIANTS (comma-separated names of ALL_VARIANTS, default all; another name is refused
@@ -23,6 +25,14 @@ done
 evaluate() {  # name, suite, episodes per task, checkpoint, extra policy flags...
     local name="$1" suite="$2" episodes="$3" checkpoint="$4"; shift 4
     [ -z "$VARIANTS" ] || [[ ",$VARIANTS," == *",$name,"* ]] || return 0
+    if [[ "$name" == *_ranked ]] && [ ! -f "$checkpoint/config.json" ]; then
+        # a second pass (stage 4c's data, then CRITICS=segment_ranked stages 3-4): left out of a first full run
+        # with a notice; refused when VARIANTS names it
+        local notice="$name needs $checkpoint: run stage 4c, then CRITICS=segment_ranked stages 3 and 4"
+        [ -z "$VARIANTS" ] || { echo "$notice" >&2; exit 2; }
+        echo "$notice; left out of this run" >&2
+        return 0
+    fi
     eval_jiti_per_task "$EVAL_DIR/$name" "$suite" "$episodes" --policy.path="$checkpoint" \
         --policy.device="${DEVICE:-cpu}" "$@" --seed="$EVAL_SEED"
 }
@@ -41,3 +51,5 @@ evaluate full_ensemble10 "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_ENSEMBLE10
 evaluate jiti_ensemble10 "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_ENSEMBLE10"
 evaluate full_time "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_TIME" --policy.mode=full
 evaluate jiti_time "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_TIME"
+evaluate full_ranked "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_RANKED" --policy.mode=full
+evaluate jiti_ranked "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_RANKED"

@@ -3,7 +3,8 @@
 # Wilson intervals, interventions and decision latency; McNemar tests JITI vs base, Full-Guidance,
 # the binary-reward critic, random choice and median / worst Q, random choice vs Full-Guidance (both choose at
 # every decision: a random candidate against the critic's best), JITI with N = 16 vs N = 8, JITI vs base on
-# the unseen objects, and the 10-head and elapsed-time critics' Full-Guidance / JITI against the segment critic's.
+# the unseen objects, and the 10-head, elapsed-time and ranking-trained critics' Full-Guidance / JITI against the
+# segment critic's.
 # Reads the variants stage 5 completed in EVAL_DIR; a pair is tested when both of its variants are there (a
 # subset run with VARIANTS, e.g. base, jiti and full, gets the pairs among them).
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
@@ -15,7 +16,8 @@ done
 pairs=()
 for pair in jiti:base jiti:full jiti:jiti_binary jiti:random random:full jiti_n16:jiti jiti:jiti_median \
     jiti:jiti_worst jiti_unseen:base_unseen full_ensemble10:full full_ensemble10:random jiti_ensemble10:jiti \
-    jiti_ensemble10:base full_time:full full_time:random jiti_time:jiti jiti_time:base; do
+    jiti_ensemble10:base full_time:full full_time:random jiti_time:jiti jiti_time:base full_ranked:full \
+    full_ranked:random jiti_ranked:jiti jiti_ranked:base; do
     completed "${pair%%:*}" && completed "${pair#*:}" && pairs+=("--pair=$pair")
 done
 lerobot-jiti-report compare "${variants[@]}" "${pairs[@]}" --output="${RESULTS:-$repo/examples/reproduce/results.json}"

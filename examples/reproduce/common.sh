@@ -30,7 +30,7 @@ EVAL_EPISODES="${EVAL_EPISODES:-50}"           # per task: LIBERO's 50 init stat
 ABLATION_EPISODES="${ABLATION_EPISODES:-$((EVAL_EPISODES < 20 ? EVAL_EPISODES : 20))}"  # per task, the first init states
 EVAL_DIR="${EVAL_DIR:-$WORK/eval}"          # stage 5 writes eval/<variant>/, stage 6 reads it
 # Stage 5's variants (the names of its eval/<variant>/ folders), in the order stage 6 reports them.
-ALL_VARIANTS="base random full jiti jiti_binary jiti_n16 jiti_median jiti_worst base_unseen jiti_unseen full_ensemble10 jiti_ensemble10 full_time jiti_time"
+ALL_VARIANTS="base random full jiti jiti_binary jiti_n16 jiti_median jiti_worst base_unseen jiti_unseen full_ensemble10 jiti_ensemble10 full_time jiti_time full_ranked jiti_ranked"
 EVAL_BATCH="${EVAL_BATCH:-10}"                 # parallel envs per lerobot-eval
 # Step the batch's envs in subprocesses? On the 2-core CPU one process is twice as fast (10 episodes of one
 # task: 64 s vs 129 s; the 10 subprocesses spend the difference importing and building LIBERO); with many cores
@@ -42,16 +42,21 @@ NUM_CANDIDATES="${NUM_CANDIDATES:-8}"
 # ablation), optionally with `_ensemble<E>` for E Q heads instead of the recipe's 2 (selection and TD targets take
 # their minimum: the SAC-N pessimism of An et al. 2021, against an argmax that finds the heads' over-estimates),
 # optionally then `_time` for the elapsed-time input (`--policy.critic_time_scale=$CRITIC_TIME_SCALE`: the critic
-# also reads the steps since the episode began, so it can value the time left under the step limit), e.g.
-# CRITICS="segment_ensemble10 segment_time". critic_scheme / critic_heads / critic_time_scale read a name; every
-# name is checked once, below, so a malformed one is refused before any stage starts its work.
+# also reads the steps since the episode began, so it can value the time left under the step limit), optionally
+# last `_ranked`: the critic of the name without it, trained on for RANKED_CRITIC_STEPS more updates with the
+# within-state ranking loss on stage 4c's branching data (`--policy.branch_data`: the base's own candidates of one
+# state, ordered by how they ended), e.g. CRITICS="segment_ensemble10 segment_time segment_ranked".
+# critic_scheme / critic_heads / critic_time_scale / critic_ranked_from read a name; every name is checked once,
+# below, so a malformed one is refused before any stage starts its work.
 CRITICS="${CRITICS:-segment binary segment_ensemble10 segment_time}"
 CRITIC_TIME_SCALE="${CRITIC_TIME_SCALE:-520}"   # env steps: the longest step budget of the 8 tasks (T-4's)
-CRITIC_NAME_PATTERN='^(segment|binary)(_ensemble([1-9][0-9]*))?(_time)?$'
+CRITIC_NAME_PATTERN='^(segment|binary)(_ensemble([1-9][0-9]*))?(_time)?(_ranked)?$'
+RANKED_CRITIC_STEPS="${RANKED_CRITIC_STEPS:-1000}"   # ranking-loss updates of a _ranked critic (see stage 3)
 critic_name_part() {  # critic_name_part NAME GROUP: the regex group GROUP of a valid critic name
     if ! [[ "$1" =~ $CRITIC_NAME_PATTERN ]]; then
         echo "CRITICS names '$1': a critic's name is segment or binary, optionally followed by _ensemble<E> (E a" \
-            "positive number of Q heads) and then by _time (the elapsed-time input)" >&2
+            "positive number of Q heads), then by _time (the elapsed-time input) and then by _ranked (trained on with" \
+            "stage 4c's branching data)" >&2
         return 2
     fi
     echo "${BASH_REMATCH[$2]}"
@@ -61,7 +66,16 @@ critic_heads() { local heads; heads="$(critic_name_part "$1" 3)" || return 2; ec
 critic_time_scale() {  # the critic's --policy.critic_time_scale, empty for a critic without the time input
     local time; time="$(critic_name_part "$1" 4)" || return 2; [ -z "$time" ] || echo "$CRITIC_TIME_SCALE"
 }
+critic_ranked_from() {  # the critic a _ranked critic is trained on from (its name without _ranked), empty for others
+    local ranked; ranked="$(critic_name_part "$1" 5)" || return 2; [ -z "$ranked" ] || echo "${1%_ranked}"
+}
 for _critic in $CRITICS; do critic_scheme "$_critic" >/dev/null || exit 2; done
+# branch_data_files KIND: stage 4c's KIND (train or heldout) results, comma-separated (--policy.branch_data)
+branch_data_files() {
+    local files=("$WORK/branch_data/$1"_*.json)
+    [ -f "${files[0]}" ] || return 0
+    local IFS=,; echo "${files[*]}"
+}
 EVAL_TASK_IDS="${EVAL_TASK_IDS:-}"              # e.g. [0] to evaluate only the suites' first task (smoke runs)
 TASK_FLAG=()
 if [ -n "$EVAL_TASK_IDS" ]; then TASK_FLAG=(--env.task_ids="$EVAL_TASK_IDS"); fi
@@ -166,4 +180,5 @@ JITI_SEGMENT="$(calibrated_checkpoint segment)"
 JITI_BINARY="$(calibrated_checkpoint binary)"
 JITI_SEGMENT_ENSEMBLE10="$(calibrated_checkpoint segment_ensemble10)"
 JITI_SEGMENT_TIME="$(calibrated_checkpoint segment_time)"
+JITI_SEGMENT_RANKED="$(calibrated_checkpoint segment_ranked)"
 mkdir -p "$WORK"

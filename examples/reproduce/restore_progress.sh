@@ -2,8 +2,8 @@
 # The inverse of save_progress.sh: rebuild in $WORK what examples/reproduce/progress/ keeps, so a run on a fresh
 # machine (or after $WORK was lost) goes on from where the committed one stopped instead of from stage 1: the
 # base's kept checkpoint as base/checkpoints/<step>/ (and last), the curve's per-episode logs (stage 2b then
-# skips those steps), each critic's calibrated JITI checkpoint, tau.json and ranking (stage 5 needs nothing
-# else), and every stage-5 task already evaluated (eval*/<variant>/tasks/<id>/: stage 5 skips it). Only what
+# skips those steps), each critic's calibrated JITI checkpoint, tau.json and ranking checks (stage 5 needs nothing
+# else), stage 4c's branching data (stage 4c goes on after its trunks), and every stage-5 task already evaluated (eval*/<variant>/tasks/<id>/: stage 5 skips it). Only what
 # $WORK lacks is written; nothing there is replaced. Not restorable: the datasets (stage 1 re-collects them from
 # their seeds) and the optimizer state (stage 2 continued from the kept weights starts a fresh optimizer).
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
@@ -45,9 +45,18 @@ for kept in "$progress"/critic_*; do
     [ -d "$kept/jiti" ] && copy_missing "$kept/jiti" "$(calibrated_checkpoint "$name")"
     [ -f "$kept/tau.json" ] && [ ! -f "$WORK/calibration/$name/tau.json" ] &&
         mkdir -p "$WORK/calibration/$name" && cp "$kept/tau.json" "$WORK/calibration/$name/tau.json"
-    for file in "$kept/rank_$name.json" "$kept/rank_$name.md" "$kept/branch_$name.json" "$kept/branch_$name.md"; do
+    for file in "$kept/rank_$name.json" "$kept/rank_$name.md" "$kept/branch_$name.json" "$kept/branch_$name.md" \
+        "$kept/branch_heldout_$name.json" "$kept/branch_heldout_$name.md"; do
         [ -f "$file" ] && [ ! -f "$WORK/$(basename "$file")" ] && cp "$file" "$WORK/"
     done
+done
+# stage 4c's branching data, file by file (a run there goes on after the trunks they hold)
+for file in "$progress"/branch_data/*; do
+    [ -f "$file" ] || continue
+    out="$WORK/branch_data/$(basename "$file")"
+    [ -e "$out" ] && continue
+    mkdir -p "$WORK/branch_data" && cp "$file" "$out.partial" && mv "$out.partial" "$out"
+    echo "restored $out"
 done
 # stage-5 tasks: progress/<eval dir>/<variant>/tasks/<id>/ with eval_info.json and gzipped logs
 for task in "$progress"/eval*/*/tasks/*/; do

@@ -2,10 +2,10 @@
 # Keep what a long reproduction run has reached in the repository, so a stopped run loses nothing that took
 # hours: the base's newest checkpoint (weights, config and normalizer stats, no optimizer state: <= 10 MB),
 # the learning curve (JSON, table, plot) and every checkpoint's per-episode evaluation log, gzipped; after
-# stages 3-4, per critic: its training diagnostics (the logged lines), its ranking check (stage 3b) and the
+# stages 3-4, per critic: its training diagnostics (the logged lines), its ranking checks (stages 3b, 4b, 4d) and the
 # calibrated, self-contained JITI checkpoint (critic + embedded base, ~9 MB; the base is the same file as
 # base/ when both are the newest, one blob in git; none over KEEP_CHECKPOINT_MB) with its tau.json, which is all
-# stage 5 needs; after stage 5, every finished task of every variant (logs gzipped). restore_progress.sh puts
+# stage 5 needs; stage 4c's branching data; after stage 5, every finished task of every variant (logs gzipped). restore_progress.sh puts
 # it back into a fresh $WORK. Goes to examples/reproduce/progress/ (PROGRESS= to change); run it after any stage from 2 on,
 # commit the folder.
 # What is not kept: the datasets (stage 1 re-collects them exactly: seeded, resumable) and the optimizer state
@@ -57,7 +57,7 @@ for name in $CRITICS; do
     [ -f "$WORK/critic_$name.log" ] && tr '\r' '\n' < "$WORK/critic_$name.log" | grep -oE 'INFO .*( step:|Critic training data).*' \
         > "$kept.partial/training_log.txt" || true
     for file in "$WORK/rank_$name.json" "$WORK/rank_$name.md" "$WORK/branch_$name.json" "$WORK/branch_$name.md" \
-        "$WORK/calibration/$name/tau.json"; do
+        "$WORK/branch_heldout_$name.json" "$WORK/branch_heldout_$name.md" "$WORK/calibration/$name/tau.json"; do
         [ -f "$file" ] && cp "$file" "$kept.partial/"
     done
     jiti="$(calibrated_checkpoint "$name")"
@@ -77,6 +77,13 @@ for name in $CRITICS; do
         rmdir "$kept.partial"
     fi
 done
+# stage 4c's branching data (results, tables, critic inputs: ~30 KB a branch; not its logs), as it stands
+if ls "$WORK"/branch_data/*.json >/dev/null 2>&1; then
+    rm -rf "$progress/branch_data.partial" && mkdir -p "$progress/branch_data.partial"
+    cp "$WORK"/branch_data/*.json "$WORK"/branch_data/*.md "$WORK"/branch_data/*.inputs.safetensors \
+        "$progress/branch_data.partial/"
+    rm -rf "$progress/branch_data" && mv "$progress/branch_data.partial" "$progress/branch_data"
+fi
 # stage 5 (and any EVAL_DIR under $WORK named eval*): every task a variant has finished, its eval_info.json,
 # command line and gzipped per-episode logs, added to what is kept (a task saved before and missing from $WORK
 # stays), so restore_progress.sh lets stage 5 go on at the next task

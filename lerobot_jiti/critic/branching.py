@@ -18,6 +18,12 @@ elegant) > Q(one of the same state that did not)), ties counting half: 0.5 means
 base's candidates apart by how they end, whatever its AUC across episodes. The continuation is sampled (the
 base's own noise), so each outcome is one draw of that candidate's chance; the AUC stays an unbiased measure of
 how Q orders those chances.
+
+Every branch also keeps what its candidates were scored from: the critic's state input (F,) and the N normalized
+candidate chunks (N, H, D), saved beside the JSON (`branch_inputs_path`). With the outcomes these are labelled
+counterfactual data of the base's own candidates, which `critic/branch_ranking.py` trains the critic on. For that
+the trunks run on layouts the evaluation never uses: `fixed_layouts=False` draws each init state's layout from its
+own seed (as `--env.init_states=false` does in lerobot-eval) instead of LIBERO's fixed init states.
 """
 
 from __future__ import annotations
@@ -34,6 +40,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from lerobot_jiti.atomic import atomic_write
 from lerobot_jiti.critic.ranking import auc
 from lerobot_jiti.intervention import SelectionRule, select_candidates
 
@@ -163,6 +170,17 @@ def _load(policy_path: Path, overrides: list[str]):
     return policy, preprocessor, postprocessor
 
 
+def branch_key(task: str, init_state: int, step: int) -> str:
+    """The name of one branch's tensors in the inputs file: `<task>/<init state>/<step>`."""
+    return f"{task}/{init_state}/{step}"
+
+
+def branch_inputs_path(output: Path) -> Path:
+    """Where a branching result at `output` keeps its branches' critic inputs: `<output stem>.inputs.safetensors`,
+    holding `<branch_key>/features` (F,) and `<branch_key>/candidates` (N, H, D) for every branch."""
+    return Path(output).with_suffix(".inputs.safetensors")
+
+
 class _Episode:
     """N copies of one task's simulation, reset together to one init state and stepped together, observed as
     lerobot-eval does (`preprocess_observation`, the task's description, the env's processors, then the policy's)."""
@@ -231,10 +249,12 @@ def _same_observation(a: dict, b: dict) -> bool:
 def run_branching(policy_path: Path, suite: str, task_ids: list[int], init_states: list[int],
                   branch_steps: list[int], num_candidates: int | None = None, seed: int = 1000,
                   episode_length: int | None = None, device: str = "cpu", done: Collection[tuple[str, int]] = (),
-                  on_trunk: Callable[[str, int, list[Branch]], None] | None = None) -> list[Branch]:
+                  on_trunk: Callable[[str, int, list[Branch], dict[str, torch.Tensor]], None] | None = None,
+                  fixed_layouts: bool = True) -> list[Branch]:
     """Branch every (task, init state) not in `done` at each of `branch_steps` (see the module docstring), calling
-    `on_trunk(task, init_state, its branches)` after each; `episode_length` replaces the tasks' own step limits
-    (None keeps them)."""
+    `on_trunk(task, init_state, its branches, their critic inputs by branch_key)` after each; `episode_length`
+    replaces the tasks' own step limits (None keeps them); `fixed_layouts=False` lays each init state out from its
+    own seed instead of LIBERO's fixed init states."""
     from lerobot.envs import make_env_pre_post_processors
 
     from lerobot_jiti.envs.libero_elegant.configuration import LiberoElegantEnvConfig
@@ -253,7 +273,8 @@ def run_branching(policy_path: Path, suite: str, task_ids: list[int], init_state
     if off_grid:
         raise ValueError(f"--branch_steps {off_grid} are not decision steps of this checkpoint: it decides every "
                          f"{chunk} env steps, so use positive multiples of {chunk} (e.g. {chunk * 5},{chunk * 12})")
-    env_config = LiberoElegantEnvConfig(task=suite, obs_type="state", episode_length=episode_length)
+    env_config = LiberoElegantEnvConfig(task=suite, obs_type="state", episode_length=episode_length,
+                                        init_states=fixed_layouts)
     env_processors = make_env_pre_post_processors(env_cfg=env_config, policy_cfg=base.config)
     branches: list[Branch] = []
     jobs = {name: [s for s in init_states if (name, s) not in done] for name in tasks}
@@ -267,11 +288,11 @@ def run_branching(policy_path: Path, suite: str, task_ids: list[int], init_state
         copies_episode = _Episode(env_config, task_name, copies, env_processors)
         try:
             for init_state in states:
-                found = _branch_trunk(trunk, copies_episode, init_state, base, proposing, preprocessor,
-                                      postprocessor, branch_steps)
+                found, inputs = _branch_trunk(trunk, copies_episode, init_state, base, proposing, preprocessor,
+                                              postprocessor, branch_steps)
                 branches.extend(found)
                 if on_trunk is not None:
-                    on_trunk(task_name, init_state, found)
+                    on_trunk(task_name, init_state, found, inputs)
                 progress.update()
         finally:
             trunk.close()
@@ -281,31 +302,35 @@ def run_branching(policy_path: Path, suite: str, task_ids: list[int], init_state
 
 
 def _branch_trunk(trunk: _Episode, copies: _Episode, init_state: int, base, proposing, preprocessor, postprocessor,
-                  branch_steps: list[int]) -> list[Branch]:
-    """The branches of one trunk (the episodes' task at `init_state`): every branch step it reaches."""
+                  branch_steps: list[int]) -> tuple[list[Branch], dict[str, torch.Tensor]]:
+    """The branches of one trunk (the episodes' task at `init_state`), at every branch step it reaches, and their
+    critic inputs (`<branch_key>/features` (F,), `<branch_key>/candidates` (N, H, D))."""
     task_name = trunk.task_name
     actions, observations, proposals = _run_trunk(trunk, init_state, base, proposing, preprocessor, postprocessor,
                                                   max(branch_steps), set(branch_steps))
-    found = []
+    found, inputs = [], {}
     for step in sorted(branch_steps):
         if step not in proposals:
             logger.info("%s init state %d ended at step %d, before branch step %d", task_name, init_state,
                         len(actions), step)
             continue
-        candidates, scores = proposals[step]
+        candidates, scores, features = proposals[step]
+        inputs[f"{branch_key(task_name, init_state, step)}/features"] = features
+        inputs[f"{branch_key(task_name, init_state, step)}/candidates"] = candidates
         outcomes = _run_branch(copies, init_state, base, preprocessor, postprocessor, actions[:step],
                                observations[step], candidates)
         found.append(Branch(task_name, init_state, step, tuple(
             CandidateOutcome(i, float(scores[i]), bool(info["task_success"]), bool(info["elegant_success"]),
                              steps, tuple(sorted({v["criterion"] for v in info["violations"]})))
             for i, (info, steps) in enumerate(outcomes))))
-    return found
+    return found, inputs
 
 
 def _run_trunk(trunk: _Episode, init_state: int, base, proposing, preprocessor, postprocessor, last_step: int,
                branch_steps: set[int]):
     """The base alone on one copy up to `last_step`: its env actions, the raw observation before each step, and
-    the full-mode copy's (candidates (N, H, D) normalized, scores (N,)) at each branch step reached."""
+    the full-mode copy's (candidates (N, H, D) normalized, scores (N,), critic input (F,)) at each branch step
+    reached."""
     trunk.reset(init_state)
     base.reset()
     proposing.reset()
@@ -320,7 +345,8 @@ def _run_trunk(trunk: _Episode, init_state: int, base, proposing, preprocessor, 
             proposing.select_action(dict(observation))  # keeps its observation history; its choice is not executed
         if step in branch_steps:
             decision = proposing.last_decision
-            proposals[step] = (decision.candidates[0].clone(), decision.scores[0].clone().numpy())
+            proposals[step] = (decision.candidates[0].clone(), decision.scores[0].clone().numpy(),
+                               decision.features[0].clone())
         if step == last_step:
             break
         action = trunk.env_actions(normalized, postprocessor)
@@ -381,8 +407,26 @@ def to_markdown(result: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _result(settings: dict[str, Any], trunks: list[list], branches: list[Branch]) -> dict[str, Any]:
-    return {"settings": settings, "candidates": len(branches[0].outcomes) if branches else None,
+def _without_policy(settings: dict[str, Any]) -> dict[str, Any]:
+    return {key: value for key, value in settings.items() if key != "policy"}
+
+
+def base_fingerprint(policy_path: Path) -> str:
+    """`weights_fingerprint` of the base a jiti checkpoint wraps (its embedded copy, else its base_policy_path):
+    the identity of the base whose features a branching result records."""
+    from lerobot_jiti.critic.feature_cache import weights_fingerprint
+    from lerobot_jiti.policies.jiti.base_loading import EMBEDDED_BASE_DIR, resolve_checkpoint_folder
+
+    embedded = Path(policy_path) / EMBEDDED_BASE_DIR
+    if embedded.is_dir():
+        return weights_fingerprint(embedded)
+    config = json.loads((Path(policy_path) / "config.json").read_text())
+    return weights_fingerprint(resolve_checkpoint_folder(config["base_policy_path"], config.get("base_policy_revision")))
+
+
+def _result(settings: dict[str, Any], fingerprint: str, trunks: list[list], branches: list[Branch]) -> dict[str, Any]:
+    return {"settings": settings, "base_fingerprint": fingerprint,
+            "candidates": len(branches[0].outcomes) if branches else None,
             "trunks": trunks, "statistics": branch_statistics(branches),
             "branches": [asdict(branch) for branch in branches]}
 
@@ -395,39 +439,105 @@ def _read_branches(records: list[dict]) -> list[Branch]:
 
 def branching_check(policy_path: Path, suite: str, task_ids: list[int], init_states: list[int],
                     branch_steps: list[int], num_candidates: int | None = None, seed: int = 1000,
-                    episode_length: int | None = None, output: Path | None = None) -> dict[str, Any]:
+                    episode_length: int | None = None, output: Path | None = None,
+                    fixed_layouts: bool = True) -> dict[str, Any]:
     """Run the branches and summarize them (the `lerobot-jiti-report branch` result).
 
-    With `output`, the JSON (and its Markdown table, .md) is rewritten atomically after every trunk, and a run
-    started again with the same settings continues after the trunks it holds (one trunk of work lost at most).
+    With `output`, the JSON (and its Markdown table, .md) and the branches' critic inputs
+    (`branch_inputs_path(output)`) are rewritten atomically after every trunk, and a run started again with the
+    same settings continues after the trunks it holds (one trunk of work lost at most).
     """
+    from safetensors.torch import load_file, save_file
+
     from lerobot_jiti.atomic import write_result
 
     if not (policy_path / "config.json").is_file():
         raise FileNotFoundError(f"--policy.path {policy_path} is not a checkpoint folder (no config.json)")
     settings = {"policy": str(policy_path.resolve()), "suite": suite, "seed": seed, "branch_steps": sorted(branch_steps),
                 "num_candidates": num_candidates, "episode_length": episode_length}
+    if not fixed_layouts:  # absent for LIBERO's fixed init states, so results written before the option still match
+        settings["fixed_layouts"] = False
+    from lerobot_jiti.critic.feature_cache import weights_fingerprint
+
+    fingerprint, checkpoint = base_fingerprint(policy_path), weights_fingerprint(policy_path)
     trunks: list[list] = []
     branches: list[Branch] = []
+    inputs: dict[str, torch.Tensor] = {}
     if output is not None and output.is_file():
         earlier = json.loads(output.read_text())
-        if earlier.get("settings") != settings:
+        # the checkpoint is known by its weights, not its path: a run restored into another folder continues
+        if _without_policy(earlier.get("settings", {})) != _without_policy(settings):
             raise ValueError(f"{output} holds a branching run with other settings ({earlier.get('settings')}); "
                              "pass another --output to start a new one, or the same settings to continue it")
+        if earlier.get("checkpoint_fingerprint", checkpoint) != checkpoint:
+            raise ValueError(f"{output} was branched with other weights (critic or base) than {policy_path} holds "
+                             "now: pass another --output to start a new run")
         trunks, branches = earlier["trunks"], _read_branches(earlier["branches"])
+        if branch_inputs_path(output).is_file():
+            inputs = load_file(branch_inputs_path(output))
         logger.info("%s: continuing after its %d trunks", output, len(trunks))
 
     def save() -> dict[str, Any]:
-        result = _result(settings, trunks, branches)
+        result = dict(_result(settings, fingerprint, trunks, branches), checkpoint_fingerprint=checkpoint)
         if output is not None:
+            if inputs:  # first, so that the JSON never names a branch whose inputs are not on disk
+                atomic_write(branch_inputs_path(output),
+                             lambda tmp: save_file({k: v.contiguous() for k, v in inputs.items()}, str(tmp)))
             write_result(output, result, to_markdown(result))
         return result
 
-    def keep(task: str, init_state: int, new: list[Branch]) -> None:
+    def keep(task: str, init_state: int, new: list[Branch], new_inputs: dict[str, torch.Tensor]) -> None:
         trunks.append([task, init_state])
         branches.extend(new)
+        inputs.update(new_inputs)
         save()
 
     run_branching(policy_path, suite, task_ids, init_states, branch_steps, num_candidates, seed, episode_length,
-                  done={(task, init_state) for task, init_state in trunks}, on_trunk=keep)
+                  done={(task, init_state) for task, init_state in trunks}, on_trunk=keep, fixed_layouts=fixed_layouts)
     return save()  # also when every trunk was done before: the statistics of this release
+
+
+def rescore_branches(policy_path: Path, sources: list[Path], output: Path | None = None) -> dict[str, Any]:
+    """The statistics of recorded branching runs (`sources`, each with its critic inputs; run with the same
+    settings, e.g. one per task group) together, under another checkpoint's critic, without simulating anything:
+    the outcomes do not depend on the critic (the base ran the trunk and finished every copy, the candidates came
+    from its noise; the critic only scored them), so scoring the recorded inputs again is exact. How a critic
+    trained on branching data is checked on branches it never saw."""
+    from safetensors.torch import load_file
+
+    from lerobot_jiti.atomic import write_result
+
+    if not (Path(policy_path) / "config.json").is_file():
+        raise FileNotFoundError(f"--policy.path {policy_path} is not a checkpoint folder (no config.json)")
+    fingerprint = base_fingerprint(policy_path)
+    settings, trunks, recorded, inputs = None, [], [], {}
+    for source in map(Path, sources):
+        if not source.is_file() or not branch_inputs_path(source).is_file():
+            raise FileNotFoundError(f"--rescore {source} needs a `lerobot-jiti-report branch --output` JSON with its "
+                                    f"critic inputs beside it ({branch_inputs_path(source).name})")
+        earlier = json.loads(source.read_text())
+        if earlier.get("base_fingerprint") != fingerprint:
+            raise ValueError(f"--rescore {source} was branched over another base than {policy_path} wraps: its "
+                             "candidates and features are not this base's, so the scores would mean nothing")
+        if settings is not None and earlier["settings"] != settings:
+            raise ValueError(f"--rescore {source} was branched with other settings than {sources[0]}: rescore "
+                             "runs of one setting together")
+        settings = earlier["settings"]
+        trunks += earlier["trunks"]
+        recorded += _read_branches(earlier["branches"])
+        inputs.update(load_file(branch_inputs_path(source)))
+    policy, _, _ = _load(Path(policy_path), ["--device=cpu", "--critic_errors=raise"])
+    branches = []
+    for branch in recorded:
+        key = branch_key(branch.task, branch.init_state, branch.step)
+        with torch.inference_mode():
+            q = policy.critic.score(inputs[f"{key}/features"][None].float(), inputs[f"{key}/candidates"][None])[0]
+        branches.append(Branch(branch.task, branch.init_state, branch.step, tuple(
+            CandidateOutcome(o.index, float(value), o.task_success, o.elegant_success, o.steps, o.violated)
+            for o, value in zip(branch.outcomes, q.tolist(), strict=True))))
+    settings = dict(settings, policy=str(Path(policy_path).resolve()),
+                    rescored_from=[str(Path(source).resolve()) for source in sources])
+    result = _result(settings, fingerprint, trunks, branches)
+    if output is not None:
+        write_result(output, result, to_markdown(result))
+    return result

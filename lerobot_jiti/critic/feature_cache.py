@@ -78,6 +78,16 @@ def folder_fingerprint(folder: Path, skip: tuple[str, ...] = ("README.md",)) -> 
     return digest.hexdigest()
 
 
+def weights_fingerprint(folder: Path) -> str:
+    """sha256 over a checkpoint folder's tensor files (`*.safetensors`: weights, normalization statistics), the
+    files that decide what a base computes. Unlike `folder_fingerprint` it ignores config.json, which differs
+    between a base and its copy embedded in a jiti checkpoint (paths, processor names) for the same model."""
+    folder = Path(folder)
+    digest = hashlib.sha256()
+    _hash_files(digest, folder, [p for p in folder.rglob("*.safetensors") if ".cache" not in p.parts], content=True)
+    return digest.hexdigest()
+
+
 def dataset_fingerprint(root: Path) -> str:
     """sha256 over the dataset's metadata and data files (contents) and its video files (names, sizes)."""
     root = Path(root)

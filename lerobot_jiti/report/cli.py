@@ -346,6 +346,11 @@ def _int_list(text: str, flag: str) -> list[int]:
     return values
 
 
+#: the simulation options of `branch` and their defaults (None in the parser, so that --rescore can refuse them)
+_BRANCH_RUN_DEFAULTS = {"suite": "libero_elegant", "task_ids": "0", "init_states": "0-2", "branch_steps": "48,120",
+                        "seed": 1000, "env_init_states": True}
+
+
 def branch_main(argv: list[str]) -> None:
     parser = FlagParser(
         prog="lerobot-jiti-report branch",
@@ -355,42 +360,75 @@ def branch_main(argv: list[str]) -> None:
         "copies of the simulation execute one each and the base finishes every copy; the env's verdicts say which "
         "candidates ended elegant / successful. Reports, per task and overall, the elegant and task success of the "
         "critic's choice (argmax Q) against a random candidate, the worst-Q one and the best any reached, and the "
-        "within-state AUC (0.5: Q cannot tell the candidates apart by how they end). Writes JSON and Markdown. "
-        "Costs N continuations per branch (the state observation only).",
+        "within-state AUC (0.5: Q cannot tell the candidates apart by how they end). Writes JSON and Markdown, and "
+        "the branches' critic inputs beside them (the training data of lerobot-train --policy.branch_data). "
+        "Costs N continuations per branch (the state observation only); --rescore scores a recorded run again "
+        "with another critic in seconds.",
     )
     parser.add_argument("--policy.path", dest="policy", type=Path, required=True,
                         help="a jiti checkpoint folder with its base (e.g. one written by lerobot-jiti-calibrate "
                         "--embed_base)")
-    parser.add_argument("--env.task", dest="suite", default="libero_elegant",
-                        help="the LIBERO-Elegant suite (libero_elegant, libero_elegant_seen, libero_elegant_unseen)")
-    parser.add_argument("--env.task_ids", dest="task_ids", default="0",
-                        help="the suite's tasks by position, e.g. 0-7 or 0,3")
-    parser.add_argument("--init_states", default="0-2", help="LIBERO init states of each task, e.g. 0-4 or 0,7")
-    parser.add_argument("--branch_steps", default="48,120",
-                        help="env steps at which to branch (decision steps: multiples of the base's n_action_steps)")
+    parser.add_argument("--env.task", dest="suite", default=None,
+                        help="the LIBERO-Elegant suite (libero_elegant, libero_elegant_seen, libero_elegant_unseen; "
+                        "default libero_elegant)")
+    parser.add_argument("--env.task_ids", dest="task_ids", default=None,
+                        help="the suite's tasks by position, e.g. 0-7 or 0,3 (default 0)")
+    parser.add_argument("--init_states", default=None,
+                        help="init states of each task, e.g. 0-4 or 0,7 (default 0-2)")
+    parser.add_switch("--env.init_states", default=None,
+                      help="LIBERO's fixed init states, those lerobot-eval evaluates on (the default); false: each "
+                      "--init_states id lays the scene out from its own seed (as lerobot-eval --env.init_states=false), "
+                      "e.g. 1000-1099 for critic training data (lerobot-train --policy.branch_data) on layouts no "
+                      "evaluation uses")
+    parser.add_argument("--branch_steps", default=None,
+                        help="env steps at which to branch (decision steps: multiples of the base's n_action_steps; "
+                        "default 48,120)")
     parser.add_argument("--num_candidates", type=int, default=None,
                         help="candidates per branch (default: the checkpoint's num_candidates)")
-    parser.add_argument("--seed", type=int, default=1000, help="seed of the base's and the candidates' noise")
+    parser.add_argument("--seed", type=int, default=None, help="seed of the base's and the candidates' noise "
+                        "(default 1000)")
     parser.add_argument("--env.episode_length", dest="episode_length", type=int, default=None,
                         help="step limit of every episode, trunk included (default: each task's own, as in "
                         "lerobot-eval); shorter only for a quick look, since it judges unfinished tasks as failures")
+    parser.add_argument("--rescore", default=None,
+                        help="branching results (--output JSONs of one setting, comma-separated) to score again, "
+                        "together, with --policy.path's critic instead of simulating: the outcomes do not depend on "
+                        "the critic, so this is exact (e.g. a critic trained on other branches, checked on these); "
+                        "the simulation options are refused with it")
     parser.add_argument("--output", type=Path, default=None,
-                        help="write the JSON here (and the Markdown table beside it, .md) after every trunk; run "
-                        "again with the same settings to continue after the trunks it holds")
+                        help="write the JSON here (and the Markdown table beside it, .md; the critic inputs, "
+                        ".inputs.safetensors) after every trunk; run again with the same settings to continue after "
+                        "the trunks it holds")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO)
+    flags = {"suite": "--env.task", "task_ids": "--env.task_ids", "init_states": "--init_states",
+             "branch_steps": "--branch_steps", "seed": "--seed", "env_init_states": "--env.init_states",
+             "num_candidates": "--num_candidates", "episode_length": "--env.episode_length"}
+    simulation = list(flags)
     try:
-        from lerobot_jiti.critic.branching import branching_check
+        from lerobot_jiti.critic.branching import branching_check, rescore_branches
         from lerobot_jiti.critic.branching import to_markdown as branch_markdown
 
-        if args.episode_length is not None and args.episode_length < 1:
-            raise ValueError(f"--env.episode_length must be at least 1, got {args.episode_length}")
-        if args.num_candidates is not None and args.num_candidates < 2:
-            raise ValueError(f"--num_candidates must be at least 2 to compare candidates, got {args.num_candidates}")
-        result = branching_check(args.policy, args.suite, _int_list(args.task_ids, "--env.task_ids"),
-                                 _int_list(args.init_states, "--init_states"),
-                                 _int_list(args.branch_steps, "--branch_steps"), args.num_candidates, args.seed,
-                                 args.episode_length, args.output)
+        if args.rescore is not None:
+            typed = [name for name in simulation if getattr(args, name) is not None]
+            if typed:
+                raise ValueError(f"--rescore scores recorded branches and simulates nothing, so {flags[typed[0]]} would be "
+                                 "silently ignored: remove it (the recorded run's settings apply)")
+            result = rescore_branches(args.policy, [Path(p.strip()) for p in args.rescore.split(",") if p.strip()],
+                                      args.output)
+        else:
+            for name, default in _BRANCH_RUN_DEFAULTS.items():
+                if getattr(args, name) is None:
+                    setattr(args, name, default)
+            if args.episode_length is not None and args.episode_length < 1:
+                raise ValueError(f"--env.episode_length must be at least 1, got {args.episode_length}")
+            if args.num_candidates is not None and args.num_candidates < 2:
+                raise ValueError(f"--num_candidates must be at least 2 to compare candidates, got "
+                                 f"{args.num_candidates}")
+            result = branching_check(args.policy, args.suite, _int_list(args.task_ids, "--env.task_ids"),
+                                     _int_list(args.init_states, "--init_states"),
+                                     _int_list(args.branch_steps, "--branch_steps"), args.num_candidates, args.seed,
+                                     args.episode_length, args.output, args.env_init_states)
     except (FileNotFoundError, ValueError) as err:
         parser.error(str(err))
     print(branch_markdown(result), end="")  # --output was written after every trunk

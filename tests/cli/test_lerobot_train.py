@@ -10,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import torch
 from lerobot.scripts.lerobot_eval import main as lerobot_eval_main
 from lerobot.scripts.lerobot_train import main as lerobot_train_main
 from safetensors.torch import load_file
@@ -185,3 +186,52 @@ def test_the_readme_critic_training_command_trains_on_the_shipped_sample(tmp_pat
     assert (tmp_path / "train" / "checkpoints" / "000020" / "pretrained_model" / "model.safetensors").is_file()
     assert list((tmp_path / "cache" / "features").glob("libero_elegant_sample-*/*.safetensors"))
     assert sorted(p.relative_to(fixtures) for p in fixtures.rglob("*")) == before  # nothing written there
+
+
+def _synthetic_branches(path: Path, fingerprint: str, seed: int, count: int = 48) -> None:
+    """`count` branch states of the shipped base's shapes (F = 118, 4 candidates of 8 x 7) whose candidates
+    ended by a rule of the chunk alone: elegant where its first action row's first value is positive."""
+    from tests.critic.test_branch_ranking import write_branch_result
+
+    generator = torch.Generator().manual_seed(seed)
+    features, candidates = torch.randn(count, 118, generator=generator), torch.randn(count, 4, 8, 7, generator=generator)
+    candidates[:, 0, 0, 0], candidates[:, 1, 0, 0] = 1.0, -1.0  # every state has both outcomes
+    elegant = (candidates[:, :, 0, 0] > 0).tolist()
+    write_branch_result(path, [[(True, e) for e in row] for row in elegant], features, candidates, fingerprint)
+
+
+def test_branch_data_teaches_the_critic_to_order_one_states_candidates(tmp_path):
+    """`lerobot-train --policy.branch_data`: Cal-QL on the shipped sample plus the ranking loss on branch states
+    whose candidates ended by a rule of the chunk; the trained critic orders branch states it never saw by that
+    rule (`lerobot-jiti-report branch --rescore`), the one trained without them does not, and the ranking
+    diagnostics are logged."""
+    from lerobot_jiti.critic.feature_cache import weights_fingerprint
+    from lerobot_jiti.report.cli import main as report_main
+    from tests.cli_calls import call_main
+
+    base = REPO / "examples" / "checkpoints" / "jiti_libero_elegant" / "base_policy"
+    fingerprint = weights_fingerprint(base)
+    _synthetic_branches(tmp_path / "train.json", fingerprint, seed=0)
+    _synthetic_branches(tmp_path / "held_out.json", fingerprint, seed=1)
+    command = [a for a in _readme_command("lerobot-train --config_path=policies/jiti_critic_train_state.json")
+               if not a.startswith("--output_dir=")]
+    aucs = {}
+    for name, extra in {"ranked": [f"--policy.branch_data={tmp_path / 'train.json'}",
+                                   "--policy.branch_ranking_weight=10"], "plain": []}.items():
+        out = tmp_path / name
+        result = subprocess.run([str(BIN / command[0]), *command[1:], *extra, f"--output_dir={out}", "--steps=60",
+                                 "--log_freq=60", "--save_freq=60"], capture_output=True, text=True, cwd=REPO,
+                                env={**os.environ, "HF_HUB_OFFLINE": "1", "LEROBOT_JITI_CACHE": str(tmp_path / "cache")},
+                                timeout=1200)
+        assert result.returncode == 0, result.stderr[-4000:]
+        log = (result.stdout + result.stderr).replace("\r", "\n")
+        (line,) = [line for line in log.splitlines() if " step:60 " in line]
+        assert ("ranking_accuracy:" in line) == (name == "ranked"), line
+        if name == "ranked":
+            assert "Branch ranking data: 48 states whose 4 candidates ended differently" in log
+        rescored = call_main(report_main, "branch", f"--policy.path={out / 'checkpoints' / '000060' / 'pretrained_model'}",
+                             f"--rescore={tmp_path / 'held_out.json'}", f"--output={tmp_path / f'{name}.json'}")
+        assert rescored.returncode == 0, rescored.stderr
+        aucs[name] = json.loads((tmp_path / f"{name}.json").read_text())["statistics"]["overall"]["elegant_success"][
+            "auc_within_state"]
+    assert aucs["ranked"] > 0.75 and aucs["ranked"] > aucs["plain"] + 0.2, aucs  # measured: 0.82 against 0.44

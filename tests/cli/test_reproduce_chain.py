@@ -24,7 +24,8 @@ SMOKE = {"SEEN_TASKS": "T-0", "UNSEEN_TASKS": "G-bbq_sauce", "EPISODES_PER_TASK"
          "CRITIC_STEPS": "20", "CALIBRATION_EPISODES": "1", "EVAL_EPISODES": "1", "EVAL_BATCH": "1",
          "EVAL_TASK_IDS": "[0]", "CURVE_EPISODES": "1", "HELDOUT_EPISODES_PER_TASK": "1",
          "CORRECTIVE_EPISODES_PER_TASK": "1", "BRANCH_TASK_IDS": "0", "BRANCH_INIT_STATES": "0", "BRANCH_STEPS": "8",
-         "BRANCH_EPISODE_LENGTH": "24"}
+         "BRANCH_EPISODE_LENGTH": "24", "BRANCH_DATA_LAYOUTS": "1", "BRANCH_HELDOUT_EVERY": "1",
+         "BRANCH_DATA_GROUPS": "0", "BRANCH_DATA_STEPS": "8"}
 
 
 @pytest.mark.slow
@@ -33,11 +34,13 @@ def test_the_stage_scripts_rerun_end_to_end(tmp_path):
     work = tmp_path / "work"
     env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}", WORK=str(work),
                RESULTS=str(work / "results.json"), SHIP_TO=str(tmp_path / "shipped"), **SMOKE)
-    assert [stage.stem.split("_")[0] for stage in STAGES] == ["01", "02", "02b", "03", "03b", "04", "04b", "05",
-                                                                 "06", "07"]
+    assert [stage.stem.split("_")[0] for stage in STAGES] == ["01", "02", "02b", "03", "03b", "04", "04b", "04c",
+                                                                 "04d", "05", "06", "07"]
     for stage in STAGES:
         result = subprocess.run(["bash", str(stage)], capture_output=True, text=True, env=env, timeout=900)
         assert result.returncode == 0, f"{stage.name} failed:\n{result.stderr[-4000:]}"
+        if stage.name == "05_evaluate.sh":  # the ranking-trained critic is a second pass, not in this run
+            assert "jiti_ranked needs" in result.stderr and "left out of this run" in result.stderr
 
     curve = json.loads((work / "learning_curve.json").read_text())  # stage 2b: the base's one checkpoint
     assert curve["steps"] == [20] and curve["points"]["20"]["overall"]["episodes"] == 1
@@ -62,6 +65,16 @@ def test_the_stage_scripts_rerun_end_to_end(tmp_path):
         branch = json.loads((work / f"branch_{name}.json").read_text())
         assert branch["trunks"] == [["T-0", 0]] and branch["settings"]["policy"] == str((work / f"jiti_{name}").resolve())
         assert [len(b["outcomes"]) for b in branch["branches"]] in ([], [branch["candidates"]])
+
+    # stage 4c: the base's candidates on a layout of its own (id 1000) and a held-out one (2000), critic inputs beside
+    data = {kind: json.loads((work / "branch_data" / f"{kind}_0.json").read_text()) for kind in ("train", "heldout")}
+    assert data["train"]["trunks"] == [["T-0", 1000]] and data["heldout"]["trunks"] == [["T-0", 2000]]
+    assert all(d["settings"]["fixed_layouts"] is False for d in data.values())
+    assert (work / "branch_data" / "train_0.inputs.safetensors").is_file()
+    for name in CRITICS:  # stage 4d: every critic scored on the held-out branches, nothing simulated
+        heldout = json.loads((work / f"branch_heldout_{name}.json").read_text())
+        assert heldout["trunks"] == [["T-0", 2000]]
+        assert heldout["settings"]["rescored_from"] == [str((work / "branch_data" / "heldout_0.json").resolve())]
 
     results = json.loads((work / "results.json").read_text())
     assert set(results["variants"]) == VARIANTS

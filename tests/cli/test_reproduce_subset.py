@@ -68,9 +68,10 @@ def test_stage_5_refuses_a_variant_name_it_does_not_have(tmp_path):
 
 def test_the_critic_stages_refuse_a_critic_name_they_cannot_read(tmp_path):
     reason = ("a critic's name is segment or binary, optionally followed by _ensemble<E> (E a positive number of Q "
-              "heads) and then by _time (the elapsed-time input)")
+              "heads), then by _time (the elapsed-time input) and then by _ranked (trained on with stage 4c's branching "
+              "data)")
     for name in ("segmnt", "segment_ensemble", "segment_heads10", "segment_ensemble0", "segment_time_ensemble10",
-                 "segment_timed"):
+                 "segment_timed", "segment_ranked_time"):
         for stage in ("03_train_critic.sh", "03b_rank_critic.sh", "04_calibrate.sh"):
             result = _stage(stage, tmp_path, CRITICS=f"segment {name}")
             assert result.returncode == 2, (stage, name, result.stderr[-2000:])
@@ -82,14 +83,25 @@ def test_the_critic_stages_refuse_a_critic_name_they_cannot_read(tmp_path):
 def test_a_critic_name_says_its_reward_scheme_q_heads_and_time_input():
     """What stage 3 passes to lerobot-train for each critic name (common.sh's readers of a name)."""
     script = (f"source {REPO / 'examples' / 'reproduce' / 'common.sh'}; for n in segment binary segment_ensemble10 "
-              "segment_time binary_ensemble3_time; do echo \"$n $(critic_scheme $n) $(critic_heads $n) "
-              "[$(critic_time_scale $n)]\"; done")
+              "segment_time binary_ensemble3_time segment_time_ranked; do echo \"$n $(critic_scheme $n) "
+              "$(critic_heads $n) [$(critic_time_scale $n)] [$(critic_ranked_from $n)]\"; done")
     result = subprocess.run(["bash", "-c", script], capture_output=True, text=True, timeout=300,
                             env=dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}",
                                      CRITIC_TIME_SCALE="300"))
     assert result.returncode == 0, result.stderr[-2000:]
-    assert result.stdout.splitlines() == ["segment segment 2 []", "binary binary 2 []", "segment_ensemble10 segment 10 []",
-                                          "segment_time segment 2 [300]", "binary_ensemble3_time binary 3 [300]"]
+    assert result.stdout.splitlines() == [
+        "segment segment 2 [] []", "binary binary 2 [] []", "segment_ensemble10 segment 10 [] []",
+        "segment_time segment 2 [300] []", "binary_ensemble3_time binary 3 [300] []",
+        "segment_time_ranked segment 2 [300] [segment_time]"]
+
+
+def test_a_ranked_critic_needs_its_plain_critic_and_the_branching_data(tmp_path):
+    result = _stage("03_train_critic.sh", tmp_path, CRITICS="segment_ranked")
+    assert result.returncode == 2 and "critic segment_ranked trains on from critic segment (stage 3) with stage 4c's " \
+        "branching data" in result.stderr, result.stderr[-2000:]
+    assert not (tmp_path / "work" / "critic_segment_ranked").exists()
+    named = _stage("05_evaluate.sh", tmp_path, VARIANTS="jiti_ranked", EVAL_DIR=str(tmp_path / "eval"))
+    assert named.returncode == 2 and "jiti_ranked needs" in named.stderr and not (tmp_path / "eval").exists()
 
 
 def test_a_subset_resumes_in_its_own_folder_and_stage_6_tests_only_its_pairs(tmp_path):

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -171,6 +172,14 @@ def test_cli_continues_after_the_trunks_its_output_holds_and_refuses_other_setti
     other = call_main(report_main, "branch", *flags[:-1], "--seed=7", f"--output={output}")
     assert other.returncode == 2 and "holds a branching run with other settings" in other.stderr
     assert json.loads(output.read_text()) == report  # left as it was
+    moved = tmp_path / "moved"  # the same checkpoint in another folder (a restored $WORK): the run continues
+    shutil.copytree(SHIPPED, moved)
+    here = call_main(report_main, "branch", f"--policy.path={moved}", *flags[1:], "--init_states=0-1")
+    assert here.returncode == 0, here.stderr
+    assert trunks == [0, 1] and json.loads(output.read_text())["trunks"] == report["trunks"]
+    (moved / "model.safetensors").write_bytes(b"other critic weights")
+    retrained = call_main(report_main, "branch", f"--policy.path={moved}", *flags[1:], "--init_states=0-1")
+    assert retrained.returncode == 2 and "was branched with other weights (critic or base)" in retrained.stderr
 
 
 def test_a_trunk_that_does_not_replay_is_refused(tmp_path, monkeypatch):
@@ -196,3 +205,57 @@ def test_a_trunk_that_does_not_replay_is_refused(tmp_path, monkeypatch):
 def test_cli_refuses_bad_settings_with_the_reason(flags, message):
     result = call_main(report_main, "branch", f"--policy.path={SHIPPED}", *flags)
     assert result.returncode == 2 and message in result.stderr, result.stderr
+
+
+def test_cli_records_the_critic_inputs_and_rescoring_them_gives_the_recorded_q(tmp_path):
+    """On layouts of their own (--env.init_states=false) the branches keep what their candidates were scored from,
+    and `--rescore` with the same checkpoint reproduces every recorded Q from those inputs alone."""
+    from safetensors.torch import load_file
+
+    output = tmp_path / "branch.json"
+    result = call_main(report_main, "branch", f"--policy.path={SHIPPED}", "--init_states=1000", "--env.init_states=false",
+                       "--branch_steps=16", "--num_candidates=3", "--env.episode_length=24", f"--output={output}")
+    assert result.returncode == 0, result.stderr
+    report = json.loads(output.read_text())
+    assert report["settings"]["fixed_layouts"] is False
+    assert report["base_fingerprint"] == branching.base_fingerprint(SHIPPED)
+    inputs = load_file(branching.branch_inputs_path(output))
+    assert inputs["T-0/1000/16/features"].shape == (118,) and inputs["T-0/1000/16/candidates"].shape == (3, 8, 7)
+    rescored = tmp_path / "rescored.json"
+    again = call_main(report_main, "branch", f"--policy.path={SHIPPED}", f"--rescore={output}", f"--output={rescored}")
+    assert again.returncode == 0, again.stderr
+    recorded, scored = report["branches"][0]["outcomes"], json.loads(rescored.read_text())["branches"][0]["outcomes"]
+    assert [o["q"] for o in scored] == pytest.approx([o["q"] for o in recorded], abs=1e-6)
+    assert [(o["task_success"], o["elegant_success"]) for o in scored] == [
+        (o["task_success"], o["elegant_success"]) for o in recorded]
+    typed = call_main(report_main, "branch", f"--policy.path={SHIPPED}", f"--rescore={output}", "--seed=3")
+    assert typed.returncode == 2 and "so --seed would be silently ignored" in typed.stderr
+    other_run = tmp_path / "other.json"  # the same branches, as if run with another seed
+    other_run.write_text(json.dumps(dict(report, settings=dict(report["settings"], seed=7))))
+    branching.branch_inputs_path(other_run).write_bytes(branching.branch_inputs_path(output).read_bytes())
+    mixed = call_main(report_main, "branch", f"--policy.path={SHIPPED}", f"--rescore={output},{other_run}")
+    assert mixed.returncode == 2 and "was branched with other settings" in mixed.stderr
+    report["base_fingerprint"] = "0" * 64
+    output.write_text(json.dumps(report))
+    other = call_main(report_main, "branch", f"--policy.path={SHIPPED}", f"--rescore={output}")
+    assert other.returncode == 2 and "was branched over another base" in other.stderr
+
+
+def test_layouts_of_their_own_are_reproducible_and_not_libero_s_fixed_ones():
+    """`fixed_layouts=False` lays init state i out from its own seed: every copy of i alike (the replay needs
+    it), another i elsewhere, and not LIBERO's fixed init state i."""
+    from lerobot_jiti.envs.libero_elegant.configuration import LiberoElegantEnvConfig
+
+    def first_observation(init_states: bool, init_state: int) -> np.ndarray:
+        config = LiberoElegantEnvConfig(task="libero_elegant", obs_type="state", init_states=init_states)
+        episode = branching._Episode(config, "T-0", 1, (None, None))
+        try:
+            episode.reset(init_state)
+            return episode.raw[0]["environment_state"].copy()
+        finally:
+            episode.close()
+
+    own = first_observation(False, 1000)
+    np.testing.assert_array_equal(own, first_observation(False, 1000))
+    assert not np.allclose(own, first_observation(False, 1001))
+    assert not np.allclose(first_observation(False, 0), first_observation(True, 0))

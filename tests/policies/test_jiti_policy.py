@@ -372,6 +372,8 @@ def test_observation_of_another_layout_is_refused_before_the_base_runs(tiny_act)
         (dict(critic_refinement_model="x"), "only used with --policy.critic_refinement=vlm"),
         (dict(threshold=-0.1), "threshold"),
         (dict(sampler="perturbation", allow_fallback_sampler=False), "contradicts"),
+        (dict(branch_ranking_temperature=0.0), "must be > 0"),
+        (dict(branch_ranking_batch_size=0), "branch_ranking_batch_size >= 1"),
     ],
 )
 def test_contradictory_settings_are_refused_when_the_config_is_built(settings, message):
@@ -387,6 +389,8 @@ def test_contradictory_settings_are_refused_when_the_config_is_built(settings, m
         (dict(base_policy_path="no/such/folder/here"), {"base_policy_path"}, "no such folder"),
         (dict(critic_path="owner/critic"), {"critic_path"}, "the Hugging Face Hub is offline"),
         (dict(push_to_hub=True, repo_id="me/critic"), {"repo_id"}, "needs the Hugging Face Hub, but HF_HUB_OFFLINE=1"),
+        (dict(branch_ranking_weight=3.0), {"branch_ranking_weight"},
+         "only shapes the ranking loss on --policy.branch_data, which is not set"),
     ],
 )
 def test_what_the_user_typed_and_the_run_cannot_use_is_refused(settings, typed, message, monkeypatch):

@@ -254,6 +254,22 @@ class JitiConfig(PreTrainedConfig):
     # Target entropy of the auxiliary actor; None: -K * D (SAC's heuristic).
     actor_target_entropy: float | None = None
 
+    # [Critic training: within-state ranking on branching data (critic/branch_ranking.py)]
+    # Results of `lerobot-jiti-report branch --output=... --env.init_states=false` over a checkpoint of THIS
+    # base (its critic inputs are read from beside each JSON): at each branch state the base's N candidates and
+    # how each ended in simulation. Training then adds a pairwise loss that orders Q among one state's candidates
+    # by outcome (elegant > inelegant success > failure), which Cal-QL's one recorded chunk per state cannot
+    # teach. One path, or several separated by commas (--policy.branch_data=branch_a.json,branch_b.json). Read
+    # only by training; None: Cal-QL alone (the paper's recipe).
+    branch_data: str | None = None
+    # Weight of the ranking loss against Cal-QL's (only with `branch_data`).
+    branch_ranking_weight: float = 1.0
+    # Branch states per training step for the ranking loss, drawn with replacement (only with `branch_data`).
+    branch_ranking_batch_size: int = 32
+    # Temperature T of the ranking loss, in Q's units: a Q difference of T orders a pair with probability 0.73
+    # (only with `branch_data`).
+    branch_ranking_temperature: float = 0.1
+
     # [Critic training: optimizer (the training preset; the base stays frozen)]
     # Learning rate of the critic's Q heads (the paper: 1e-5).
     optimizer_lr: float = 1e-5
@@ -296,6 +312,13 @@ class JitiConfig(PreTrainedConfig):
             check_checkpoint_reference("--policy.base_policy_path", self.base_policy_path, self.base_policy_revision)
         if "critic_path" in typed and self.critic_path:
             check_checkpoint_reference("--policy.critic_path", self.critic_path)
+        ranking = sorted(typed & {"branch_ranking_weight", "branch_ranking_batch_size", "branch_ranking_temperature"})
+        if ranking and not self.branch_data:
+            raise JitiSettingsError(
+                f"--policy.{ranking[0]} only shapes the ranking loss on --policy.branch_data, which is not set, so it "
+                "would be silently ignored: add --policy.branch_data=<lerobot-jiti-report branch --output JSON> or "
+                "remove it"
+            )
         if self.push_to_hub and typed & {"push_to_hub", "repo_id"}:
             if hub_constants.HF_HUB_OFFLINE:
                 raise JitiSettingsError(
@@ -310,6 +333,12 @@ class JitiConfig(PreTrainedConfig):
 
     def validate_settings(self) -> None:
         """Refuse contradictory settings with a message that says what to change."""
+        if self.branch_ranking_weight <= 0 or self.branch_ranking_temperature <= 0 or self.branch_ranking_batch_size < 1:
+            raise JitiSettingsError(
+                "--policy.branch_ranking_weight and --policy.branch_ranking_temperature must be > 0 and "
+                "--policy.branch_ranking_batch_size >= 1, got "
+                f"{self.branch_ranking_weight}, {self.branch_ranking_temperature}, {self.branch_ranking_batch_size}"
+            )
         if self.mode not in JitiMode._value2member_map_:
             raise JitiSettingsError(f"--policy.mode={self.mode!r} is not one of {[m.value for m in JitiMode]}")
         if self.selection not in SelectionRule._value2member_map_:
@@ -413,6 +442,11 @@ class JitiConfig(PreTrainedConfig):
                 f"{reason}, so {', '.join('--policy.' + name for name in changed)} would be silently ignored: "
                 f"remove {'it' if len(changed) == 1 else 'them'} or {alternative}"
             )
+
+    @property
+    def branch_data_paths(self) -> list[Path]:
+        """The branching results `branch_data` lists (comma-separated), as paths; [] without it."""
+        return [Path(part.strip()) for part in (self.branch_data or "").split(",") if part.strip()]
 
     def calql_settings(self) -> CalQLSettings:
         """The loss hyper-parameters of `lerobot_jiti.critic.calql`: the fields above of the same names."""

@@ -57,6 +57,8 @@ class Decision:
         q_default: (B,) critic value of the default chunk (None when it was not scored).
         dq: (B,) the trigger's fluctuation |q - mean(last k)| (NaN outside jiti mode or on a critic failure).
         fell_back: (B,) bool, rows that intervened but had only non-finite scores, so took the default.
+        features: (B, F) the critic's state input the scores were computed from (None in mode off): with
+            `candidates` and `scores`, everything needed to score this decision again (the branching data).
     """
 
     candidates: Tensor
@@ -66,6 +68,7 @@ class Decision:
     q_default: Tensor | None
     dq: Tensor
     fell_back: Tensor
+    features: Tensor | None = None
 
     @property
     def chunk(self) -> Tensor:
@@ -111,7 +114,7 @@ def decide_chunk(
     no_fallback = torch.zeros(batch_size, dtype=torch.bool)
     if not bool(intervene.any()):
         return Decision(default, None if q_default is None else q_default.unsqueeze(1), intervene,
-                        torch.zeros(batch_size, dtype=torch.long), q_default, dq, no_fallback)
+                        torch.zeros(batch_size, dtype=torch.long), q_default, dq, no_fallback, features)
     candidates = torch.cat([default, sampler.decode(encoding, noise.candidates)], dim=1)  # (B, N, H, D)
     scores = score(features, candidates)
     if scores is None:
@@ -121,4 +124,5 @@ def decide_chunk(
     index = torch.where(intervening, index, torch.zeros_like(index))
     if q_default is None:
         q_default = scores[:, 0]
-    return Decision(candidates, scores, intervene, index.cpu(), q_default, dq, (fell_back & intervening).cpu())
+    return Decision(candidates, scores, intervene, index.cpu(), q_default, dq, (fell_back & intervening).cpu(),
+                    features)

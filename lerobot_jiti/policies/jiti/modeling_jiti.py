@@ -31,10 +31,16 @@ from lerobot.policies import PreTrainedPolicy
 from lerobot.utils.constants import ACTION
 from torch import Tensor
 
+from lerobot_jiti.critic.branch_ranking import BranchGroups, ranking_loss, read_branch_groups
 from lerobot_jiti.critic.calql import CalQL
+from lerobot_jiti.critic.feature_cache import weights_fingerprint
 from lerobot_jiti.critic.networks import EleganceCritic
 from lerobot_jiti.intervention import InterventionController, JitiMode, SelectionRule
-from lerobot_jiti.policies.jiti.base_loading import EMBEDDED_BASE_DIR, load_base_policy, resolve_checkpoint_folder
+from lerobot_jiti.policies.jiti.base_loading import (
+    EMBEDDED_BASE_DIR,
+    load_base_policy,
+    resolve_checkpoint_folder,
+)
 from lerobot_jiti.policies.jiti.checkpoint_io import (
     check_safetensors,
     check_same_critic_definition,
@@ -43,7 +49,7 @@ from lerobot_jiti.policies.jiti.checkpoint_io import (
     read_jiti_config,
     save_checkpoint_extras,
 )
-from lerobot_jiti.policies.jiti.configuration_jiti import JitiConfig
+from lerobot_jiti.policies.jiti.configuration_jiti import JitiConfig, JitiSettingsError
 from lerobot_jiti.policies.jiti.critic_features import CriticFeatures
 from lerobot_jiti.policies.jiti.decision import Decision, DecisionNoise, decide_chunk
 from lerobot_jiti.policies.jiti.episode_log import EpisodeLog
@@ -96,9 +102,12 @@ class JitiPolicy(PreTrainedPolicy):
             load_critic_state(self.critic, self.calql, critic_checkpoint_weights(config.critic_path, config))
         # Critic training data, prepared only when lerobot-train hands over the dataset.
         self.training_data: CriticTrainingData | None = None
+        self.branch_groups: BranchGroups | None = None  # the within-state ranking data, only when training
         if dataset_meta is not None:
             self.training_data = CriticTrainingData(config, base.config, self.features, dataset_meta, self.calql.box)
             self._warn_on_degenerate_box()
+            if config.branch_data:
+                self.branch_groups = self._read_branch_data()
         # Whether the critic holds trained weights (a critic_path, or from_pretrained's load) or is being trained;
         # choosing by an untrained one is warned about at the first decision that does (`_decide`).
         self._critic_weights_loaded = bool(config.critic_path) or dataset_meta is not None
@@ -152,6 +161,19 @@ class JitiPolicy(PreTrainedPolicy):
         config.input_features = dict(base_config.input_features)
         config.output_features = dict(base_config.output_features)
         config.normalization_mapping = dict(getattr(base_config, "normalization_mapping", {}))
+
+    def _read_branch_data(self) -> BranchGroups:
+        """`--policy.branch_data`'s mixed branches, checked against this critic and base (`critic/branch_ranking.py`)."""
+        config = self.config
+        base_folder = resolve_checkpoint_folder(config.base_policy_path, config.base_policy_revision)
+        try:
+            groups = read_branch_groups(config.branch_data_paths, weights_fingerprint(base_folder),
+                                        self.critic.feature_dim, self.critic.action_dim, self.critic.chunk_length)
+        except (FileNotFoundError, ValueError) as err:
+            raise JitiSettingsError(str(err)) from None
+        logger.info("Branch ranking data: %d states whose %d candidates ended differently, %d ordered pairs",
+                    groups.num_groups, groups.grades.shape[1], groups.num_pairs)
+        return groups
 
     def _warn_on_degenerate_box(self) -> None:
         """Say when constant action dimensions make the actor's importance weights meaningless.
@@ -344,7 +366,8 @@ class JitiPolicy(PreTrainedPolicy):
 
     # --- training (the critic's Cal-QL loss) -----------------------------------------------------------
     def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict]:
-        """Cal-QL loss of the critic (and of the auxiliary actor) on a batch of chunk transitions.
+        """Cal-QL loss of the critic (and of the auxiliary actor) on a batch of chunk transitions, plus, with
+        `branch_data`, the within-state ranking loss on a draw of branch states (`critic/branch_ranking.py`).
 
         The base runs under no_grad (or not at all, with the feature cache); only the critic, the actor, its
         temperature and the optional Lagrange multiplier receive gradients.
@@ -359,7 +382,14 @@ class JitiPolicy(PreTrainedPolicy):
                 "this jiti policy was built without a dataset, so it cannot compute the critic loss: train with "
                 "`lerobot-train --policy.type=jiti --dataset.repo_id=...`, which passes the dataset metadata"
             )
-        return self.calql.loss(self.critic, self.training_data.transitions(batch))
+        loss, info = self.calql.loss(self.critic, self.training_data.transitions(batch))
+        if self.branch_groups is not None:
+            groups = self.branch_groups.sample(self.config.branch_ranking_batch_size, self.config.device)
+            rank_loss, rank_info = ranking_loss(self.critic(groups.features, groups.candidates), groups.grades,
+                                                self.config.branch_ranking_temperature)
+            loss = loss + self.config.branch_ranking_weight * rank_loss
+            info.update(rank_info)
+        return loss, info
 
     def update(self) -> None:
         """Soft-update the target critic (lerobot-train calls this after every optimizer step)."""
