@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 import torch
@@ -442,3 +443,17 @@ def test_the_episode_log_finds_lerobot_evals_output_folder(argv, expected):
 
     assert running_lerobot_eval(argv)
     assert lerobot_eval_output_dir(argv) == (Path(expected) if expected else None)
+
+
+def test_a_saved_config_read_under_a_command_line_is_not_held_to_its_typed_settings(monkeypatch):
+    """`--policy.critic_path` is read while lerobot-train's command line holds the new run's settings (here the
+    ranking loss's weight, with its branch data): the saved critic's config, which has no branch data, is not
+    refused for them; the config the command line builds still is."""
+    from lerobot_jiti.policies.jiti.checkpoint_io import read_jiti_config
+
+    monkeypatch.setattr("sys.argv", ["lerobot-train", "--policy.branch_data=train.json",
+                                     "--policy.branch_ranking_weight=3"])
+    shipped = Path(__file__).resolve().parents[2] / "examples" / "checkpoints" / "jiti_libero_elegant"
+    assert read_jiti_config(shipped).branch_data is None
+    with pytest.raises(JitiSettingsError, match="only shapes the ranking loss"):
+        JitiConfig(base_policy_path="x", device="cpu")

@@ -27,7 +27,7 @@ from lerobot_jiti.policies.jiti.base_loading import (
     refer_to_embedded_base,
     resolve_checkpoint_folder,
 )
-from lerobot_jiti.policies.jiti.configuration_jiti import JitiConfig, JitiSettingsError
+from lerobot_jiti.policies.jiti.configuration_jiti import JitiConfig, JitiSettingsError, reading_saved_config
 from lerobot_jiti.policies.jiti.model_card import build_model_card
 
 logger = logging.getLogger(__name__)
@@ -48,7 +48,8 @@ def read_jiti_config(folder: Path) -> JitiConfig:
     if not (folder / CONFIG_NAME).is_file():
         raise FileNotFoundError(f"{folder} has no {CONFIG_NAME}: not a jiti checkpoint folder")
     try:
-        config = PreTrainedConfig.from_pretrained(folder)
+        with reading_saved_config():
+            config = PreTrainedConfig.from_pretrained(folder)
     except (ValueError, json.JSONDecodeError) as err:
         raise ValueError(f"cannot read the jiti config in {folder}: {err}") from err
     if not isinstance(config, JitiConfig):

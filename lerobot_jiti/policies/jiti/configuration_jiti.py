@@ -13,6 +13,9 @@ never refused for being unused.
 from __future__ import annotations
 
 import re
+from collections.abc import Iterator
+from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
@@ -43,6 +46,22 @@ def typed_policy_fields(argv: list[str] | None = None) -> set[str]:
     LeRobot's parser finds them (`--policy.type` / `--policy.path` excluded)."""
     overrides = parser.get_cli_overrides("policy", argv) or []
     return {arg.removeprefix("--").split("=", 1)[0] for arg in overrides if arg.startswith("--")}
+
+
+#: True while a saved config is read (`reading_saved_config`): the command line's `--policy.*` settings are not its own
+_READING_SAVED_CONFIG: ContextVar[bool] = ContextVar("reading_saved_jiti_config", default=False)
+
+
+@contextmanager
+def reading_saved_config() -> Iterator[None]:
+    """Build JitiConfigs from a saved checkpoint (e.g. `--policy.critic_path`'s) inside this block: the command
+    line's typed settings belong to the config LeRobot builds from it, so `check_typed_settings` is not applied to
+    these (a training run's --policy.branch_ranking_weight says nothing about the critic it starts from)."""
+    token = _READING_SAVED_CONFIG.set(True)
+    try:
+        yield
+    finally:
+        _READING_SAVED_CONFIG.reset(token)
 
 
 def _as_settings_error(rule, *values) -> None:
@@ -293,7 +312,8 @@ class JitiConfig(PreTrainedConfig):
         if self.mode is False or self.mode == "False":
             self.mode = JitiMode.OFF.value
         self.validate_settings()
-        self.check_typed_settings(typed_policy_fields())
+        if not _READING_SAVED_CONFIG.get():
+            self.check_typed_settings(typed_policy_fields())
 
     def check_typed_settings(self, typed: set[str]) -> None:
         """Refuse what the user typed (`typed`: the `--policy.<field>` names on the command line) and the run
