@@ -14,7 +14,9 @@
 # A _ranked critic (see CRITICS in common.sh) starts from its plain critic's weights and Cal-QL state
 # (--policy.critic_path) and trains RANKED_CRITIC_STEPS more updates with Cal-QL plus the within-state ranking loss
 # on stage 4c's training branches (--policy.branch_data; never its held-out ones): run stages 3 and 4 for the plain
-# critic, then 4c, then stages 3-5 with CRITICS=segment_ranked.
+# critic, then 4c, then stages 3-5 with CRITICS=segment_ranked. CRITIC_SAVE_FREQ (default: the last update only)
+# keeps intermediate checkpoints too, e.g. to score each on stage 4c's held-out branches (`lerobot-jiti-report
+# branch --rescore`); the later stages use the last.
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
 for name in $CRITICS; do
     scheme="$(critic_scheme "$name")"
@@ -41,7 +43,7 @@ for name in $CRITICS; do
         --policy.reward_scheme="$scheme" --policy.critic_ensemble_size="$heads" "${time_flag[@]}" \
         --policy.num_candidates="$NUM_CANDIDATES" "${ranked_flags[@]}" \
         --dataset.repo_id="$repo_id" --dataset.root="$data" \
-        --steps="$steps" --save_freq="$steps" --log_freq=200 --num_workers=1 \
+        --steps="$steps" --save_freq="${CRITIC_SAVE_FREQ:-$steps}" --log_freq=200 --num_workers=1 \
         --output_dir="$out" --wandb.enable=false >"$WORK/critic_$name.log" 2>&1 \
         || { tail -20 "$WORK/critic_$name.log" >&2; exit 1; }
 done

@@ -229,6 +229,9 @@ def test_branch_data_teaches_the_critic_to_order_one_states_candidates(tmp_path)
         assert ("ranking_accuracy:" in line) == (name == "ranked"), line
         if name == "ranked":
             assert "Branch ranking data: 48 states whose 4 candidates ended differently" in log
+        card = (out / "checkpoints" / "000060" / "pretrained_model" / "README.md").read_text()
+        assert ("| within-state ranking | pairwise loss on branching data `train.json` (weight 10.0" in card) == (
+            name == "ranked") and ("| within-state ranking | none (Cal-QL alone) |" in card) == (name == "plain")
         rescored = call_main(report_main, "branch", f"--policy.path={out / 'checkpoints' / '000060' / 'pretrained_model'}",
                              f"--rescore={tmp_path / 'held_out.json'}", f"--output={tmp_path / f'{name}.json'}")
         assert rescored.returncode == 0, rescored.stderr

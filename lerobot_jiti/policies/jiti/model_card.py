@@ -34,6 +34,16 @@ def find_eval_results(output_dir: str | Path | None) -> dict | None:
     return None
 
 
+def _ranking_row(config: JitiConfig) -> str:
+    """The card's row for the ranking loss on branching data: its files (by name, not this machine's paths) and
+    weights, or none."""
+    if not config.branch_data:
+        return "none (Cal-QL alone)"
+    names = ", ".join(f"`{path.name}`" for path in config.branch_data_paths)
+    return (f"pairwise loss on branching data {names} (weight {config.branch_ranking_weight}, temperature "
+            f"{config.branch_ranking_temperature}, {config.branch_ranking_batch_size} states a step)")
+
+
 def build_model_card(
     config: JitiConfig, dataset_repo_id: str | None, eval_results: dict | None, license: str | None,
     tags: list[str] | None, comparison: dict | None = None,
@@ -96,6 +106,7 @@ Intervention* (CVPR 2026).
 | discount gamma | {config.discount} (gamma^K across a chunk) |
 | critic | {config.critic_refinement} refinement, {config.critic_ensemble_size} Q heads {list(config.critic_hidden_dims)} |
 | elapsed-time input | {'steps since reset / ' + str(config.critic_time_scale) + ' (act through select_action)' if config.critic_time_scale else 'none'} |
+| within-state ranking | {_ranking_row(config)} |
 | Cal-QL | alpha {config.cql_alpha}{' (Lagrange, gap ' + str(config.cql_target_action_gap) + ')' if config.cql_lagrange else ' (fixed)'}, calibration {config.calql_calibration}, policy samples `{config.policy_samples}` |
 | learning rates | Q {config.optimizer_lr}, refinement {config.optimizer_refinement_lr}, actor {config.optimizer_actor_lr}, temperature {config.optimizer_temperature_lr} |
 
