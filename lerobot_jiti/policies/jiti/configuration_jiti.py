@@ -281,8 +281,11 @@ class JitiConfig(PreTrainedConfig):
     # teach. One path, or several separated by commas (--policy.branch_data=branch_a.json,branch_b.json). Read
     # only by training; None: Cal-QL alone (the paper's recipe).
     branch_data: str | None = None
-    # Weight of the ranking loss against Cal-QL's (only with `branch_data`).
-    branch_ranking_weight: float = 1.0
+    # Weight of the ranking loss against Cal-QL's (only with `branch_data`). One gradient-norm clip covers both, so
+    # the weight sets the ranking's share of each update: on the reproduction's state recipe (clip 0.5, Cal-QL's
+    # gradient norm ~400) weights 1 / 10 / 30 ordered held-out branch states' candidates with AUC 0.52 / 0.61 / 0.72
+    # after 1 000 updates (examples/reproduce, stage 4d).
+    branch_ranking_weight: float = 30.0
     # Branch states per training step for the ranking loss, drawn with replacement (only with `branch_data`).
     branch_ranking_batch_size: int = 32
     # Temperature T of the ranking loss, in Q's units: a Q difference of T orders a pair with probability 0.73
