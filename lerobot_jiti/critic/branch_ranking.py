@@ -24,7 +24,6 @@ records its base's `weights_fingerprint` and training refuses data from another 
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -74,32 +73,12 @@ def read_branch_groups(paths: list[Path], base_fingerprint: str, feature_dim: in
                        chunk_length: int) -> BranchGroups:
     """The mixed branches of `lerobot-jiti-report branch --output` results (their JSON and the inputs file beside
     it), checked against the critic they will train: the same base (`weights_fingerprint`), F, D and H >= K."""
-    from safetensors.torch import load_file
-
-    from lerobot_jiti.critic.branching import branch_inputs_path, branch_key
+    from lerobot_jiti.critic.branching import branch_key, read_branch_result
 
     features, candidates, grades = [], [], []
     for path in paths:
-        path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"--policy.branch_data {path} does not exist: give the --output JSON of "
-                                    "`lerobot-jiti-report branch`")
-        try:
-            result = json.loads(path.read_text())
-            records = result["branches"]
-        except (json.JSONDecodeError, KeyError, TypeError) as err:
-            raise ValueError(f"--policy.branch_data {path} is not a `lerobot-jiti-report branch` result "
-                             f"({type(err).__name__}: {err})") from None
-        inputs_file = branch_inputs_path(path)
-        if not inputs_file.is_file():
-            raise ValueError(f"--policy.branch_data {path} has no critic inputs beside it ({inputs_file.name}): it "
-                             "was written before branching recorded them; run `lerobot-jiti-report branch` again")
-        if result.get("base_fingerprint") != base_fingerprint:
-            raise ValueError(f"--policy.branch_data {path} was recorded over another base policy (weights "
-                             f"{str(result.get('base_fingerprint'))[:12]}, this critic's base {base_fingerprint[:12]}): "
-                             "its features mean nothing to this critic; branch with a checkpoint of this base")
-        inputs = load_file(inputs_file)
-        for record in records:
+        result, inputs = read_branch_result(Path(path), base_fingerprint, "--policy.branch_data")
+        for record in result["branches"]:
             grade = torch.tensor([outcome_grade(o["task_success"], o["elegant_success"]) for o in record["outcomes"]])
             if int(grade.min()) == int(grade.max()):
                 continue  # every candidate ended alike: no pair to learn from

@@ -416,12 +416,40 @@ def base_fingerprint(policy_path: Path) -> str:
     the identity of the base whose features a branching result records."""
     from lerobot_jiti.critic.feature_cache import weights_fingerprint
     from lerobot_jiti.policies.jiti.base_loading import EMBEDDED_BASE_DIR, resolve_checkpoint_folder
+    from lerobot_jiti.policies.jiti.checkpoint_io import read_jiti_config
 
     embedded = Path(policy_path) / EMBEDDED_BASE_DIR
     if embedded.is_dir():
         return weights_fingerprint(embedded)
-    config = json.loads((Path(policy_path) / "config.json").read_text())
-    return weights_fingerprint(resolve_checkpoint_folder(config["base_policy_path"], config.get("base_policy_revision")))
+    config = read_jiti_config(Path(policy_path))
+    return weights_fingerprint(resolve_checkpoint_folder(config.base_policy_path, config.base_policy_revision))
+
+
+def read_branch_result(path: Path, fingerprint: str, option: str) -> tuple[dict[str, Any], dict[str, torch.Tensor]]:
+    """A `lerobot-jiti-report branch --output` result and its critic inputs (by `branch_key`), read for a critic
+    over the base `fingerprint` (`base_fingerprint`). Refused, each refusal starting with `option` (the flag that
+    named the file): a missing file, a JSON that is no branching result, no inputs beside it (written before
+    branching recorded them), another base."""
+    from safetensors.torch import load_file
+
+    if not path.is_file():
+        raise FileNotFoundError(f"{option} {path} does not exist: give the --output JSON of `lerobot-jiti-report branch`")
+    try:
+        result = json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{option} {path} is not a `lerobot-jiti-report branch` result (not JSON: {err})") from None
+    if not isinstance(result, dict) or not {"settings", "trunks", "branches"} <= result.keys():
+        raise ValueError(f"{option} {path} is not a `lerobot-jiti-report branch` result (it holds no settings, "
+                         "trunks and branches)")
+    inputs_file = branch_inputs_path(path)
+    if not inputs_file.is_file():
+        raise ValueError(f"{option} {path} has no critic inputs beside it ({inputs_file.name}): it was written before "
+                         "branching recorded them; run `lerobot-jiti-report branch` again")
+    if result.get("base_fingerprint") != fingerprint:
+        raise ValueError(f"{option} {path} was branched over another base policy (weights "
+                         f"{str(result.get('base_fingerprint'))[:12]}, this critic's base {fingerprint[:12]}): its "
+                         "candidates and features mean nothing to this critic; branch with a checkpoint of this base")
+    return result, load_file(inputs_file)
 
 
 def _result(settings: dict[str, Any], fingerprint: str, trunks: list[list], branches: list[Branch]) -> dict[str, Any]:
@@ -503,8 +531,6 @@ def rescore_branches(policy_path: Path, sources: list[Path], output: Path | None
     the outcomes do not depend on the critic (the base ran the trunk and finished every copy, the candidates came
     from its noise; the critic only scored them), so scoring the recorded inputs again is exact. How a critic
     trained on branching data is checked on branches it never saw."""
-    from safetensors.torch import load_file
-
     from lerobot_jiti.atomic import write_result
 
     if not (Path(policy_path) / "config.json").is_file():
@@ -512,20 +538,14 @@ def rescore_branches(policy_path: Path, sources: list[Path], output: Path | None
     fingerprint = base_fingerprint(policy_path)
     settings, trunks, recorded, inputs = None, [], [], {}
     for source in map(Path, sources):
-        if not source.is_file() or not branch_inputs_path(source).is_file():
-            raise FileNotFoundError(f"--rescore {source} needs a `lerobot-jiti-report branch --output` JSON with its "
-                                    f"critic inputs beside it ({branch_inputs_path(source).name})")
-        earlier = json.loads(source.read_text())
-        if earlier.get("base_fingerprint") != fingerprint:
-            raise ValueError(f"--rescore {source} was branched over another base than {policy_path} wraps: its "
-                             "candidates and features are not this base's, so the scores would mean nothing")
+        earlier, source_inputs = read_branch_result(source, fingerprint, "--rescore")
         if settings is not None and earlier["settings"] != settings:
             raise ValueError(f"--rescore {source} was branched with other settings than {sources[0]}: rescore "
                              "runs of one setting together")
         settings = earlier["settings"]
         trunks += earlier["trunks"]
         recorded += _read_branches(earlier["branches"])
-        inputs.update(load_file(branch_inputs_path(source)))
+        inputs.update(source_inputs)
     policy, _, _ = _load(Path(policy_path), ["--device=cpu", "--critic_errors=raise"])
     branches = []
     for branch in recorded:

@@ -76,7 +76,7 @@ def test_the_reader_keeps_mixed_branches_cut_to_k_and_checks_the_critic(tmp_path
     assert groups.grades.tolist() == [[2, 0], [1, 2]] and groups.num_pairs == 2
     drawn = groups.sample(5, "cpu", torch.Generator().manual_seed(0))
     assert isinstance(drawn, BranchGroups) and drawn.features.shape == (5, 5) and drawn.candidates.shape == (5, 2, 3, 7)
-    with pytest.raises(ValueError, match="recorded over another base policy"):
+    with pytest.raises(ValueError, match="was branched over another base policy"):
         read_branch_groups([path], "0" * 64, 5, 7, 3)
     with pytest.raises(ValueError, match=r"features of shape \(5,\), this critic reads \(6,\)"):
         read_branch_groups([path], FINGERPRINT, 6, 7, 3)
@@ -84,6 +84,9 @@ def test_the_reader_keeps_mixed_branches_cut_to_k_and_checks_the_critic(tmp_path
         read_branch_groups([path], FINGERPRINT, 5, 7, 5)
     with pytest.raises(FileNotFoundError, match="does not exist"):
         read_branch_groups([tmp_path / "missing.json"], FINGERPRINT, 5, 7, 3)
+    (tmp_path / "episodes.json").write_text("[]")
+    with pytest.raises(ValueError, match="is not a `lerobot-jiti-report branch` result"):
+        read_branch_groups([tmp_path / "episodes.json"], FINGERPRINT, 5, 7, 3)
     branch_inputs_path(path).unlink()
     with pytest.raises(ValueError, match="has no critic inputs beside it"):
         read_branch_groups([path], FINGERPRINT, 5, 7, 3)
