@@ -132,6 +132,29 @@ dataset_episodes() {
     python -c 'import json, sys; print(sum(json.load(open(f"{root}/meta/info.json"))["total_episodes"] for root in sys.argv[1:]))' "$@"
 }
 
+# eval_run_key EPISODES LEROBOT_EVAL_FLAGS...: one line naming what makes a task's episodes what they are: the
+# episode count and the flags, --policy.path's folder replaced by a digest of its files' contents, so a checkpoint
+# retrained or recalibrated under the same path gets another key and the same files restored under another $WORK
+# the same one.
+eval_run_key() {
+    local flag key="episodes=$1"
+    shift
+    for flag in "$@"; do
+        case "$flag" in
+            --policy.path=*) key+=" --policy.path=sha256:$(folder_digest "${flag#--policy.path=}")" ;;
+            *) key+=" $flag" ;;
+        esac
+    done
+    echo "$key"
+}
+# folder_digest DIR: sha256 (first 16 hex digits) over the relative names and contents of the files under DIR
+# (an embedded base_policy/ included), not its path, and not the model cards (README.md: prose a newer release
+# words differently, no weight or setting); a --policy.path that is no local folder (a Hub id) stands for itself
+folder_digest() {
+    [ -d "$1" ] || { echo "$1"; return 0; }
+    (cd "$1" && find . -type f ! -name README.md -print0 | LC_ALL=C sort -z | xargs -0 sha256sum | sha256sum |
+        cut -c1-16)
+}
 # eval_jiti_per_task OUT SUITE EPISODES LEROBOT_EVAL_FLAGS...: the unchanged lerobot-eval on each task of SUITE
 # (those of EVAL_TASK_IDS, or all) in a folder of its own, OUT/tasks/<id>, with the env's and jiti's per-episode
 # statistics there; then those logs concatenated into OUT (what lerobot-jiti-report and -calibrate read) and
@@ -139,10 +162,14 @@ dataset_episodes() {
 # not run again, so a stopped run loses at most one task's episodes; OUT/complete names the tasks whose logs OUT
 # joins, so a run over other tasks (EVAL_TASK_IDS=[0], then all of them) joins them again, never stops at the
 # first run's marker. Splitting changes no episode: lerobot-eval seeds every task from --seed, and jiti's noise
-# streams are keyed on the task and its episode number (sampling/noise_streams.py).
+# streams are keyed on the task and its episode number (sampling/noise_streams.py). A finished task records its
+# run key (eval_run_key) in run_key.txt; one finished under another key (another episode count or flag, or other
+# weights or calibration under the same --policy.path) is refused, never taken for this run's episodes. Tasks
+# finished before run keys existed (no run_key.txt) are resumed with a notice.
 eval_jiti_per_task() {
-    local out="$1" suite="$2" episodes="$3" ids id part log
+    local out="$1" suite="$2" episodes="$3" ids id part log key
     shift 3
+    key="$(eval_run_key "$episodes" "$@")"
     ids="${EVAL_TASK_IDS:-}"
     # the suite's task ids from tasks.py alone (stdlib only; importing the package takes ~20 s)
     [ -n "$ids" ] || ids="$(python -c 'import importlib.util, sys
@@ -151,6 +178,18 @@ tasks = sys.modules[spec.name] = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(tasks)
 print(",".join(str(i) for i in range(len(tasks.SUITES[sys.argv[2]]))))' "$repo/lerobot_jiti/envs/libero_elegant/tasks.py" "$suite")"
     ids="${ids//[][ ]/}"
+    for id in ${ids//,/ }; do
+        part="$out/tasks/$id"
+        [ -f "$part/eval_info.json" ] || continue
+        if [ ! -f "$part/run_key.txt" ]; then
+            echo "$part: finished without a run_key.txt (before run keys were recorded); resumed unchecked" >&2
+        elif [ "$(cat "$part/run_key.txt")" != "$key" ]; then
+            printf '%s\n' "$part was evaluated with other settings than this run's:" \
+                "  recorded: $(cat "$part/run_key.txt")" "  this run: $key" \
+                "move $out away (or set EVAL_DIR to a new folder) to evaluate it again" >&2
+            exit 2
+        fi
+    done
     [ -f "$out/complete" ] && [ "$(cat "$out/complete")" = "$ids" ] && return 0
     for id in ${ids//,/ }; do
         part="$out/tasks/$id"
@@ -161,6 +200,7 @@ print(",".join(str(i) for i in range(len(tasks.SUITES[sys.argv[2]]))))' "$repo/l
             --eval.batch_size="$EVAL_BATCH" --eval.use_async_envs="$ASYNC_ENVS" --output_dir="$part")
         "${command[@]}"
         printf '%q ' "${command[@]}" > "$part/command.txt"
+        echo "$key" > "$part/run_key.txt"
     done
     for log in libero_elegant_episodes.jsonl jiti_episodes.jsonl command.txt; do
         for id in ${ids//,/ }; do

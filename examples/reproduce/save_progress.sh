@@ -93,7 +93,9 @@ for task in "$WORK"/eval*/*/tasks/*/; do
     kept="$progress/${relative%/}"
     rm -rf "$kept.partial" && mkdir -p "$kept.partial"
     cp "$task/eval_info.json" "$kept.partial/"
-    [ -f "$task/command.txt" ] && cp "$task/command.txt" "$kept.partial/"
+    for record in command.txt run_key.txt; do
+        [ -f "$task/$record" ] && cp "$task/$record" "$kept.partial/"
+    done
     for log in "$task"*.jsonl; do
         [ -f "$log" ] && gzip -9 -n -c "$log" > "$kept.partial/$(basename "$log").gz"
     done

@@ -137,6 +137,86 @@ def test_a_run_over_more_tasks_joins_them_all_after_a_one_task_run(tmp_path):
     assert (eval_dir / "base" / "complete").read_text().strip() == ALL_TASKS
 
 
+FAKE_LEROBOT_EVAL = """#!/usr/bin/env bash
+# stands in for lerobot-eval: one line per call in $EVAL_CALLS, and the files stage 5 reads in --output_dir
+for flag in "$@"; do case "$flag" in --output_dir=*) out="${flag#--output_dir=}" ;; esac; done
+echo "$*" >> "$EVAL_CALLS"
+mkdir -p "$out" && echo '{}' > "$out/eval_info.json"
+echo '{"episode": 0}' > "$out/libero_elegant_episodes.jsonl" && echo '{"episode": 0}' > "$out/jiti_episodes.jsonl"
+"""
+
+
+def test_a_finished_task_resumes_under_its_run_key_and_is_refused_under_another(tmp_path):
+    """Stage 5 through a stand-in lerobot-eval (no simulation): a finished task is not evaluated again by a run with
+    the same settings, also after its `complete` marker is gone; a run with another episode count, or with the
+    calibrated checkpoint's config changed under the same path, stops with exit 2, naming the folder and both keys,
+    and leaves the task's episodes as they were."""
+    bin_dir, calls = tmp_path / "bin", tmp_path / "calls.txt"
+    bin_dir.mkdir()
+    (bin_dir / "lerobot-eval").write_text(FAKE_LEROBOT_EVAL)
+    (bin_dir / "lerobot-eval").chmod(0o755)
+    checkpoint = tmp_path / "work" / "jiti_segment"
+    checkpoint.mkdir(parents=True)
+    (checkpoint / "config.json").write_text('{"threshold": 1.5}')
+    eval_dir = tmp_path / "eval"
+    settings = dict(VARIANTS="base", EVAL_DIR=str(eval_dir), EVAL_TASK_IDS="[0,1]", EVAL_CALLS=str(calls),
+                    PATH=f"{bin_dir}{os.pathsep}{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")
+    first = _stage("05_evaluate.sh", tmp_path, **settings)
+    assert first.returncode == 0, first.stderr[-2000:]
+    assert len(calls.read_text().splitlines()) == 2  # one lerobot-eval per task
+    task = eval_dir / "base" / "tasks" / "1"
+    assert (task / "run_key.txt").read_text().startswith("episodes=50 --policy.path=sha256:")
+
+    (eval_dir / "base" / "complete").unlink()
+    resumed = _stage("05_evaluate.sh", tmp_path, **settings)
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    assert len(calls.read_text().splitlines()) == 2 and (eval_dir / "base" / "complete").is_file()
+
+    episodes = (task / "libero_elegant_episodes.jsonl").read_bytes()
+    for change in ("episodes", "checkpoint"):
+        if change == "episodes":
+            refused = _stage("05_evaluate.sh", tmp_path, **settings, EVAL_EPISODES="20")
+        else:
+            (checkpoint / "config.json").write_text('{"threshold": 1.6}')  # recalibrated under the same path
+            refused = _stage("05_evaluate.sh", tmp_path, **settings)
+        assert refused.returncode == 2, (change, refused.stderr[-2000:])
+        assert f"{eval_dir / 'base' / 'tasks' / '0'} was evaluated with other settings than this run's:" in refused.stderr
+        assert "  recorded: episodes=50 --policy.path=sha256:" in refused.stderr and "  this run: " in refused.stderr
+        assert len(calls.read_text().splitlines()) == 2, change
+        assert (task / "libero_elegant_episodes.jsonl").read_bytes() == episodes
+
+
+def test_a_run_key_follows_the_checkpoints_contents_not_its_path(tmp_path):
+    """eval_run_key: the same files under two paths give one key (a restored $WORK resumes); another file content
+    under the same path (a recalibrated tau in config.json) or another episode count gives another."""
+    first, second = tmp_path / "work_a" / "jiti_segment", tmp_path / "work_b" / "jiti_segment"
+    for folder in (first, second):
+        folder.mkdir(parents=True)
+        (folder / "config.json").write_text('{"threshold": 1.5}')
+        (folder / "model.safetensors").write_bytes(b"weights")
+
+    def key(folder: Path, episodes: int = 50) -> str:
+        script = f"source {STAGES / 'common.sh'}; eval_run_key {episodes} --policy.path={folder} --policy.mode=off"
+        result = subprocess.run(["bash", "-c", script], capture_output=True, text=True, timeout=300,
+                                env=dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"))
+        assert result.returncode == 0, result.stderr[-2000:]
+        return result.stdout.strip()
+
+    (first / "README.md").write_text("a model card")  # prose, not a setting
+    (first / "base_policy").mkdir()
+    (second / "base_policy").mkdir()
+    for folder in (first, second):
+        (folder / "base_policy" / "model.safetensors").write_bytes(b"base weights")
+    assert key(first) == key(second)
+    assert key(first).startswith("episodes=50 --policy.path=sha256:") and key(first).endswith(" --policy.mode=off")
+    assert key(first, episodes=20) != key(first)
+    (second / "base_policy" / "model.safetensors").write_bytes(b"another base")  # the embedded base is a setting
+    assert key(first) != key(second)
+    (second / "base_policy" / "model.safetensors").write_bytes(b"base weights")
+    (second / "config.json").write_text('{"threshold": 1.6}')
+    assert key(first) != key(second)
+
+
 def test_save_then_restore_carries_evaluated_tasks_and_the_critic_to_a_fresh_work(tmp_path):
     """A stopped stage 5 saved into PROGRESS and restored into an empty $WORK: the finished tasks come back
     byte for byte (stage 5 then skips them), the calibrated checkpoint and tau.json too; saving again from
@@ -145,6 +225,7 @@ def test_save_then_restore_carries_evaluated_tasks_and_the_critic_to_a_fresh_wor
     per_task = _evaluated_tasks(work / "eval" / "jiti")
     unfinished = work / "eval" / "jiti" / "tasks" / "5" / "eval_info.json"
     unfinished.unlink()  # a task lerobot-eval did not finish: not kept
+    (work / "eval" / "jiti" / "tasks" / "0" / "run_key.txt").write_text("episodes=50 --policy.path=sha256:00ff\n")
     jiti = work / "jiti_segment"
     jiti.mkdir(parents=True)
     (jiti / "model.safetensors").write_bytes(b"weights")
@@ -172,6 +253,7 @@ def test_save_then_restore_carries_evaluated_tasks_and_the_critic_to_a_fresh_wor
         assert (folder / "libero_elegant_episodes.jsonl").read_bytes() == per_task[task]
         assert json.loads((folder / "eval_info.json").read_text()) == {"task": task}
     assert not (fresh / "eval" / "jiti" / "tasks" / "5").exists()
+    assert (fresh / "eval" / "jiti" / "tasks" / "0" / "run_key.txt").read_text() == "episodes=50 --policy.path=sha256:00ff\n"
     assert (fresh / "eval" / "full" / "tasks" / "0" / "eval_info.json").exists()
     assert (fresh / "jiti_segment" / "model.safetensors").read_bytes() == b"weights"
     assert (fresh / "calibration" / "segment" / "tau.json").read_text() == '{"tau": 1.5}'
