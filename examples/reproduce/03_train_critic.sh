@@ -32,7 +32,7 @@ for name in $CRITICS; do
         branch_data="$(branch_data_files train)"
         [ -f "$(critic_checkpoint "$from")/model.safetensors" ] && [ -n "$branch_data" ] || {
             echo "critic $name trains on from critic $from (stage 3) with stage 4c's branching data" \
-                "($WORK/branch_data/train_*.json): run those first" >&2; exit 2; }
+                "($BRANCH_DATA_DIR/train_*.json): run those first" >&2; exit 2; }
         ranked_flags=(--policy.critic_path="$(critic_checkpoint "$from")" --policy.branch_data="$branch_data"
             --policy.branch_ranking_weight="${RANKING_WEIGHT:-30}")
         steps="$RANKED_CRITIC_STEPS"

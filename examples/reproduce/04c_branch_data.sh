@@ -9,15 +9,19 @@
 # BRANCH_DATA_GROUPS (2 on the 2-core CPU), each walking the layouts in turn so every task gets data early; each
 # layout is its own `lerobot-jiti-report branch` run, resumable per trunk, and one already in its output is skipped
 # without loading anything. ~65-90 s per branch of 8 candidates on one core; BRANCH_DATA_LAYOUTS (default 100) per
-# task is more than a session: stop it any time, and the critic trains on what is there.
-# Output: $WORK/branch_data/{train,heldout}_<group>.json (+ .md, + .inputs.safetensors), logs in branch_data/logs.
+# task is more than a session: stop it any time, and the critic trains on what is there. BRANCH_REPEATS=R
+# (default 1) continues every candidate R times (`--repeats`: rates over R draws instead of one, R times the cost);
+# give such a run a folder of its own, BRANCH_DATA_DIR (stages 3 and 4d read the same variable), since the layouts
+# and the first draw are those of a one-draw run with the same seed.
+# Output: $BRANCH_DATA_DIR (default $WORK/branch_data)/{train,heldout}_<group>.json (+ .md, + .inputs.safetensors),
+# logs in its logs/.
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
 policy="$(calibrated_checkpoint "${BRANCH_DATA_CRITIC:-segment}")"
-out="$WORK/branch_data"
+out="$BRANCH_DATA_DIR"
 layouts="${BRANCH_DATA_LAYOUTS:-100}" every="${BRANCH_HELDOUT_EVERY:-4}"
 mkdir -p "$out/logs"
 flags=(--policy.path="$policy" --env.task=libero_elegant --env.init_states=false
-    --branch_steps="${BRANCH_DATA_STEPS:-48,120,200}" --seed="$EVAL_SEED")
+    --branch_steps="${BRANCH_DATA_STEPS:-48,120,200}" --seed="$EVAL_SEED" --repeats="${BRANCH_REPEATS:-1}")
 [ -n "${BRANCH_EPISODE_LENGTH:-}" ] && flags+=(--env.episode_length="$BRANCH_EPISODE_LENGTH")  # smoke runs only
 # has_trunks FILE TASK_IDS INIT_STATE: whether FILE already holds INIT_STATE's trunk of every task of TASK_IDS
 has_trunks() {

@@ -5,7 +5,7 @@
 # within-state AUC ($WORK/branch_heldout_<critic>.json / .md). Seconds per critic.
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
 heldout="$(branch_data_files heldout)"
-[ -n "$heldout" ] || { echo "no held-out branches in $WORK/branch_data: run stage 4c first" >&2; exit 2; }
+[ -n "$heldout" ] || { echo "no held-out branches in $BRANCH_DATA_DIR: run stage 4c first" >&2; exit 2; }
 for name in $CRITICS; do
     lerobot-jiti-report branch --policy.path="$(critic_checkpoint "$name")" --rescore="$heldout" \
         --output="$WORK/branch_heldout_$name.json" > /dev/null

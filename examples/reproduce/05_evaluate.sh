@@ -9,7 +9,8 @@
 # 10-head segment critic (segment_ensemble10 of CRITICS: its minimum over more heads against the argmax's
 # over-estimates) and with the segment critic that also reads the elapsed time (segment_time: the time left
 # under the step limit, against Full-Guidance's hold-on time-outs), and Full-Guidance / JITI with the segment
-# critic trained on with the within-state ranking loss (segment_ranked: stage 4c's branching data). The ablations
+# critic trained on with the within-state ranking loss (segment_ranked: stage 4c's branching data), also on the
+# unseen objects (jiti_ranked_unseen, paired with base_unseen). The ablations
 # run on the first
 # ABLATION_EPISODES init states of each task (by default 20, a subset of the main episodes, still paired). Each
 # task of a variant is its own lerobot-eval run (eval_jiti_per_task in common.sh), so a stopped stage resumes
@@ -53,3 +54,4 @@ evaluate full_time "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_TIME" --policy.m
 evaluate jiti_time "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_TIME"
 evaluate full_ranked "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_RANKED" --policy.mode=full
 evaluate jiti_ranked "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_RANKED"
+evaluate jiti_ranked_unseen libero_elegant_unseen "$ABLATION_EPISODES" "$JITI_SEGMENT_RANKED"

@@ -17,7 +17,8 @@ pairs=()
 for pair in jiti:base jiti:full jiti:jiti_binary jiti:random random:full jiti_n16:jiti jiti:jiti_median \
     jiti:jiti_worst jiti_unseen:base_unseen full_ensemble10:full full_ensemble10:random jiti_ensemble10:jiti \
     jiti_ensemble10:base full_time:full full_time:random jiti_time:jiti jiti_time:base full_ranked:full \
-    full_ranked:random jiti_ranked:jiti jiti_ranked:base; do
+    full_ranked:random jiti_ranked:jiti jiti_ranked:base \
+    jiti_ranked_unseen:base_unseen jiti_ranked_unseen:jiti_unseen; do
     completed "${pair%%:*}" && completed "${pair#*:}" && pairs+=("--pair=$pair")
 done
 lerobot-jiti-report compare "${variants[@]}" "${pairs[@]}" --output="${RESULTS:-$repo/examples/reproduce/results.json}"

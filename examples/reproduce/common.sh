@@ -30,7 +30,7 @@ EVAL_EPISODES="${EVAL_EPISODES:-50}"           # per task: LIBERO's 50 init stat
 ABLATION_EPISODES="${ABLATION_EPISODES:-$((EVAL_EPISODES < 20 ? EVAL_EPISODES : 20))}"  # per task, the first init states
 EVAL_DIR="${EVAL_DIR:-$WORK/eval}"          # stage 5 writes eval/<variant>/, stage 6 reads it
 # Stage 5's variants (the names of its eval/<variant>/ folders), in the order stage 6 reports them.
-ALL_VARIANTS="base random full jiti jiti_binary jiti_n16 jiti_median jiti_worst base_unseen jiti_unseen full_ensemble10 jiti_ensemble10 full_time jiti_time full_ranked jiti_ranked"
+ALL_VARIANTS="base random full jiti jiti_binary jiti_n16 jiti_median jiti_worst base_unseen jiti_unseen full_ensemble10 jiti_ensemble10 full_time jiti_time full_ranked jiti_ranked jiti_ranked_unseen"
 EVAL_BATCH="${EVAL_BATCH:-10}"                 # parallel envs per lerobot-eval
 # Step the batch's envs in subprocesses? On the 2-core CPU one process is twice as fast (10 episodes of one
 # task: 64 s vs 129 s; the 10 subprocesses spend the difference importing and building LIBERO); with many cores
@@ -70,9 +70,10 @@ critic_ranked_from() {  # the critic a _ranked critic is trained on from (its na
     local ranked; ranked="$(critic_name_part "$1" 5)" || return 2; [ -z "$ranked" ] || echo "${1%_ranked}"
 }
 for _critic in $CRITICS; do critic_scheme "$_critic" >/dev/null || exit 2; done
+BRANCH_DATA_DIR="${BRANCH_DATA_DIR:-$WORK/branch_data}"  # stage 4c writes, stages 3 and 4d read its results
 # branch_data_files KIND: stage 4c's KIND (train or heldout) results, comma-separated (--policy.branch_data)
 branch_data_files() {
-    local files=("$WORK/branch_data/$1"_*.json)
+    local files=("$BRANCH_DATA_DIR/$1"_*.json)
     [ -f "${files[0]}" ] || return 0
     local IFS=,; echo "${files[*]}"
 }

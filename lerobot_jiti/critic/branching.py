@@ -10,6 +10,8 @@ Q must be highest for the chunk that ends better. Simulation can answer that dir
 - the branches: N copies of the simulation replay the trunk's actions up to t (MuJoCo is deterministic: every
   copy's observation at t must equal the trunk's, or the check stops), copy i executes candidate i, and the base
   continues every copy to the episode's end; the env's verdicts say which candidates ended elegant / successful.
+  With `repeats=R` every candidate is continued R times from the same state (the base's noise differs each
+  time), so each candidate's outcome is a rate over R draws instead of one draw.
 
 Per branch, the critic's choice (argmax Q: what JITI and Full-Guidance execute) is set against a random candidate
 (the N outcomes' mean: what random-of-N executes), the worst-Q candidate and the best any candidate reached (the
@@ -17,7 +19,9 @@ oracle). Over the branches whose candidates ended differently, the within-state 
 elegant) > Q(one of the same state that did not)), ties counting half: 0.5 means the critic cannot tell the
 base's candidates apart by how they end, whatever its AUC across episodes. The continuation is sampled (the
 base's own noise), so each outcome is one draw of that candidate's chance; the AUC stays an unbiased measure of
-how Q orders those chances.
+how Q orders those chances. With R draws per candidate, every (elegant draw of candidate i, inelegant draw of
+candidate j != i) pair of a branch counts once (pair weight e_i (R - e_j)); with R = 1 that is the plain AUC, and
+more draws only make it less noisy. The rule rates (critic's choice, random, worst, oracle) become rates of draws.
 
 Every branch also keeps what its candidates were scored from: the critic's state input (F,) and the N normalized
 candidate chunks (N, H, D), saved beside the JSON (`branch_inputs_path`). With the outcomes these are labelled
@@ -32,7 +36,7 @@ import json
 import logging
 from collections import defaultdict
 from collections.abc import Callable, Collection
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -41,7 +45,6 @@ import torch
 from tqdm import tqdm
 
 from lerobot_jiti.atomic import atomic_write
-from lerobot_jiti.critic.ranking import auc
 from lerobot_jiti.intervention import SelectionRule, select_candidates
 
 logger = logging.getLogger(__name__)
@@ -52,45 +55,78 @@ VERDICTS = ("elegant_success", "task_success")
 PERMUTATIONS = 4000
 
 
-def _pooled_auc(q: np.ndarray, ended: list[np.ndarray], rows: list[np.ndarray]) -> np.ndarray:
+def _pair_weights(good: np.ndarray, bad: np.ndarray) -> np.ndarray:
+    """(N, N) weights of a branch's AUC pairs: w_ij = good_i * bad_j for i != j, where good / bad (N,) count each
+    candidate's continuations that ended well / not (one draw each: w_ij = 1 exactly when i ended well and j did
+    not). A candidate is never paired with itself: its own draws share its Q, so they say nothing of the order."""
+    weights = good[:, None].astype(float) * bad[None, :].astype(float)
+    np.fill_diagonal(weights, 0.0)
+    return weights
+
+
+def _pooled_auc(q: np.ndarray, weights: list[np.ndarray], rows: list[np.ndarray]) -> np.ndarray:
     """Pooled within-state AUC of P orderings at once: q (P, total candidates) holds each branch's candidates at
-    `rows[b]`; ended[b] marks which of them ended well. Pairs are pooled over branches, ties count half, compared
-    as `ranking.auc` compares them (two failed scores, -inf, tie; their difference would be NaN)."""
+    `rows[b]`; weights[b] (n, n) is how much the pair (i ended well, j did not) of that branch counts
+    (`_pair_weights`). Ties count half, compared as `ranking.auc` compares them (two failed scores, -inf, tie;
+    their difference would be NaN)."""
     wins = np.zeros(q.shape[0])
-    pairs = 0
-    for good, index in zip(ended, rows, strict=True):
+    total = 0.0
+    for weight, index in zip(weights, rows, strict=True):
         values = q[:, index]
-        positive, negative = values[:, good][:, :, None], values[:, ~good][:, None, :]
-        wins += (positive > negative).sum(axis=(1, 2)) + 0.5 * (positive == negative).sum(axis=(1, 2))
-        pairs += positive.shape[1] * negative.shape[2]
-    return wins / pairs
+        first, second = values[:, :, None], values[:, None, :]
+        wins += ((first > second) * weight).sum(axis=(1, 2)) + 0.5 * ((first == second) * weight).sum(axis=(1, 2))
+        total += weight.sum()
+    return wins / total
 
 
 def _auc_permutation_p(mixed: list[tuple[np.ndarray, np.ndarray]], seed: int = 0) -> float:
     """Two-sided p of the pooled within-state AUC against Q carrying no information on the outcome: the same
-    statistic with each branch's Q values shuffled among its own candidates (PERMUTATIONS times, + 1 / + 1)."""
+    statistic with each branch's Q values shuffled among its own candidates (PERMUTATIONS times, + 1 / + 1).
+    `mixed` holds each branch's (q (n,), pair weights (n, n))."""
     rng = np.random.default_rng(seed)
     sizes = [len(q) for q, _ in mixed]
     starts = np.cumsum([0, *sizes[:-1]])
     rows = [np.arange(start, start + size) for start, size in zip(starts, sizes, strict=True)]
-    ended = [good for _, good in mixed]
-    observed = _pooled_auc(np.concatenate([q for q, _ in mixed])[None], ended, rows)[0]
+    weights = [weight for _, weight in mixed]
+    observed = _pooled_auc(np.concatenate([q for q, _ in mixed])[None], weights, rows)[0]
     shuffled = np.concatenate([rng.permuted(np.tile(q, (PERMUTATIONS, 1)), axis=1) for q, _ in mixed], axis=1)
-    null = _pooled_auc(shuffled, ended, rows)
+    null = _pooled_auc(shuffled, weights, rows)
     extreme = np.abs(null - 0.5) >= abs(observed - 0.5) - 1e-12
     return float((extreme.sum() + 1) / (PERMUTATIONS + 1))
 
 
 @dataclass(frozen=True)
-class CandidateOutcome:
-    """How one candidate of a branch ended: its critic value and the env's verdicts at the episode's end."""
+class Continuation:
+    """One continuation of a candidate by the base to the episode's end: the env's verdicts there."""
 
-    index: int  # 0..N-1 in the proposing decision's order (0: the full-mode copy's own default chunk)
-    q: float
     task_success: bool
     elegant_success: bool
     steps: int  # the episode's length, trunk included
     violated: tuple[str, ...]  # the criteria the episode violated
+
+
+@dataclass(frozen=True)
+class CandidateOutcome:
+    """How one candidate of a branch ended: its critic value and the env's verdicts at the episode's end, for
+    its first continuation and, with `--repeats R`, the R - 1 further ones in `repeats` (kept apart so that the
+    JSON of one-draw results keeps its shape)."""
+
+    index: int  # 0..N-1 in the proposing decision's order (0: the full-mode copy's own default chunk)
+    q: float
+    task_success: bool  # the first continuation's verdicts, length and violations
+    elegant_success: bool
+    steps: int
+    violated: tuple[str, ...]
+    repeats: tuple[Continuation, ...] = ()  # the further continuations from the same state, in the order run
+
+    @property
+    def continuations(self) -> tuple[Continuation, ...]:
+        """Every continuation of this candidate, the first one first."""
+        return (Continuation(self.task_success, self.elegant_success, self.steps, self.violated), *self.repeats)
+
+    def count(self, verdict: str) -> int:
+        """How many of its continuations ended with `verdict` (one of VERDICTS) true."""
+        return sum(bool(getattr(c, verdict)) for c in self.continuations)
 
 
 @dataclass(frozen=True)
@@ -130,16 +166,19 @@ def branch_statistics(branches: list[Branch]) -> dict[str, Any]:
             chosen, worst, mean, oracle, aucs, pairs, mixed = [], [], [], [], [], [], []
             for branch in members:
                 q = np.array([o.q for o in branch.outcomes], dtype=float)
-                ended = np.array([getattr(o, verdict) for o in branch.outcomes], dtype=float)
+                good = np.array([o.count(verdict) for o in branch.outcomes], dtype=float)
+                draws = np.array([len(o.continuations) for o in branch.outcomes], dtype=float)
+                ended = good / draws  # each candidate's rate (0 or 1 with one draw)
                 chosen.append(ended[_pick(q, SelectionRule.BEST)])
                 worst.append(ended[_pick(q, SelectionRule.WORST)])
                 mean.append(ended.mean())
                 oracle.append(ended.max())
-                if 0 < ended.sum() < len(ended):
+                weights = _pair_weights(good, draws - good)
+                if weights.sum() > 0:
                     finite = np.where(np.isfinite(q), q, -np.inf)  # a failed score ranks last, as in selection
-                    aucs.append(auc(finite[ended == 1], finite[ended == 0]))
-                    pairs.append(int(ended.sum() * (len(ended) - ended.sum())))
-                    mixed.append((finite, ended == 1))
+                    aucs.append(float(_pooled_auc(finite[None], [weights], [np.arange(len(q))])[0]))
+                    pairs.append(float(weights.sum()))
+                    mixed.append((finite, weights))
             figures[verdict] = {
                 "critic_choice": float(np.mean(chosen)) if chosen else None,
                 "random_choice": float(np.mean(mean)) if mean else None,
@@ -250,17 +289,20 @@ def run_branching(policy_path: Path, suite: str, task_ids: list[int], init_state
                   branch_steps: list[int], num_candidates: int | None = None, seed: int = 1000,
                   episode_length: int | None = None, device: str = "cpu", done: Collection[tuple[str, int]] = (),
                   on_trunk: Callable[[str, int, list[Branch], dict[str, torch.Tensor]], None] | None = None,
-                  fixed_layouts: bool = True) -> list[Branch]:
+                  fixed_layouts: bool = True, repeats: int = 1) -> list[Branch]:
     """Branch every (task, init state) not in `done` at each of `branch_steps` (see the module docstring), calling
     `on_trunk(task, init_state, its branches, their critic inputs by branch_key)` after each; `episode_length`
     replaces the tasks' own step limits (None keeps them); `fixed_layouts=False` lays each init state out from its
-    own seed instead of LIBERO's fixed init states."""
+    own seed instead of LIBERO's fixed init states; `repeats` continues every candidate that many times."""
     from lerobot.envs import make_env_pre_post_processors
 
     from lerobot_jiti.envs.libero_elegant.configuration import LiberoElegantEnvConfig
     from lerobot_jiti.envs.libero_elegant.tasks import suite_tasks
 
     tasks = [task.name for _, task in suite_tasks(suite, task_ids)]  # refuses unknown suites and ids first
+    if repeats < 1:
+        raise ValueError(f"--repeats {repeats}: every candidate needs at least one continuation; use 1 (one draw "
+                         "per candidate) or more (its outcome becomes a rate over that many draws)")
     common = [f"--seed={seed}", f"--device={device}", "--critic_errors=raise"]
     base, preprocessor, postprocessor = _load(policy_path, [*common, "--mode=off", "--num_candidates=1"])
     proposing_flags = [*common, "--mode=full", "--selection=best"]
@@ -289,7 +331,7 @@ def run_branching(policy_path: Path, suite: str, task_ids: list[int], init_state
         try:
             for init_state in states:
                 found, inputs = _branch_trunk(trunk, copies_episode, init_state, base, proposing, preprocessor,
-                                              postprocessor, branch_steps)
+                                              postprocessor, branch_steps, repeats)
                 branches.extend(found)
                 if on_trunk is not None:
                     on_trunk(task_name, init_state, found, inputs)
@@ -302,9 +344,10 @@ def run_branching(policy_path: Path, suite: str, task_ids: list[int], init_state
 
 
 def _branch_trunk(trunk: _Episode, copies: _Episode, init_state: int, base, proposing, preprocessor, postprocessor,
-                  branch_steps: list[int]) -> tuple[list[Branch], dict[str, torch.Tensor]]:
-    """The branches of one trunk (the episodes' task at `init_state`), at every branch step it reaches, and their
-    critic inputs (`<branch_key>/features` (F,), `<branch_key>/candidates` (N, H, D))."""
+                  branch_steps: list[int], repeats: int = 1) -> tuple[list[Branch], dict[str, torch.Tensor]]:
+    """The branches of one trunk (the episodes' task at `init_state`), at every branch step it reaches, each
+    candidate continued `repeats` times, and their critic inputs (`<branch_key>/features` (F,),
+    `<branch_key>/candidates` (N, H, D))."""
     task_name = trunk.task_name
     actions, observations, proposals = _run_trunk(trunk, init_state, base, proposing, preprocessor, postprocessor,
                                                   max(branch_steps), set(branch_steps))
@@ -317,13 +360,21 @@ def _branch_trunk(trunk: _Episode, copies: _Episode, init_state: int, base, prop
         candidates, scores, features = proposals[step]
         inputs[f"{branch_key(task_name, init_state, step)}/features"] = features
         inputs[f"{branch_key(task_name, init_state, step)}/candidates"] = candidates
-        outcomes = _run_branch(copies, init_state, base, preprocessor, postprocessor, actions[:step],
-                               observations[step], candidates)
+        # draw r of every candidate: (info, steps) per copy; each run draws the base's noise afresh
+        draws = [[_continuation(info, steps) for info, steps in
+                  _run_branch(copies, init_state, base, preprocessor, postprocessor, actions[:step],
+                              observations[step], candidates)] for _ in range(repeats)]
         found.append(Branch(task_name, init_state, step, tuple(
-            CandidateOutcome(i, float(scores[i]), bool(info["task_success"]), bool(info["elegant_success"]),
-                             steps, tuple(sorted({v["criterion"] for v in info["violations"]})))
-            for i, (info, steps) in enumerate(outcomes))))
+            CandidateOutcome(i, float(scores[i]), first.task_success, first.elegant_success, first.steps,
+                             first.violated, tuple(draw[i] for draw in draws[1:]))
+            for i, first in enumerate(draws[0]))))
     return found, inputs
+
+
+def _continuation(info: dict, steps: int) -> Continuation:
+    """The verdicts of a copy's final env info (and its episode length)."""
+    return Continuation(bool(info["task_success"]), bool(info["elegant_success"]), steps,
+                        tuple(sorted({v["criterion"] for v in info["violations"]})))
 
 
 def _run_trunk(trunk: _Episode, init_state: int, base, proposing, preprocessor, postprocessor, last_step: int,
@@ -386,8 +437,10 @@ def _run_branch(episode: _Episode, init_state: int, base, preprocessor, postproc
 def to_markdown(result: dict[str, Any]) -> str:
     """The statistics as tables: elegant and task success by choice rule, and the within-state AUC."""
     settings = result["settings"]
-    lines = [f"Branching check: {result['candidates']} candidates per branch, {len(result['trunks'])} trunks "
-             f"(task, init state), branch steps {settings['branch_steps']}, seed {settings['seed']}.", ""]
+    draws = settings.get("repeats", 1)
+    continued = f", each continued {draws} times (rates over the draws)" if draws > 1 else ""
+    lines = [f"Branching check: {result['candidates']} candidates per branch{continued}, {len(result['trunks'])} "
+             f"trunks (task, init state), branch steps {settings['branch_steps']}, seed {settings['seed']}.", ""]
     for verdict in VERDICTS:
         lines += [f"**{verdict}** (rate of the candidate each rule executes; AUC over branches whose candidates "
                   "ended differently):", "",
@@ -459,16 +512,22 @@ def _result(settings: dict[str, Any], fingerprint: str, trunks: list[list], bran
             "branches": [asdict(branch) for branch in branches]}
 
 
-def _read_branches(records: list[dict]) -> list[Branch]:
+def _read_continuation(record: dict) -> Continuation:
+    return Continuation(record["task_success"], record["elegant_success"], record["steps"], tuple(record["violated"]))
+
+
+def read_branches(records: list[dict]) -> list[Branch]:
+    """The `branches` of a branching result's JSON as Branch objects (one-draw results have no `repeats`)."""
     return [Branch(r["task"], r["init_state"], r["step"], tuple(
-        CandidateOutcome(o["index"], o["q"], o["task_success"], o["elegant_success"], o["steps"], tuple(o["violated"]))
+        CandidateOutcome(o["index"], o["q"], o["task_success"], o["elegant_success"], o["steps"], tuple(o["violated"]),
+                         tuple(_read_continuation(c) for c in o.get("repeats", ())))
         for o in r["outcomes"])) for r in records]
 
 
 def branching_check(policy_path: Path, suite: str, task_ids: list[int], init_states: list[int],
                     branch_steps: list[int], num_candidates: int | None = None, seed: int = 1000,
                     episode_length: int | None = None, output: Path | None = None,
-                    fixed_layouts: bool = True) -> dict[str, Any]:
+                    fixed_layouts: bool = True, repeats: int = 1) -> dict[str, Any]:
     """Run the branches and summarize them (the `lerobot-jiti-report branch` result).
 
     With `output`, the JSON (and its Markdown table, .md) and the branches' critic inputs
@@ -485,6 +544,8 @@ def branching_check(policy_path: Path, suite: str, task_ids: list[int], init_sta
                 "num_candidates": num_candidates, "episode_length": episode_length}
     if not fixed_layouts:  # absent for LIBERO's fixed init states, so results written before the option still match
         settings["fixed_layouts"] = False
+    if repeats != 1:  # absent for one draw, likewise
+        settings["repeats"] = repeats
     from lerobot_jiti.critic.feature_cache import weights_fingerprint
 
     fingerprint, checkpoint = base_fingerprint(policy_path), weights_fingerprint(policy_path)
@@ -500,7 +561,7 @@ def branching_check(policy_path: Path, suite: str, task_ids: list[int], init_sta
         if earlier.get("checkpoint_fingerprint", checkpoint) != checkpoint:
             raise ValueError(f"{output} was branched with other weights (critic or base) than {policy_path} holds "
                              "now: pass another --output to start a new run")
-        trunks, branches = earlier["trunks"], _read_branches(earlier["branches"])
+        trunks, branches = earlier["trunks"], read_branches(earlier["branches"])
         if branch_inputs_path(output).is_file():
             inputs = load_file(branch_inputs_path(output))
         logger.info("%s: continuing after its %d trunks", output, len(trunks))
@@ -521,7 +582,8 @@ def branching_check(policy_path: Path, suite: str, task_ids: list[int], init_sta
         save()
 
     run_branching(policy_path, suite, task_ids, init_states, branch_steps, num_candidates, seed, episode_length,
-                  done={(task, init_state) for task, init_state in trunks}, on_trunk=keep, fixed_layouts=fixed_layouts)
+                  done={(task, init_state) for task, init_state in trunks}, on_trunk=keep, fixed_layouts=fixed_layouts,
+                  repeats=repeats)
     return save()  # also when every trunk was done before: the statistics of this release
 
 
@@ -544,7 +606,7 @@ def rescore_branches(policy_path: Path, sources: list[Path], output: Path | None
                              "runs of one setting together")
         settings = earlier["settings"]
         trunks += earlier["trunks"]
-        recorded += _read_branches(earlier["branches"])
+        recorded += read_branches(earlier["branches"])
         inputs.update(source_inputs)
     policy, _, _ = _load(Path(policy_path), ["--device=cpu", "--critic_errors=raise"])
     branches = []
@@ -553,8 +615,7 @@ def rescore_branches(policy_path: Path, sources: list[Path], output: Path | None
         with torch.inference_mode():
             q = policy.critic.score(inputs[f"{key}/features"][None].float(), inputs[f"{key}/candidates"][None])[0]
         branches.append(Branch(branch.task, branch.init_state, branch.step, tuple(
-            CandidateOutcome(o.index, float(value), o.task_success, o.elegant_success, o.steps, o.violated)
-            for o, value in zip(branch.outcomes, q.tolist(), strict=True))))
+            replace(o, q=float(value)) for o, value in zip(branch.outcomes, q.tolist(), strict=True))))
     settings = dict(settings, policy=str(Path(policy_path).resolve()),
                     rescored_from=[str(Path(source).resolve()) for source in sources])
     result = _result(settings, fingerprint, trunks, branches)

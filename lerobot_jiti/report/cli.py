@@ -348,7 +348,7 @@ def _int_list(text: str, flag: str) -> list[int]:
 
 #: the simulation options of `branch` and their defaults (None in the parser, so that --rescore can refuse them)
 _BRANCH_RUN_DEFAULTS = {"suite": "libero_elegant", "task_ids": "0", "init_states": "0-2", "branch_steps": "48,120",
-                        "seed": 1000, "env_init_states": True}
+                        "seed": 1000, "env_init_states": True, "repeats": 1}
 
 
 def branch_main(argv: list[str]) -> None:
@@ -362,7 +362,7 @@ def branch_main(argv: list[str]) -> None:
         "critic's choice (argmax Q) against a random candidate, the worst-Q one and the best any reached, and the "
         "within-state AUC (0.5: Q cannot tell the candidates apart by how they end). Writes JSON and Markdown, and "
         "the branches' critic inputs beside them (the training data of lerobot-train --policy.branch_data). "
-        "Costs N continuations per branch (the state observation only); --rescore scores a recorded run again "
+        "Costs N continuations per branch (R N with --repeats R; the state observation only); --rescore scores a recorded run again "
         "with another critic in seconds.",
     )
     parser.add_argument("--policy.path", dest="policy", type=Path, required=True,
@@ -387,6 +387,11 @@ def branch_main(argv: list[str]) -> None:
                         help="candidates per branch (default: the checkpoint's num_candidates)")
     parser.add_argument("--seed", type=int, default=None, help="seed of the base's and the candidates' noise "
                         "(default 1000)")
+    parser.add_argument("--repeats", type=int, default=None,
+                        help="continuations of every candidate from its branch state (default 1): the base's noise "
+                        "differs each time, so with R > 1 each candidate's outcome is a rate over R draws, which "
+                        "makes the AUC less noisy and gives lerobot-train --policy.branch_data graded pairs; costs "
+                        "R times the simulation")
     parser.add_argument("--env.episode_length", dest="episode_length", type=int, default=None,
                         help="step limit of every episode, trunk included (default: each task's own, as in "
                         "lerobot-eval); shorter only for a quick look, since it judges unfinished tasks as failures")
@@ -403,7 +408,8 @@ def branch_main(argv: list[str]) -> None:
     logging.basicConfig(level=logging.INFO)
     flags = {"suite": "--env.task", "task_ids": "--env.task_ids", "init_states": "--init_states",
              "branch_steps": "--branch_steps", "seed": "--seed", "env_init_states": "--env.init_states",
-             "num_candidates": "--num_candidates", "episode_length": "--env.episode_length"}
+             "num_candidates": "--num_candidates", "episode_length": "--env.episode_length",
+             "repeats": "--repeats"}
     simulation = list(flags)
     try:
         from lerobot_jiti.critic.branching import branching_check, rescore_branches
@@ -425,10 +431,12 @@ def branch_main(argv: list[str]) -> None:
             if args.num_candidates is not None and args.num_candidates < 2:
                 raise ValueError(f"--num_candidates must be at least 2 to compare candidates, got "
                                  f"{args.num_candidates}")
+            if args.repeats < 1:
+                raise ValueError(f"--repeats must be at least 1 (continuations per candidate), got {args.repeats}")
             result = branching_check(args.policy, args.suite, _int_list(args.task_ids, "--env.task_ids"),
                                      _int_list(args.init_states, "--init_states"),
                                      _int_list(args.branch_steps, "--branch_steps"), args.num_candidates, args.seed,
-                                     args.episode_length, args.output, args.env_init_states)
+                                     args.episode_length, args.output, args.env_init_states, args.repeats)
     except (FileNotFoundError, ValueError) as err:
         parser.error(str(err))
     print(branch_markdown(result), end="")  # --output was written after every trunk

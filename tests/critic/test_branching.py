@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from lerobot_jiti.critic import branching
-from lerobot_jiti.critic.branching import Branch, CandidateOutcome, branch_statistics
+from lerobot_jiti.critic.branching import Branch, CandidateOutcome, Continuation, branch_statistics
 from lerobot_jiti.report.cli import main as report_main
 from tests.cli_calls import call_main
 
@@ -71,9 +71,10 @@ def test_the_permutation_statistic_is_the_reported_auc_when_scores_failed():
     permutation p is computed on as in the reported within-state AUC."""
     failed = [_branch("A", [float("nan"), float("nan"), 1.0, 0.0], [True, False, True, False]) for _ in range(3)]
     figures = branch_statistics(failed)["A"]["elegant_success"]
-    mixed = [(np.array([-np.inf, -np.inf, 1.0, 0.0]), np.array([True, False, True, False]))] * 3
+    ended = np.array([1, 0, 1, 0])
+    mixed = [(np.array([-np.inf, -np.inf, 1.0, 0.0]), branching._pair_weights(ended, 1 - ended))] * 3
     rows = [np.arange(4 * b, 4 * b + 4) for b in range(3)]
-    observed = branching._pooled_auc(np.concatenate([q for q, _ in mixed])[None], [g for _, g in mixed], rows)[0]
+    observed = branching._pooled_auc(np.concatenate([q for q, _ in mixed])[None], [w for _, w in mixed], rows)[0]
     assert observed == pytest.approx(figures["auc_within_state"]) == pytest.approx((0.5 + 0 + 1 + 1) / 4)
 
 
@@ -84,6 +85,33 @@ def test_worst_and_best_follow_the_policy_selection_rule():
     assert (stats["critic_choice"], stats["worst_choice"]) == (1.0, 0.0)
     stats = branch_statistics([_branch("A", [0.0, 5.0, 1.0], [True, False, False])])["A"]["elegant_success"]
     assert (stats["critic_choice"], stats["worst_choice"]) == (0.0, 1.0)
+
+
+def _rated(q: list[float], elegant: list[list[bool]]) -> Branch:
+    """A branch whose candidate i has Q q[i] and was continued len(elegant[i]) times, elegant[i][r] in draw r."""
+    return Branch("A", 0, 8, tuple(
+        CandidateOutcome(i, value, draws[0], draws[0], 100, (), tuple(Continuation(e, e, 100, ()) for e in draws[1:]))
+        for i, (value, draws) in enumerate(zip(q, elegant, strict=True))))
+
+
+def test_statistics_of_candidates_continued_several_times_by_hand():
+    """Two draws per candidate, elegant 2, 1 and 0 times: every (elegant draw of i, inelegant draw of j != i) pair
+    counts once, so w_01 = 2 x 1, w_02 = 2 x 2, w_12 = 1 x 2, and the rule rates are rates of draws."""
+    draws = [[True, True], [True, False], [False, False]]
+    stats = branch_statistics([_rated([1.0, 2.0, 0.0], draws)])["A"]["elegant_success"]
+    assert stats["auc_within_state"] == pytest.approx((0 + 4 + 2) / 8)  # only 0 < 1 is ordered wrong
+    assert stats["auc_within_state_mean"] == pytest.approx(6 / 8) and stats["mixed_branches"] == 1
+    assert (stats["critic_choice"], stats["random_choice"], stats["worst_choice"], stats["oracle"]) == (
+        0.5, pytest.approx(0.5), 0.0, 1.0)
+    perfect = branch_statistics([_rated([3.0, 2.0, 1.0], draws)])["A"]["elegant_success"]
+    assert perfect["auc_within_state"] == 1.0
+    # every candidate elegant in one of two draws: pairs both ways, so any Q scores 1/2 (a candidate's own
+    # draws are never paired: they share its Q)
+    alike = branch_statistics([_rated([3.0, 2.0, 1.0], [[True, False]] * 3)])["A"]["elegant_success"]
+    assert alike["auc_within_state"] == 0.5 and alike["mixed_branches"] == 1
+    # one draw each is the plain within-state AUC
+    one = branch_statistics([_rated([3.0, 1.0, 2.0], [[True], [True], [False]])])["A"]["elegant_success"]
+    assert one["auc_within_state"] == pytest.approx(0.5)
 
 
 @pytest.fixture
@@ -149,6 +177,38 @@ def test_cli_copies_replay_the_trunk_execute_one_candidate_each_and_report_the_e
     assert output.with_suffix(".md").is_file()
 
 
+def test_cli_repeats_continue_every_candidate_again_from_the_same_state(tmp_path, recorded_steps):
+    """--repeats 2: the copies replay the trunk and execute the same candidates twice, the base's continuation
+    differs between the draws (its noise is drawn afresh), each candidate records both draws, and rescoring keeps
+    them."""
+    steps, candidates, spy = recorded_steps
+    output = tmp_path / "branch.json"
+    flags = [f"--policy.path={SHIPPED}", "--init_states=0", "--branch_steps=16", "--num_candidates=2",
+             "--env.episode_length=40", f"--output={output}"]
+    result = call_main(report_main, "branch", *flags, "--repeats=2")
+    assert result.returncode == 0, result.stderr
+    assert len(candidates) == 2  # one branch, continued twice
+    np.testing.assert_array_equal(candidates[0], candidates[1])
+    report = json.loads(output.read_text())
+    assert report["settings"]["repeats"] == 2 and "each continued 2 times" in result.stdout
+    chunk = candidates[0].shape[1]
+    for i, copy in enumerate(id(env) for env in spy.episode.envs):
+        actions = np.stack([action for env, _, action in steps if env == copy])
+        assert len(actions) == 80  # two whole episodes of 40 steps on this copy
+        first, second = actions[:40], actions[40:]
+        np.testing.assert_array_equal(first[:16 + chunk], second[:16 + chunk])  # trunk and candidate, both times
+        assert not np.allclose(first[16 + chunk:], second[16 + chunk:])  # the base's continuation, drawn afresh
+        outcome = report["branches"][0]["outcomes"][i]
+        assert len(outcome["repeats"]) == 1 and outcome["repeats"][0]["steps"] == 40
+    one_draw = call_main(report_main, "branch", *flags)
+    assert one_draw.returncode == 2 and "holds a branching run with other settings" in one_draw.stderr
+    rescored = tmp_path / "rescored.json"
+    again = call_main(report_main, "branch", f"--policy.path={SHIPPED}", f"--rescore={output}", f"--output={rescored}")
+    assert again.returncode == 0, again.stderr
+    assert [o["repeats"] for o in json.loads(rescored.read_text())["branches"][0]["outcomes"]] == [
+        o["repeats"] for o in report["branches"][0]["outcomes"]]
+
+
 def test_cli_continues_after_the_trunks_its_output_holds_and_refuses_other_settings(tmp_path, monkeypatch):
     trunks = []
     run_trunk = branching._run_trunk
@@ -201,6 +261,7 @@ def test_a_trunk_that_does_not_replay_is_refused(tmp_path, monkeypatch):
     (["--env.task=libero_nothing"], "unknown LIBERO-Elegant suite --env.task='libero_nothing'"),
     (["--env.task_ids=9"], "unknown task id(s) [9] for --env.task=libero_elegant; valid --env.task_ids: 0=T-0"),
     (["--num_candidates=1"], "--num_candidates must be at least 2"),
+    (["--repeats=0"], "--repeats must be at least 1"),
 ])
 def test_cli_refuses_bad_settings_with_the_reason(flags, message):
     result = call_main(report_main, "branch", f"--policy.path={SHIPPED}", *flags)

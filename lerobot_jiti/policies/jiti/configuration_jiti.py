@@ -278,7 +278,7 @@ class JitiConfig(PreTrainedConfig):
     # base (its critic inputs are read from beside each JSON): at each branch state the base's N candidates and
     # how each ended in simulation. Training then adds a pairwise loss that orders Q among one state's candidates
     # by outcome (elegant > inelegant success > failure), which Cal-QL's one recorded chunk per state cannot
-    # teach. One path, or several separated by commas (--policy.branch_data=branch_a.json,branch_b.json). Read
+    # teach; results branched with --repeats R order each pair towards its chance over the R x R draws. One path, or several separated by commas (--policy.branch_data=branch_a.json,branch_b.json). Read
     # only by training; None: Cal-QL alone (the paper's recipe).
     branch_data: str | None = None
     # Weight of the ranking loss against Cal-QL's (only with `branch_data`). One gradient-norm clip covers both, so

@@ -172,7 +172,7 @@ class JitiPolicy(PreTrainedPolicy):
         except (FileNotFoundError, ValueError) as err:
             raise JitiSettingsError(str(err)) from None
         logger.info("Branch ranking data: %d states whose %d candidates ended differently, %d ordered pairs",
-                    groups.num_groups, groups.grades.shape[1], groups.num_pairs)
+                    groups.num_groups, groups.num_candidates, groups.num_pairs)
         return groups
 
     def _warn_on_degenerate_box(self) -> None:
@@ -385,7 +385,7 @@ class JitiPolicy(PreTrainedPolicy):
         loss, info = self.calql.loss(self.critic, self.training_data.transitions(batch))
         if self.branch_groups is not None:
             groups = self.branch_groups.sample(self.config.branch_ranking_batch_size, self.config.device)
-            rank_loss, rank_info = ranking_loss(self.critic(groups.features, groups.candidates), groups.grades,
+            rank_loss, rank_info = ranking_loss(self.critic(groups.features, groups.candidates), groups.preference,
                                                 self.config.branch_ranking_temperature)
             loss = loss + self.config.branch_ranking_weight * rank_loss
             info.update(rank_info)
