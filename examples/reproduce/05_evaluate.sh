@@ -10,9 +10,8 @@
 # over-estimates) and with the segment critic that also reads the elapsed time (segment_time: the time left
 # under the step limit, against Full-Guidance's hold-on time-outs), and Full-Guidance / JITI with the segment
 # critic trained on with the within-state ranking loss (segment_ranked: stage 4c's branching data), also on the
-# unseen objects (jiti_ranked_unseen, paired with base_unseen). The ablations
-# run on the first
-# ABLATION_EPISODES init states of each task (by default 20, a subset of the main episodes, still paired). Each
+# unseen objects (jiti_ranked_unseen, paired with base_unseen). The ablations run on the first ABLATION_EPISODES
+# init states of each task (by default 20, a subset of the main episodes, still paired). Each
 # task of a variant is its own lerobot-eval run (eval_jiti_per_task in common.sh), so a stopped stage resumes
 # at the task it was on. VARIANTS (comma-separated names of ALL_VARIANTS, default all; another name is refused
 # before anything runs) runs some of them; a quick first look goes to a folder of its own, e.g.

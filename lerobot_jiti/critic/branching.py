@@ -145,12 +145,36 @@ def _pick(q: np.ndarray, rule: SelectionRule) -> int:
     return int(index[0])
 
 
+def _auc_of_other_draws(branches: list[Branch], verdict: str) -> float | None:
+    """How well one draw's outcomes can be ordered at all, from branches continued R >= 2 times: the pooled
+    within-state AUC of each candidate's rate over its OTHER R - 1 draws as the score, against draw r, over every
+    r. A critic that knew each candidate's chance exactly would score about this much on one-draw labels (a
+    little more: R - 1 draws estimate the chance with noise and ties), so it bounds what a held-out one-draw AUC
+    can show. None without repeated branches or pairs."""
+    wins = total = 0.0
+    for branch in branches:
+        draws = [o.continuations for o in branch.outcomes]
+        if min(map(len, draws)) < 2:
+            continue
+        counts = np.array([o.count(verdict) for o in branch.outcomes], dtype=float)
+        for r in range(len(draws[0])):
+            ended = np.array([float(bool(getattr(c[r], verdict))) for c in draws])
+            others = (counts - ended) / (len(draws[0]) - 1)
+            weights = _pair_weights(ended, 1 - ended)
+            if weights.sum() > 0:
+                wins += float(_pooled_auc(others[None], [weights], [np.arange(len(ended))])[0]) * weights.sum()
+                total += weights.sum()
+    return float(wins / total) if total else None
+
+
 def branch_statistics(branches: list[Branch]) -> dict[str, Any]:
     """Per task and overall, for each verdict: the outcome rate of the critic's choice, of a random candidate,
     of the worst-Q one and of the best reachable (oracle), the branches whose candidates ended differently, and
     the within-state AUC over them (pooled over every elegant / inelegant pair of the same branch; also the mean
     of the branches' own AUCs, and its two-sided permutation p against a Q that carries no information on the
-    outcome); and the median spread of Q (max - min) among one state's candidates."""
+    outcome); where candidates were continued several times, `auc_of_other_draws` (`_auc_of_other_draws`: how far
+    one draw's outcomes can be ordered at all); and the median spread of Q (max - min) among one state's
+    candidates."""
     groups: dict[str, list[Branch]] = defaultdict(list)
     for branch in branches:
         groups[branch.task].append(branch)
@@ -189,6 +213,8 @@ def branch_statistics(branches: list[Branch]) -> dict[str, Any]:
                 "auc_within_state_mean": float(np.mean(aucs)) if aucs else None,
                 "auc_within_state_p": _auc_permutation_p(mixed) if mixed else None,
             }
+            if any(len(o.continuations) > 1 for b in members for o in b.outcomes):  # absent in one-draw results
+                figures[verdict]["auc_of_other_draws"] = _auc_of_other_draws(members, verdict)
         result[name] = figures
     return result
 
@@ -454,6 +480,12 @@ def to_markdown(result: dict[str, Any]) -> str:
                          f"{cell(f['worst_choice'])} | {cell(f['oracle'])} | {f['mixed_branches']} | "
                          f"{cell(f['auc_within_state'])} ({cell(f['auc_within_state_p'])}) |")
         lines.append("")
+        ceilings = {task: figures[verdict].get("auc_of_other_draws") for task, figures in result["statistics"].items()}
+        if any(value is not None for value in ceilings.values()):
+            lines += ["Within-state AUC of each candidate's rate over its other draws, against one draw (how far one "
+                      "draw's outcomes can be ordered at all): " + ", ".join(
+                          f"{task} {'-' if value is None else format(value, '.2f')}" for task, value in ceilings.items())
+                      + ".", ""]
     lines.append("Median spread of Q among one state's candidates (max - min): " + ", ".join(
         f"{task} {'-' if f['q_range_within_state_median'] is None else format(f['q_range_within_state_median'], '.3f')}"
         for task, f in result["statistics"].items()) + ".")

@@ -109,9 +109,19 @@ def test_statistics_of_candidates_continued_several_times_by_hand():
     # draws are never paired: they share its Q)
     alike = branch_statistics([_rated([3.0, 2.0, 1.0], [[True, False]] * 3)])["A"]["elegant_success"]
     assert alike["auc_within_state"] == 0.5 and alike["mixed_branches"] == 1
-    # one draw each is the plain within-state AUC
+    # one draw each is the plain within-state AUC, and there are no other draws to predict one from
     one = branch_statistics([_rated([3.0, 1.0, 2.0], [[True], [True], [False]])])["A"]["elegant_success"]
-    assert one["auc_within_state"] == pytest.approx(0.5)
+    assert one["auc_within_state"] == pytest.approx(0.5) and "auc_of_other_draws" not in one
+
+
+def test_the_auc_of_other_draws_by_hand():
+    """Draw 0 ended (1, 0, 1), scored by the other draw (1, 0, 0): A > B right, C = B a tie; draw 1 ended
+    (1, 0, 0), scored (1, 0, 1): A > B right, A = C a tie. Whatever Q says: (1.5 + 1.5) / 4."""
+    for q in ([0.0, 1.0, 2.0], [2.0, 1.0, 0.0]):
+        stats = branch_statistics([_rated(q, [[True, True], [False, False], [True, False]])])["A"]
+        assert stats["elegant_success"]["auc_of_other_draws"] == pytest.approx(0.75)
+    assert stats["task_success"]["auc_of_other_draws"] == pytest.approx(0.75)  # _rated: elegant = success
+    assert branching._auc_of_other_draws([_rated([0.0, 1.0], [[True, True], [True, True]])], "elegant_success") is None
 
 
 @pytest.fixture
