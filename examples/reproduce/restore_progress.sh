@@ -50,12 +50,14 @@ for kept in "$progress"/critic_*; do
         [ -f "$file" ] && [ ! -f "$WORK/$(basename "$file")" ] && cp "$file" "$WORK/"
     done
 done
-# stage 4c's branching data, file by file (a run there goes on after the trunks they hold)
-for file in "$progress"/branch_data/*; do
+# stage 4c's branching data of every kept folder branch_data*, file by file (a run there goes on after the
+# trunks they hold)
+for file in "$progress"/branch_data*/*; do
     [ -f "$file" ] || continue
-    out="$WORK/branch_data/$(basename "$file")"
+    folder="$(basename "$(dirname "$file")")"
+    out="$WORK/$folder/$(basename "$file")"
     [ -e "$out" ] && continue
-    mkdir -p "$WORK/branch_data" && cp "$file" "$out.partial" && mv "$out.partial" "$out"
+    mkdir -p "$WORK/$folder" && cp "$file" "$out.partial" && mv "$out.partial" "$out"
     echo "restored $out"
 done
 # stage-5 tasks: progress/<eval dir>/<variant>/tasks/<id>/ with eval_info.json and gzipped logs

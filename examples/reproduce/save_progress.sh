@@ -77,13 +77,15 @@ for name in $CRITICS; do
         rmdir "$kept.partial"
     fi
 done
-# stage 4c's branching data (results, tables, critic inputs: ~30 KB a branch; not its logs), as it stands
-if ls "$WORK"/branch_data/*.json >/dev/null 2>&1; then
-    rm -rf "$progress/branch_data.partial" && mkdir -p "$progress/branch_data.partial"
-    cp "$WORK"/branch_data/*.json "$WORK"/branch_data/*.md "$WORK"/branch_data/*.inputs.safetensors \
-        "$progress/branch_data.partial/"
-    rm -rf "$progress/branch_data" && mv "$progress/branch_data.partial" "$progress/branch_data"
-fi
+# stage 4c's branching data (results, tables, critic inputs: ~30 KB a branch; not its logs), as it stands, of
+# every folder $WORK/branch_data* (the default BRANCH_DATA_DIR and e.g. a --repeats run's branch_data_r3)
+for folder in "$WORK"/branch_data*/; do
+    name="$(basename "$folder")"
+    ls "$folder"*.json >/dev/null 2>&1 || continue
+    rm -rf "$progress/$name.partial" && mkdir -p "$progress/$name.partial"
+    cp "$folder"*.json "$folder"*.md "$folder"*.inputs.safetensors "$progress/$name.partial/"
+    rm -rf "${progress:?}/$name" && mv "$progress/$name.partial" "$progress/$name"
+done
 # stage 5 (and any EVAL_DIR under $WORK named eval*): every task a variant has finished, its eval_info.json,
 # command line and gzipped per-episode logs, added to what is kept (a task saved before and missing from $WORK
 # stays), so restore_progress.sh lets stage 5 go on at the next task

@@ -219,8 +219,9 @@ def test_a_run_key_follows_the_checkpoints_contents_not_its_path(tmp_path):
 
 def test_save_then_restore_carries_evaluated_tasks_and_the_critic_to_a_fresh_work(tmp_path):
     """A stopped stage 5 saved into PROGRESS and restored into an empty $WORK: the finished tasks come back
-    byte for byte (stage 5 then skips them), the calibrated checkpoint and tau.json too; saving again from
-    the restored $WORK keeps what only PROGRESS had (the critic's training log, an earlier run's task)."""
+    byte for byte (stage 5 then skips them), the calibrated checkpoint and tau.json too, and the branching data of
+    every branch_data* folder (one-draw and --repeats runs); saving again from the restored $WORK keeps what only
+    PROGRESS had (the critic's training log, an earlier run's task)."""
     work, progress = tmp_path / "work", tmp_path / "progress"
     per_task = _evaluated_tasks(work / "eval" / "jiti")
     unfinished = work / "eval" / "jiti" / "tasks" / "5" / "eval_info.json"
@@ -236,6 +237,13 @@ def test_save_then_restore_carries_evaluated_tasks_and_the_critic_to_a_fresh_wor
     (progress / "critic_segment" / "training_log.txt").write_text("INFO step: 2000 td_loss 4.97")
     (progress / "eval" / "full" / "tasks" / "0").mkdir(parents=True)
     (progress / "eval" / "full" / "tasks" / "0" / "eval_info.json").write_text("{}")
+    branching = {}
+    for folder in ("branch_data", "branch_data_r3"):
+        (work / folder / "logs").mkdir(parents=True)
+        (work / folder / "logs" / "train_0_1000.log").write_text("not kept")
+        for suffix in (".json", ".md", ".inputs.safetensors"):
+            branching[f"{folder}/train_0{suffix}"] = f"{folder} {suffix}".encode()
+            (work / folder / f"train_0{suffix}").write_bytes(branching[f"{folder}/train_0{suffix}"])
 
     settings = dict(PROGRESS=str(progress), CRITICS="segment")
     saved = _stage("save_progress.sh", tmp_path, **settings)
@@ -244,6 +252,7 @@ def test_save_then_restore_carries_evaluated_tasks_and_the_critic_to_a_fresh_wor
     assert kept_tasks == [0, 1, 2, 3, 4, 6, 7]
     assert (progress / "critic_segment" / "training_log.txt").read_text() == "INFO step: 2000 td_loss 4.97"
     assert (progress / "critic_segment" / "jiti" / "model.safetensors").read_bytes() == b"weights"
+    assert {str(p.relative_to(progress)) for p in progress.glob("branch_data*/*")} == set(branching)
 
     fresh = tmp_path / "fresh"
     restored = _stage("restore_progress.sh", tmp_path, **settings, WORK=str(fresh))
@@ -257,6 +266,7 @@ def test_save_then_restore_carries_evaluated_tasks_and_the_critic_to_a_fresh_wor
     assert (fresh / "eval" / "full" / "tasks" / "0" / "eval_info.json").exists()
     assert (fresh / "jiti_segment" / "model.safetensors").read_bytes() == b"weights"
     assert (fresh / "calibration" / "segment" / "tau.json").read_text() == '{"tau": 1.5}'
+    assert {name: (fresh / name).read_bytes() for name in branching} == branching
     assert not list(fresh.rglob("*.partial"))
 
     again = _stage("save_progress.sh", tmp_path, **settings, WORK=str(fresh))
