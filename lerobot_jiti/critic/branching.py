@@ -167,13 +167,35 @@ def _auc_of_other_draws(branches: list[Branch], verdict: str) -> float | None:
     return float(wins / total) if total else None
 
 
+def _candidate_variance_share(branches: list[Branch], verdict: str) -> float | None:
+    """How much of a one-draw outcome's variance within a state is the candidate's doing, from branches continued
+    R >= 2 times (an intraclass correlation). One draw's variance within a branch is the variance of the
+    candidates' chances p_i plus the draws' own noise, mean p_i (1 - p_i); both are estimated without bias from
+    the rates p_hat: noise m = mean(p_hat (1 - p_hat)) R / (R - 1), chances v = var(p_hat) - m / R. Returned:
+    sum v / sum (v + m) over the branches. 0: which candidate runs does not change its chance, only the base's
+    later noise decides; 1: the candidate decides the outcome; a negative estimate is 0 within the noise. None
+    without repeated branches that vary."""
+    explained = total = 0.0
+    for branch in branches:
+        draws = min(len(o.continuations) for o in branch.outcomes)
+        if draws < 2 or len(branch.outcomes) < 2:
+            continue
+        chances = np.array([o.count(verdict) / len(o.continuations) for o in branch.outcomes])
+        noise = float(np.mean(chances * (1 - chances))) * draws / (draws - 1)
+        spread = float(chances.var(ddof=1)) - noise / draws
+        explained += spread
+        total += spread + noise
+    return explained / total if total > 0 else None
+
+
 def branch_statistics(branches: list[Branch]) -> dict[str, Any]:
     """Per task and overall, for each verdict: the outcome rate of the critic's choice, of a random candidate,
     of the worst-Q one and of the best reachable (oracle), the branches whose candidates ended differently, and
     the within-state AUC over them (pooled over every elegant / inelegant pair of the same branch; also the mean
     of the branches' own AUCs, and its two-sided permutation p against a Q that carries no information on the
     outcome); where candidates were continued several times, `auc_of_other_draws` (`_auc_of_other_draws`: how far
-    one draw's outcomes can be ordered at all); and the median spread of Q (max - min) among one state's
+    one draw's outcomes can be ordered at all) and `candidate_variance_share` (`_candidate_variance_share`: how
+    much of the outcome within a state the candidate decides); and the median spread of Q (max - min) among one state's
     candidates."""
     groups: dict[str, list[Branch]] = defaultdict(list)
     for branch in branches:
@@ -215,6 +237,7 @@ def branch_statistics(branches: list[Branch]) -> dict[str, Any]:
             }
             if any(len(o.continuations) > 1 for b in members for o in b.outcomes):  # absent in one-draw results
                 figures[verdict]["auc_of_other_draws"] = _auc_of_other_draws(members, verdict)
+                figures[verdict]["candidate_variance_share"] = _candidate_variance_share(members, verdict)
         result[name] = figures
     return result
 
@@ -480,12 +503,14 @@ def to_markdown(result: dict[str, Any]) -> str:
                          f"{cell(f['worst_choice'])} | {cell(f['oracle'])} | {f['mixed_branches']} | "
                          f"{cell(f['auc_within_state'])} ({cell(f['auc_within_state_p'])}) |")
         lines.append("")
-        ceilings = {task: figures[verdict].get("auc_of_other_draws") for task, figures in result["statistics"].items()}
-        if any(value is not None for value in ceilings.values()):
-            lines += ["Within-state AUC of each candidate's rate over its other draws, against one draw (how far one "
-                      "draw's outcomes can be ordered at all): " + ", ".join(
-                          f"{task} {'-' if value is None else format(value, '.2f')}" for task, value in ceilings.items())
-                      + ".", ""]
+        for key, text in (("auc_of_other_draws", "Within-state AUC of each candidate's rate over its other draws, "
+                            "against one draw (how far one draw's outcomes can be ordered at all)"),
+                          ("candidate_variance_share", "Share of a one-draw outcome's variance within a state that "
+                           "the candidate decides (0: only the base's later noise)")):
+            values = {task: figures[verdict].get(key) for task, figures in result["statistics"].items()}
+            if any(value is not None for value in values.values()):
+                lines += [f"{text}: " + ", ".join(f"{task} {'-' if value is None else format(value, '.2f')}"
+                                                 for task, value in values.items()) + ".", ""]
     lines.append("Median spread of Q among one state's candidates (max - min): " + ", ".join(
         f"{task} {'-' if f['q_range_within_state_median'] is None else format(f['q_range_within_state_median'], '.3f')}"
         for task, f in result["statistics"].items()) + ".")

@@ -124,6 +124,20 @@ def test_the_auc_of_other_draws_by_hand():
     assert branching._auc_of_other_draws([_rated([0.0, 1.0], [[True, True], [True, True]])], "elegant_success") is None
 
 
+def test_the_candidate_variance_share_by_hand():
+    """Rates (1, 0) from two draws each: no draw noise (m = 0), the candidate decides everything (share 1). Rates
+    (1/2, 1/2): noise m = 0.25 x 2 = 0.5, chances v = 0 - 0.5 / 2 = -0.25, share -0.25 / 0.25 = -1 (noise only,
+    and a few draws estimate it roughly). Rates (1, 1/2, 0) of two draws: m = (1/3 x 1/4) x 2 = 1/6,
+    v = 1/4 - 1/12 = 1/6: half."""
+    decided = branch_statistics([_rated([0.0, 1.0], [[True, True], [False, False]])])["A"]["elegant_success"]
+    assert decided["candidate_variance_share"] == pytest.approx(1.0)
+    noise = branch_statistics([_rated([0.0, 1.0], [[True, False], [False, True]])])["A"]["elegant_success"]
+    assert noise["candidate_variance_share"] == pytest.approx(-1.0)
+    half = branch_statistics([_rated([0.0, 1.0, 2.0], [[True, True], [True, False], [False, False]])])["A"]
+    assert half["elegant_success"]["candidate_variance_share"] == pytest.approx(0.5)
+    assert branching._candidate_variance_share([_rated([0.0, 1.0], [[True], [False]])], "elegant_success") is None
+
+
 @pytest.fixture
 def recorded_steps(monkeypatch):
     """Every LIBERO-Elegant env step as (env object id, step index, action), and each branch's candidates."""
