@@ -17,8 +17,9 @@ with probability 0.73). With one continuation per candidate P is 0, 1/2 or 1, th
 loss is softplus(-(Q_i - Q_j) / T): a pair's label is then one draw of which candidate has the better chance.
 `lerobot-jiti-report branch --repeats R` continues every candidate R times, so P becomes the empirical chance
 over R x R draws and a pair decided by a lucky draw pulls its Q apart less. Each ordered pair is counted once
-(P_gij > 1/2; its mirror P_gji = 1 - P_gij carries the same information); only groups with such a pair are kept. The policy adds `branch_ranking_weight * L_rank` to Cal-QL's loss (`modeling_jiti.JitiPolicy.forward`)
-and logs ranking_loss, ranking_accuracy (pairs the ensemble minimum, which selection uses, orders right; ties
+(P_gij > 1/2; its mirror P_gji = 1 - P_gij carries the same information); only groups with such a pair are
+kept. The policy adds `branch_ranking_weight * L_rank` to Cal-QL's loss (`modeling_jiti.JitiPolicy.forward`) and
+logs ranking_loss, ranking_accuracy (pairs the ensemble minimum, which selection uses, orders right; ties
 half) and ranking_q_spread.
 
 The features are the base's: they are only meaningful to a critic over the same base, so a branching result
