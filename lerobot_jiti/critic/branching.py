@@ -350,8 +350,8 @@ def run_branching(policy_path: Path, suite: str, task_ids: list[int], init_state
 
     tasks = [task.name for _, task in suite_tasks(suite, task_ids)]  # refuses unknown suites and ids first
     if repeats < 1:
-        raise ValueError(f"--repeats {repeats}: every candidate needs at least one continuation; use 1 (one draw "
-                         "per candidate) or more (its outcome becomes a rate over that many draws)")
+        raise ValueError(f"--repeats must be at least 1 (continuations per candidate), got {repeats}: use 1 (one "
+                         "draw per candidate) or more (its outcome becomes a rate over that many draws)")
     common = [f"--seed={seed}", f"--device={device}", "--critic_errors=raise"]
     base, preprocessor, postprocessor = _load(policy_path, [*common, "--mode=off", "--num_candidates=1"])
     proposing_flags = [*common, "--mode=full", "--selection=best"]

@@ -431,8 +431,6 @@ def branch_main(argv: list[str]) -> None:
             if args.num_candidates is not None and args.num_candidates < 2:
                 raise ValueError(f"--num_candidates must be at least 2 to compare candidates, got "
                                  f"{args.num_candidates}")
-            if args.repeats < 1:
-                raise ValueError(f"--repeats must be at least 1 (continuations per candidate), got {args.repeats}")
             result = branching_check(args.policy, args.suite, _int_list(args.task_ids, "--env.task_ids"),
                                      _int_list(args.init_states, "--init_states"),
                                      _int_list(args.branch_steps, "--branch_steps"), args.num_candidates, args.seed,
