@@ -163,7 +163,7 @@ folder_digest() {
 # not run again, so a stopped run loses at most one task's episodes; OUT/complete names the tasks whose logs OUT
 # joins, so a run over other tasks (EVAL_TASK_IDS=[0], then all of them) joins them again, never stops at the
 # first run's marker. Splitting changes no episode: lerobot-eval seeds every task from --seed, and jiti's noise
-# streams are keyed on the task and its episode number (sampling/noise_streams.py). A finished task records its
+# streams count each task's episodes apart (sampling/noise_streams.py). A finished task records its
 # run key (eval_run_key) in run_key.txt; one finished under another key (another episode count or flag, or other
 # weights or calibration under the same --policy.path) is refused, never taken for this run's episodes. Tasks
 # finished before run keys existed (no run_key.txt) are resumed with a notice.

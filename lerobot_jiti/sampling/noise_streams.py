@@ -1,7 +1,7 @@
 """Per-episode noise streams: what makes JITI's sampling reproducible and its evaluations paired.
 
 Every episode (one batch row between two `reset()`s) gets two private generators, both seeded from
-(seed, task, the how-many-th episode of that task this policy has started):
+(seed, e), e the how-many-th episode of its task this policy has started (each task counts its own):
 
 - the *default* stream gives the base policy's own chunk at every decision, so that chunk is the same
   whatever the mode, N, or the interventions so far;
@@ -13,6 +13,12 @@ An episode's noise therefore depends neither on the batch size nor on how many e
 before it: `lerobot-eval` runs that differ in `--eval.batch_size` or `--eval.n_episodes` still give the same
 noise to the episodes they share (episode e of a task = LIBERO init state e), which is what makes the McNemar
 tests between variants paired in the noise as well as in the initial state.
+
+The task chooses the counter, not the seed: episode e of every task draws the same noise, as it starts from
+init state e of its own task (common random numbers; the tasks' observations differ from the first step, so
+their chunks do too). That is also what every evaluation recorded so far drew, one task per process, when a
+diffusion base's observation history dropped the task and every episode counted under "": the empty middle
+field of the seed string keeps those episodes reproducible.
 """
 
 from __future__ import annotations
@@ -46,7 +52,7 @@ class EpisodeNoiseStreams:
         for task in tasks:
             ordinal = self._episodes_started[task]
             self._episodes_started[task] += 1
-            digest = hashlib.sha256(f"{self.seed}|{task}|{ordinal}".encode()).digest()
+            digest = hashlib.sha256(f"{self.seed}||{ordinal}".encode()).digest()
             self._default.append(torch.Generator().manual_seed(int.from_bytes(digest[:8], "little") >> 1))
             self._candidates.append(torch.Generator().manual_seed(int.from_bytes(digest[8:16], "little") >> 1))
 

@@ -121,3 +121,33 @@ def test_report_without_episodes_says_how_to_get_them(tmp_path):
     result = subprocess.run([str(BIN / "lerobot-jiti-report"), str(tmp_path)], capture_output=True, text=True)
     assert result.returncode == 2 and "Traceback" not in result.stderr
     assert "--output_dir of a finished lerobot-eval run" in result.stderr and "--env.stats_dir" in result.stderr
+
+
+def test_a_diffusion_bases_episodes_do_not_depend_on_the_tasks_run_before(tmp_path):
+    """jiti's noise streams count episodes per task, and a diffusion base's observation history (which keeps
+    only tensors) must not hide the task from them: T-1's episode decides alike after T-0's in one lerobot-eval
+    as alone, so splitting an evaluation by task (or not) changes no episode."""
+    from lerobot_jiti.envs.libero_elegant.tasks import ENV_STATE_DIM
+    from lerobot_jiti.testing.tiny_policies import build_tiny_state_policy
+
+    # DDIM: its chunk is a function of the initial noise alone (DDPM also draws from torch's global generator)
+    base = build_tiny_state_policy("diffusion", tmp_path / "diffusion", env_dim=ENV_STATE_DIM,
+                                   noise_scheduler_type="DDIM")
+
+    def evaluate(task_ids: str) -> list[dict]:
+        out = tmp_path / f"tasks{task_ids}"
+        result = call_lerobot_script(
+            lerobot_eval_main, "--policy.type=jiti", f"--policy.base_policy_path={base}", "--policy.mode=full",
+            "--policy.num_candidates=3", "--policy.critic_chunk_length=8", "--policy.device=cpu",
+            f"--policy.stats_dir={out}", "--env.type=libero_elegant", f"--env.task_ids={task_ids}",
+            "--env.obs_type=state", "--env.episode_length=17", f"--env.stats_dir={out}", "--eval.n_episodes=1",
+            "--eval.batch_size=1", "--eval.use_async_envs=false", "--seed=3", f"--output_dir={out}",
+        )
+        assert result.returncode == 0, result.stderr[-4000:]
+        return [json.loads(line) for line in (out / "jiti_episodes.jsonl").read_text().splitlines()]
+
+    both, alone = evaluate("[0,1]"), evaluate("[1]")
+    assert len(both) == 2 and len(alone) == 1
+    assert both[1]["steps"] == alone[0]["steps"] == [0, 8, 16]  # three decisions of chunks of 8
+    assert both[1]["q"] == alone[0]["q"] and both[1]["chosen_index"] == alone[0]["chosen_index"]
+    assert both[0]["q"] != alone[0]["q"]  # another task's episode: other observations, other candidates

@@ -1,4 +1,4 @@
-"""Per-episode noise streams: an episode's noise depends on (seed, task, episode number), nothing else."""
+"""Per-episode noise streams: an episode's noise depends on (seed, its number within its task), nothing else."""
 
 from __future__ import annotations
 
@@ -42,10 +42,21 @@ def test_episodes_are_counted_per_task_and_streams_differ():
     fresh.start_episodes(["place"])
     torch.testing.assert_close(place, fresh.default_noise(CPU), rtol=0, atol=0)  # other tasks ran first: no effect
     assert not torch.equal(first[0], first[1])  # two episodes of one task get different noise
-    assert not torch.equal(first[:1], place)
+    torch.testing.assert_close(place, first[:1], rtol=0, atol=0)  # episode 0 of every task: common noise
     other_seed = EpisodeNoiseStreams(8, SHAPE)
     other_seed.start_episodes(["pick"])
     assert not torch.equal(other_seed.default_noise(CPU), first[:1])
+
+
+def test_the_recorded_evaluations_noise_is_kept():
+    """Every evaluation recorded under examples/reproduce drew these values (seed 0, episodes 0-2 of a task, then
+    counted under "" because a diffusion base's observation history dropped the task): a change of the seed
+    string would leave those episodes irreproducible, so it must fail here first."""
+    streams = EpisodeNoiseStreams(0, SHAPE)
+    streams.start_episodes(["pick up the ketchup and place it in the basket"] * 3)
+    expected = torch.tensor([[-0.541759729385376, 0.6635249853134155], [0.3751237392425537, -0.0909690111875534],
+                             [-1.4540984630584717, 0.9078488945960999]])
+    torch.testing.assert_close(streams.default_noise(CPU)[:, 0, :2], expected, rtol=0, atol=1e-7)
 
 
 def test_random_indices_are_uniform():

@@ -204,7 +204,7 @@ class JitiConfig(PreTrainedConfig):
     # (tests, benchmarks, debugging: a broken critic never passes for the base policy).
     critic_errors: str = "fall_back"
     # Seed of the sampling noise and of random selection: every episode gets private streams seeded from
-    # (seed, task, episode number of that task), independent of batch size and other RNG use
+    # (seed, episode number within its task), independent of batch size, other tasks and other RNG use
     # (`sampling/noise_streams.py`). None: torch's seed when the policy is built, i.e. `lerobot-eval --seed`.
     seed: int | None = None
     # Folder where per-episode JITI statistics (decisions, interventions, q/dq traces, chosen indices)

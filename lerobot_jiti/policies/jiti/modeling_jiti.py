@@ -60,6 +60,9 @@ from lerobot_jiti.sampling.noise_streams import EpisodeNoiseStreams
 
 logger = logging.getLogger(__name__)
 
+#: the observation key under which lerobot-eval and lerobot-rollout pass each row's task description
+TASK = "task"
+
 
 class JitiPolicy(PreTrainedPolicy):
     """Critic-guided Just-in-Time Intervention around any LeRobot policy."""
@@ -268,11 +271,17 @@ class JitiPolicy(PreTrainedPolicy):
 
     def _observe(self, batch: dict[str, Any], kwargs: dict) -> dict[str, Any]:
         """What both inference entry points do first: refuse bad arguments and observations, switch to eval
-        mode, and feed the observation to the sampler (which keeps the base's observation history)."""
+        mode, and feed the observation to the sampler (which keeps the base's observation history).
+
+        The returned batch keeps the observation's `task`: the noise streams count episodes per task, and a sampler
+        with an observation history (diffusion) returns only the stacked history, without it."""
         self._reject_kwargs(kwargs)
         self._check_observation_shapes(batch)
         self.eval()
-        return self.sampler.observe(_without_action(batch))
+        observed = self.sampler.observe(_without_action(batch))
+        if TASK in batch:
+            observed = {**observed, TASK: batch[TASK]}
+        return observed
 
     def _check_observation_shapes(self, batch: dict[str, Any]) -> None:
         """Refuse vector observations (state, environment state) whose size differs from what the base policy
@@ -448,7 +457,7 @@ def _absolute_if_local(path: str | None) -> str | None:
 
 def _episode_tasks(batch: dict[str, Any], batch_size: int) -> list[str]:
     """Each row's task string (lerobot-eval and lerobot-rollout pass it as `task`), "" where there is none."""
-    tasks = batch.get("task")
+    tasks = batch.get(TASK)
     if isinstance(tasks, str):
         return [tasks] * batch_size
     if isinstance(tasks, (list, tuple)) and len(tasks) == batch_size:
