@@ -167,6 +167,25 @@ def _auc_of_other_draws(branches: list[Branch], verdict: str) -> float | None:
     return float(wins / total) if total else None
 
 
+def _other_draws_choice(branches: list[Branch], verdict: str) -> float | None:
+    """What choosing by the candidates' chances would reach, from branches continued R >= 2 times: the rate of
+    draw r of the candidate with the best rate over its OTHER R - 1 draws (tied candidates averaged), over every
+    r and branch. Held out, so unbiased for that rule; against `random_choice` it is a lower bound on the gain of
+    a critic that knew every candidate's chance (R - 1 draws estimate the chances with noise). None without
+    repeated branches."""
+    rates = []
+    for branch in branches:
+        draws = [o.continuations for o in branch.outcomes]
+        if min(map(len, draws)) < 2:
+            continue
+        counts = np.array([o.count(verdict) for o in branch.outcomes], dtype=float)
+        for r in range(len(draws[0])):
+            ended = np.array([float(bool(getattr(c[r], verdict))) for c in draws])
+            others = counts - ended  # over R - 1 draws, the same for every candidate: the ranking is the rate's
+            rates.append(float(ended[others == others.max()].mean()))
+    return float(np.mean(rates)) if rates else None
+
+
 def _candidate_variance_share(branches: list[Branch], verdict: str) -> float | None:
     """How much of a one-draw outcome's variance within a state is the candidate's doing, from branches continued
     R >= 2 times (an intraclass correlation). One draw's variance within a branch is the variance of the
@@ -194,8 +213,9 @@ def branch_statistics(branches: list[Branch]) -> dict[str, Any]:
     the within-state AUC over them (pooled over every elegant / inelegant pair of the same branch; also the mean
     of the branches' own AUCs, and its two-sided permutation p against a Q that carries no information on the
     outcome); where candidates were continued several times, `auc_of_other_draws` (`_auc_of_other_draws`: how far
-    one draw's outcomes can be ordered at all) and `candidate_variance_share` (`_candidate_variance_share`: how
-    much of the outcome within a state the candidate decides); and the median spread of Q (max - min) among one state's
+    one draw's outcomes can be ordered at all), `other_draws_choice` (`_other_draws_choice`: the rate of choosing
+    by the candidates' chances) and `candidate_variance_share` (`_candidate_variance_share`: how much of the
+    outcome within a state the candidate decides); and the median spread of Q (max - min) among one state's
     candidates."""
     groups: dict[str, list[Branch]] = defaultdict(list)
     for branch in branches:
@@ -237,6 +257,7 @@ def branch_statistics(branches: list[Branch]) -> dict[str, Any]:
             }
             if any(len(o.continuations) > 1 for b in members for o in b.outcomes):  # absent in one-draw results
                 figures[verdict]["auc_of_other_draws"] = _auc_of_other_draws(members, verdict)
+                figures[verdict]["other_draws_choice"] = _other_draws_choice(members, verdict)
                 figures[verdict]["candidate_variance_share"] = _candidate_variance_share(members, verdict)
         result[name] = figures
     return result
@@ -505,6 +526,8 @@ def to_markdown(result: dict[str, Any]) -> str:
         lines.append("")
         for key, text in (("auc_of_other_draws", "Within-state AUC of each candidate's rate over its other draws, "
                             "against one draw (how far one draw's outcomes can be ordered at all)"),
+                          ("other_draws_choice", "Rate of the candidate with the best rate over its other draws, "
+                           "on the held-out draw (choosing by the candidates' chances; set against random)"),
                           ("candidate_variance_share", "Share of a one-draw outcome's variance within a state that "
                            "the candidate decides (0: only the base's later noise)")):
             values = {task: figures[verdict].get(key) for task, figures in result["statistics"].items()}

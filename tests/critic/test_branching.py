@@ -124,6 +124,20 @@ def test_the_auc_of_other_draws_by_hand():
     assert branching._auc_of_other_draws([_rated([0.0, 1.0], [[True, True], [True, True]])], "elegant_success") is None
 
 
+def test_the_choice_by_other_draws_by_hand():
+    """Draw 0 ended (1, 0, 1); by the other draw (1, 0, 0) A is chosen: 1. Draw 1 ended (1, 0, 0); by the other
+    draw (1, 0, 1) A and C tie: (1 + 0) / 2. Whatever Q says: (1 + 1/2) / 2 = 3/4, against random's 1/2."""
+    for q in ([0.0, 1.0, 2.0], [2.0, 1.0, 0.0]):
+        stats = branch_statistics([_rated(q, [[True, True], [False, False], [True, False]])])["A"]["elegant_success"]
+        assert stats["other_draws_choice"] == pytest.approx(0.75) and stats["random_choice"] == pytest.approx(0.5)
+    # a candidate's draws that all agree with every other's: nothing to choose, the rate is the common one
+    alike = [_rated([0.0, 1.0], [[True, False], [True, False]])]
+    assert branching._other_draws_choice(alike, "elegant_success") == pytest.approx(0.5)
+    assert branching._other_draws_choice([_rated([0.0, 1.0], [[True], [False]])], "elegant_success") is None
+    one = branch_statistics([_rated([0.0, 1.0], [[True], [False]])])["A"]["elegant_success"]
+    assert "other_draws_choice" not in one
+
+
 def test_the_candidate_variance_share_by_hand():
     """Rates (1, 0) from two draws each: no draw noise (m = 0), the candidate decides everything (share 1). Rates
     (1/2, 1/2): noise m = 0.25 x 2 = 0.5, chances v = 0 - 0.5 / 2 = -0.25, share -0.25 / 0.25 = -1 (noise only,
