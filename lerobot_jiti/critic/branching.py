@@ -167,7 +167,7 @@ def _auc_of_other_draws(branches: list[Branch], verdict: str) -> float | None:
     return float(wins / total) if total else None
 
 
-def _other_draws_choice(branches: list[Branch], verdict: str) -> float | None:
+def other_draws_choice(branches: list[Branch], verdict: str) -> float | None:
     """What choosing by the candidates' chances would reach, from branches continued R >= 2 times: the rate of
     draw r of the candidate with the best rate over its OTHER R - 1 draws (tied candidates averaged), over every
     r and branch. Held out, so unbiased for that rule; against `random_choice` it is a lower bound on the gain of
@@ -213,7 +213,7 @@ def branch_statistics(branches: list[Branch]) -> dict[str, Any]:
     the within-state AUC over them (pooled over every elegant / inelegant pair of the same branch; also the mean
     of the branches' own AUCs, and its two-sided permutation p against a Q that carries no information on the
     outcome); where candidates were continued several times, `auc_of_other_draws` (`_auc_of_other_draws`: how far
-    one draw's outcomes can be ordered at all), `other_draws_choice` (`_other_draws_choice`: the rate of choosing
+    one draw's outcomes can be ordered at all), `other_draws_choice` (the rate of choosing
     by the candidates' chances) and `candidate_variance_share` (`_candidate_variance_share`: how much of the
     outcome within a state the candidate decides); and the median spread of Q (max - min) among one state's
     candidates."""
@@ -257,7 +257,7 @@ def branch_statistics(branches: list[Branch]) -> dict[str, Any]:
             }
             if any(len(o.continuations) > 1 for b in members for o in b.outcomes):  # absent in one-draw results
                 figures[verdict]["auc_of_other_draws"] = _auc_of_other_draws(members, verdict)
-                figures[verdict]["other_draws_choice"] = _other_draws_choice(members, verdict)
+                figures[verdict]["other_draws_choice"] = other_draws_choice(members, verdict)
                 figures[verdict]["candidate_variance_share"] = _candidate_variance_share(members, verdict)
         result[name] = figures
     return result

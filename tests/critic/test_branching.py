@@ -132,8 +132,8 @@ def test_the_choice_by_other_draws_by_hand():
         assert stats["other_draws_choice"] == pytest.approx(0.75) and stats["random_choice"] == pytest.approx(0.5)
     # a candidate's draws that all agree with every other's: nothing to choose, the rate is the common one
     alike = [_rated([0.0, 1.0], [[True, False], [True, False]])]
-    assert branching._other_draws_choice(alike, "elegant_success") == pytest.approx(0.5)
-    assert branching._other_draws_choice([_rated([0.0, 1.0], [[True], [False]])], "elegant_success") is None
+    assert branching.other_draws_choice(alike, "elegant_success") == pytest.approx(0.5)
+    assert branching.other_draws_choice([_rated([0.0, 1.0], [[True], [False]])], "elegant_success") is None
     one = branch_statistics([_rated([0.0, 1.0], [[True], [False]])])["A"]["elegant_success"]
     assert "other_draws_choice" not in one
 
