@@ -181,7 +181,7 @@ def other_draws_choice(branches: list[Branch], verdict: str) -> float | None:
         counts = np.array([o.count(verdict) for o in branch.outcomes], dtype=float)
         for r in range(len(draws[0])):
             ended = np.array([float(bool(getattr(c[r], verdict))) for c in draws])
-            others = counts - ended  # over R - 1 draws, the same for every candidate: the ranking is the rate's
+            others = counts - ended  # elegant among the other R - 1 draws: with R - 1 each, counts rank as rates
             rates.append(float(ended[others == others.max()].mean()))
     return float(np.mean(rates)) if rates else None
 
@@ -213,10 +213,9 @@ def branch_statistics(branches: list[Branch]) -> dict[str, Any]:
     the within-state AUC over them (pooled over every elegant / inelegant pair of the same branch; also the mean
     of the branches' own AUCs, and its two-sided permutation p against a Q that carries no information on the
     outcome); where candidates were continued several times, `auc_of_other_draws` (`_auc_of_other_draws`: how far
-    one draw's outcomes can be ordered at all), `other_draws_choice` (the rate of choosing
-    by the candidates' chances) and `candidate_variance_share` (`_candidate_variance_share`: how much of the
-    outcome within a state the candidate decides); and the median spread of Q (max - min) among one state's
-    candidates."""
+    one draw's outcomes can be ordered at all), `other_draws_choice` (the rate of choosing by the candidates'
+    chances) and `candidate_variance_share` (`_candidate_variance_share`: how much of the outcome within a state
+    the candidate decides); and the median spread of Q (max - min) among one state's candidates."""
     groups: dict[str, list[Branch]] = defaultdict(list)
     for branch in branches:
         groups[branch.task].append(branch)
