@@ -36,7 +36,8 @@ def read_folders(folders: list[Path]) -> list[Branch]:
 
 
 def random_rate(branches: list[Branch], verdict: str) -> float:
-    """The mean over branches of the candidates' mean rate: what a random candidate reaches."""
+    """The mean over branches of the candidates' mean rate: what a random candidate reaches (`branch_statistics`'
+    random_choice, without its other figures: the bootstrap needs it per resample)."""
     return float(np.mean([np.mean([o.count(verdict) / len(o.continuations) for o in b.outcomes]) for b in branches]))
 
 
@@ -67,7 +68,7 @@ def step_rows(branches: list[Branch], verdict: str = "elegant_success", resample
         rows.append({"step": name, "branches": len(members), "mixed": figures["mixed_branches"],
                      "variance_share": figures["candidate_variance_share"], "critic": figures["critic_choice"],
                      "random": figures["random_choice"], "other_draws": figures["other_draws_choice"],
-                     "gain": figures["other_draws_choice"] - random_rate(members, verdict), "gain_low": low,
+                     "gain": figures["other_draws_choice"] - figures["random_choice"], "gain_low": low,
                      "gain_high": high, "auc_within_state": figures["auc_within_state"]})
     return rows
 

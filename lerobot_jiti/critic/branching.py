@@ -35,7 +35,7 @@ from __future__ import annotations
 import json
 import logging
 from collections import defaultdict
-from collections.abc import Callable, Collection
+from collections.abc import Callable, Collection, Iterator
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -145,13 +145,9 @@ def _pick(q: np.ndarray, rule: SelectionRule) -> int:
     return int(index[0])
 
 
-def _auc_of_other_draws(branches: list[Branch], verdict: str) -> float | None:
-    """How well one draw's outcomes can be ordered at all, from branches continued R >= 2 times: the pooled
-    within-state AUC of each candidate's rate over its OTHER R - 1 draws as the score, against draw r, over every
-    r. A critic that knew each candidate's chance exactly would score about this much on one-draw labels (a
-    little more: R - 1 draws estimate the chance with noise and ties), so it bounds what a held-out one-draw AUC
-    can show. None without repeated branches or pairs."""
-    wins = total = 0.0
+def _held_out_draws(branches: list[Branch], verdict: str) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """For every branch continued R >= 2 times and every draw r of it: (the candidates' outcomes in draw r (N,),
+    each candidate's rate over its OTHER R - 1 draws (N,)), the pair both leave-one-draw-out figures below read."""
     for branch in branches:
         draws = [o.continuations for o in branch.outcomes]
         if min(map(len, draws)) < 2:
@@ -159,11 +155,21 @@ def _auc_of_other_draws(branches: list[Branch], verdict: str) -> float | None:
         counts = np.array([o.count(verdict) for o in branch.outcomes], dtype=float)
         for r in range(len(draws[0])):
             ended = np.array([float(bool(getattr(c[r], verdict))) for c in draws])
-            others = (counts - ended) / (len(draws[0]) - 1)
-            weights = _pair_weights(ended, 1 - ended)
-            if weights.sum() > 0:
-                wins += float(_pooled_auc(others[None], [weights], [np.arange(len(ended))])[0]) * weights.sum()
-                total += weights.sum()
+            yield ended, (counts - ended) / (len(draws[0]) - 1)
+
+
+def _auc_of_other_draws(branches: list[Branch], verdict: str) -> float | None:
+    """How well one draw's outcomes can be ordered at all, from branches continued R >= 2 times: the pooled
+    within-state AUC of each candidate's rate over its OTHER R - 1 draws as the score, against draw r, over every
+    r. A critic that knew each candidate's chance exactly would score about this much on one-draw labels (a
+    little more: R - 1 draws estimate the chance with noise and ties), so it bounds what a held-out one-draw AUC
+    can show. None without repeated branches or pairs."""
+    wins = total = 0.0
+    for ended, others in _held_out_draws(branches, verdict):
+        weights = _pair_weights(ended, 1 - ended)
+        if weights.sum() > 0:
+            wins += float(_pooled_auc(others[None], [weights], [np.arange(len(ended))])[0]) * weights.sum()
+            total += weights.sum()
     return float(wins / total) if total else None
 
 
@@ -173,16 +179,7 @@ def other_draws_choice(branches: list[Branch], verdict: str) -> float | None:
     r and branch. Held out, so unbiased for that rule; against `random_choice` it is a lower bound on the gain of
     a critic that knew every candidate's chance (R - 1 draws estimate the chances with noise). None without
     repeated branches."""
-    rates = []
-    for branch in branches:
-        draws = [o.continuations for o in branch.outcomes]
-        if min(map(len, draws)) < 2:
-            continue
-        counts = np.array([o.count(verdict) for o in branch.outcomes], dtype=float)
-        for r in range(len(draws[0])):
-            ended = np.array([float(bool(getattr(c[r], verdict))) for c in draws])
-            others = counts - ended  # elegant among the other R - 1 draws: with R - 1 each, counts rank as rates
-            rates.append(float(ended[others == others.max()].mean()))
+    rates = [float(ended[others == others.max()].mean()) for ended, others in _held_out_draws(branches, verdict)]
     return float(np.mean(rates)) if rates else None
 
 
