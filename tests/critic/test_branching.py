@@ -229,6 +229,10 @@ def test_cli_repeats_continue_every_candidate_again_from_the_same_state(tmp_path
     np.testing.assert_array_equal(candidates[0], candidates[1])
     report = json.loads(output.read_text())
     assert report["settings"]["repeats"] == 2 and "each continued 2 times" in result.stdout
+    overall = report["statistics"]["overall"]["elegant_success"]  # the figures only repeated branches have
+    assert {"auc_of_other_draws", "other_draws_choice", "candidate_variance_share"} <= overall.keys()
+    assert 0.0 <= overall["other_draws_choice"] <= 1.0
+    assert "Rate of the candidate with the best rate over its other draws" in result.stdout
     chunk = candidates[0].shape[1]
     for i, copy in enumerate(id(env) for env in spy.episode.envs):
         actions = np.stack([action for env, _, action in steps if env == copy])
