@@ -12,7 +12,9 @@
 # task is more than a session: stop it any time, and the critic trains on what is there. BRANCH_REPEATS=R
 # (default 1) continues every candidate R times (`--repeats`: rates over R draws instead of one, R times the cost);
 # give such a run a folder of its own, BRANCH_DATA_DIR (stages 3 and 4d read the same variable), since the layouts
-# and the first draw are those of a one-draw run with the same seed.
+# and the first draw are those of a one-draw run with the same seed. BRANCH_NOISE_SCALE=s (`--candidate_noise_scale`)
+# proposes candidates 1..N-1 from s times the base's noise (candidate 0 and the trunks stay the base's own, so a run
+# that differs only in it branches at the same states as one without: a folder of its own again).
 # Output: $BRANCH_DATA_DIR (default $WORK/branch_data)/{train,heldout}_<group>.json (+ .md, + .inputs.safetensors),
 # logs in its logs/.
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
@@ -22,6 +24,7 @@ layouts="${BRANCH_DATA_LAYOUTS:-100}" every="${BRANCH_HELDOUT_EVERY:-4}"
 mkdir -p "$out/logs"
 flags=(--policy.path="$policy" --env.task=libero_elegant --env.init_states=false
     --branch_steps="${BRANCH_DATA_STEPS:-48,120,200}" --seed="$EVAL_SEED" --repeats="${BRANCH_REPEATS:-1}")
+[ -n "${BRANCH_NOISE_SCALE:-}" ] && flags+=(--candidate_noise_scale="$BRANCH_NOISE_SCALE")
 [ -n "${BRANCH_EPISODE_LENGTH:-}" ] && flags+=(--env.episode_length="$BRANCH_EPISODE_LENGTH")  # smoke runs only
 # has_trunks FILE TASK_IDS INIT_STATE: whether FILE already holds INIT_STATE's trunk of every task of TASK_IDS
 has_trunks() {

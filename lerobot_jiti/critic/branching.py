@@ -206,7 +206,8 @@ def _candidate_variance_share(branches: list[Branch], verdict: str) -> float | N
 
 def branch_statistics(branches: list[Branch]) -> dict[str, Any]:
     """Per task and overall, for each verdict: the outcome rate of the critic's choice, of a random candidate,
-    of the worst-Q one and of the best reachable (oracle), the branches whose candidates ended differently, and
+    of the base's own chunk (candidate 0: what the base executes there, JITI's reference; a random candidate's
+    equal in expectation unless the others' noise is scaled), of the worst-Q one and of the best reachable (oracle), the branches whose candidates ended differently, and
     the within-state AUC over them (pooled over every elegant / inelegant pair of the same branch; also the mean
     of the branches' own AUCs, and its two-sided permutation p against a Q that carries no information on the
     outcome); where candidates were continued several times, `auc_of_other_draws` (`_auc_of_other_draws`: how far
@@ -225,13 +226,14 @@ def branch_statistics(branches: list[Branch]) -> dict[str, Any]:
         figures: dict[str, Any] = {"branches": len(members),
                                    "q_range_within_state_median": float(np.median(ranges)) if ranges else None}
         for verdict in VERDICTS:
-            chosen, worst, mean, oracle, aucs, pairs, mixed = [], [], [], [], [], [], []
+            chosen, own, worst, mean, oracle, aucs, pairs, mixed = [], [], [], [], [], [], [], []
             for branch in members:
                 q = np.array([o.q for o in branch.outcomes], dtype=float)
                 good = np.array([o.count(verdict) for o in branch.outcomes], dtype=float)
                 draws = np.array([len(o.continuations) for o in branch.outcomes], dtype=float)
                 ended = good / draws  # each candidate's rate (0 or 1 with one draw)
                 chosen.append(ended[_pick(q, SelectionRule.BEST)])
+                own.append(ended[0])  # candidate 0 is the base's default chunk (decision.decide_chunk)
                 worst.append(ended[_pick(q, SelectionRule.WORST)])
                 mean.append(ended.mean())
                 oracle.append(ended.max())
@@ -244,6 +246,7 @@ def branch_statistics(branches: list[Branch]) -> dict[str, Any]:
             figures[verdict] = {
                 "critic_choice": float(np.mean(chosen)) if chosen else None,
                 "random_choice": float(np.mean(mean)) if mean else None,
+                "base_chunk": float(np.mean(own)) if own else None,
                 "worst_choice": float(np.mean(worst)) if worst else None,
                 "oracle": float(np.mean(oracle)) if oracle else None,
                 "mixed_branches": len(aucs),
@@ -278,6 +281,13 @@ def _load(policy_path: Path, overrides: list[str]):
 def branch_key(task: str, init_state: int, step: int) -> str:
     """The name of one branch's tensors in the inputs file: `<task>/<init state>/<step>`."""
     return f"{task}/{init_state}/{step}"
+
+
+def candidate_spread(candidates: torch.Tensor) -> float:
+    """How far one state's candidates (N, H, D) stray from the base's own chunk (candidate 0): the mean absolute
+    difference of candidates 1..N-1 from it, in the base's normalized action units (0: every candidate is the
+    base's chunk, so which one runs cannot change the outcome)."""
+    return float((candidates[1:] - candidates[:1]).abs().mean())
 
 
 def branch_inputs_path(output: Path) -> Path:
@@ -355,11 +365,14 @@ def run_branching(policy_path: Path, suite: str, task_ids: list[int], init_state
                   branch_steps: list[int], num_candidates: int | None = None, seed: int = 1000,
                   episode_length: int | None = None, device: str = "cpu", done: Collection[tuple[str, int]] = (),
                   on_trunk: Callable[[str, int, list[Branch], dict[str, torch.Tensor]], None] | None = None,
-                  fixed_layouts: bool = True, repeats: int = 1) -> list[Branch]:
+                  fixed_layouts: bool = True, repeats: int = 1,
+                  candidate_noise_scale: float | None = None) -> list[Branch]:
     """Branch every (task, init state) not in `done` at each of `branch_steps` (see the module docstring), calling
     `on_trunk(task, init_state, its branches, their critic inputs by branch_key)` after each; `episode_length`
     replaces the tasks' own step limits (None keeps them); `fixed_layouts=False` lays each init state out from its
-    own seed instead of LIBERO's fixed init states; `repeats` continues every candidate that many times."""
+    own seed instead of LIBERO's fixed init states; `repeats` continues every candidate that many times;
+    `candidate_noise_scale` replaces the checkpoint's spread of the proposed candidates' noise (None keeps it:
+    candidate 0 and the trunk are the base's own either way, so runs that differ only in it share their states)."""
     from lerobot.envs import make_env_pre_post_processors
 
     from lerobot_jiti.envs.libero_elegant.configuration import LiberoElegantEnvConfig
@@ -374,6 +387,8 @@ def run_branching(policy_path: Path, suite: str, task_ids: list[int], init_state
     proposing_flags = [*common, "--mode=full", "--selection=best"]
     if num_candidates is not None:
         proposing_flags.append(f"--num_candidates={num_candidates}")
+    if candidate_noise_scale is not None:
+        proposing_flags.append(f"--candidate_noise_scale={candidate_noise_scale}")
     proposing, _, _ = _load(policy_path, proposing_flags)
     copies = proposing.config.num_candidates
     chunk = base.config.n_action_steps
@@ -505,19 +520,21 @@ def to_markdown(result: dict[str, Any]) -> str:
     settings = result["settings"]
     draws = settings.get("repeats", 1)
     continued = f", each continued {draws} times (rates over the draws)" if draws > 1 else ""
+    if "candidate_noise_scale" in settings:
+        continued += f", candidates 1-{result['candidates'] - 1} from {settings['candidate_noise_scale']} times the base's noise"
     lines = [f"Branching check: {result['candidates']} candidates per branch{continued}, {len(result['trunks'])} "
              f"trunks (task, init state), branch steps {settings['branch_steps']}, seed {settings['seed']}.", ""]
     for verdict in VERDICTS:
         lines += [f"**{verdict}** (rate of the candidate each rule executes; AUC over branches whose candidates "
                   "ended differently):", "",
-                  "| task | branches | critic (argmax Q) | random | worst Q | oracle | mixed branches | AUC within state "
-                  "(permutation p) |",
-                  "|---|---|---|---|---|---|---|---|"]
+                  "| task | branches | critic (argmax Q) | random | base's chunk | worst Q | oracle | mixed branches | "
+                  "AUC within state (permutation p) |",
+                  "|---|---|---|---|---|---|---|---|---|"]
         for task, figures in result["statistics"].items():
             f = figures[verdict]
             cell = lambda value: "-" if value is None else f"{value:.2f}"  # noqa: E731
             lines.append(f"| {task} | {figures['branches']} | {cell(f['critic_choice'])} | {cell(f['random_choice'])} | "
-                         f"{cell(f['worst_choice'])} | {cell(f['oracle'])} | {f['mixed_branches']} | "
+                         f"{cell(f.get('base_chunk'))} | {cell(f['worst_choice'])} | {cell(f['oracle'])} | {f['mixed_branches']} | "
                          f"{cell(f['auc_within_state'])} ({cell(f['auc_within_state_p'])}) |")
         lines.append("")
         for key, text in (("auc_of_other_draws", "Within-state AUC of each candidate's rate over its other draws, "
@@ -603,7 +620,8 @@ def read_branches(records: list[dict]) -> list[Branch]:
 def branching_check(policy_path: Path, suite: str, task_ids: list[int], init_states: list[int],
                     branch_steps: list[int], num_candidates: int | None = None, seed: int = 1000,
                     episode_length: int | None = None, output: Path | None = None,
-                    fixed_layouts: bool = True, repeats: int = 1) -> dict[str, Any]:
+                    fixed_layouts: bool = True, repeats: int = 1,
+                    candidate_noise_scale: float | None = None) -> dict[str, Any]:
     """Run the branches and summarize them (the `lerobot-jiti-report branch` result).
 
     With `output`, the JSON (and its Markdown table, .md) and the branches' critic inputs
@@ -622,6 +640,8 @@ def branching_check(policy_path: Path, suite: str, task_ids: list[int], init_sta
         settings["fixed_layouts"] = False
     if repeats != 1:  # absent for one draw, likewise
         settings["repeats"] = repeats
+    if candidate_noise_scale is not None:  # absent where the checkpoint's own applies, likewise
+        settings["candidate_noise_scale"] = candidate_noise_scale
     from lerobot_jiti.critic.feature_cache import weights_fingerprint
 
     fingerprint, checkpoint = base_fingerprint(policy_path), weights_fingerprint(policy_path)
@@ -659,7 +679,7 @@ def branching_check(policy_path: Path, suite: str, task_ids: list[int], init_sta
 
     run_branching(policy_path, suite, task_ids, init_states, branch_steps, num_candidates, seed, episode_length,
                   done={(task, init_state) for task, init_state in trunks}, on_trunk=keep, fixed_layouts=fixed_layouts,
-                  repeats=repeats)
+                  repeats=repeats, candidate_noise_scale=candidate_noise_scale)
     return save()  # also when every trunk was done before: the statistics of this release
 
 

@@ -385,6 +385,11 @@ def branch_main(argv: list[str]) -> None:
                         "default 48,120)")
     parser.add_argument("--num_candidates", type=int, default=None,
                         help="candidates per branch (default: the checkpoint's num_candidates)")
+    parser.add_argument("--candidate_noise_scale", type=float, default=None,
+                        help="spread of the proposed candidates' initial noise relative to the base's (default: the "
+                        "checkpoint's --policy.candidate_noise_scale, normally 1): candidate 0 and the trunk stay the "
+                        "base's own, so runs that differ only in it branch at the same states and can be compared "
+                        "state by state (e.g. 1.5 asks whether wider candidates differ more in how they end)")
     parser.add_argument("--seed", type=int, default=None, help="seed of the base's and the candidates' noise "
                         "(default 1000)")
     parser.add_argument("--repeats", type=int, default=None,
@@ -409,8 +414,10 @@ def branch_main(argv: list[str]) -> None:
     flags = {"suite": "--env.task", "task_ids": "--env.task_ids", "init_states": "--init_states",
              "branch_steps": "--branch_steps", "seed": "--seed", "env_init_states": "--env.init_states",
              "num_candidates": "--num_candidates", "episode_length": "--env.episode_length",
-             "repeats": "--repeats"}
+             "repeats": "--repeats", "candidate_noise_scale": "--candidate_noise_scale"}
     simulation = list(flags)
+    from lerobot_jiti.policies.jiti.configuration_jiti import JitiSettingsError
+
     try:
         from lerobot_jiti.critic.branching import branching_check, rescore_branches
         from lerobot_jiti.critic.branching import to_markdown as branch_markdown
@@ -434,8 +441,9 @@ def branch_main(argv: list[str]) -> None:
             result = branching_check(args.policy, args.suite, _int_list(args.task_ids, "--env.task_ids"),
                                      _int_list(args.init_states, "--init_states"),
                                      _int_list(args.branch_steps, "--branch_steps"), args.num_candidates, args.seed,
-                                     args.episode_length, args.output, args.env_init_states, args.repeats)
-    except (FileNotFoundError, ValueError) as err:
+                                     args.episode_length, args.output, args.env_init_states, args.repeats,
+                                     args.candidate_noise_scale)
+    except (FileNotFoundError, ValueError, JitiSettingsError) as err:  # a refused checkpoint setting, too
         parser.error(str(err))
     print(branch_markdown(result), end="")  # --output was written after every trunk
 

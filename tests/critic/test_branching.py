@@ -103,6 +103,7 @@ def test_statistics_of_candidates_continued_several_times_by_hand():
     assert stats["auc_within_state_mean"] == pytest.approx(6 / 8) and stats["mixed_branches"] == 1
     assert (stats["critic_choice"], stats["random_choice"], stats["worst_choice"], stats["oracle"]) == (
         0.5, pytest.approx(0.5), 0.0, 1.0)
+    assert stats["base_chunk"] == 1.0  # candidate 0, the base's own chunk: elegant in both draws
     perfect = branch_statistics([_rated([3.0, 2.0, 1.0], draws)])["A"]["elegant_success"]
     assert perfect["auc_within_state"] == 1.0
     # every candidate elegant in one of two draws: pairs both ways, so any Q scores 1/2 (a candidate's own
@@ -304,10 +305,36 @@ def test_a_trunk_that_does_not_replay_is_refused(tmp_path, monkeypatch):
     (["--env.task_ids=9"], "unknown task id(s) [9] for --env.task=libero_elegant; valid --env.task_ids: 0=T-0"),
     (["--num_candidates=1"], "--num_candidates must be at least 2"),
     (["--repeats=0"], "--repeats must be at least 1"),
+    (["--candidate_noise_scale=0"], "--policy.candidate_noise_scale must be a positive, finite multiple"),
 ])
 def test_cli_refuses_bad_settings_with_the_reason(flags, message):
     result = call_main(report_main, "branch", f"--policy.path={SHIPPED}", *flags)
     assert result.returncode == 2 and message in result.stderr, result.stderr
+
+
+def test_cli_candidate_noise_scale_branches_at_the_same_states_with_wider_candidates(tmp_path):
+    """--candidate_noise_scale: the trunk, the critic's state input and candidate 0 (the base's chunk) are those of
+    a run without it, the other candidates differ and stray farther from candidate 0; the setting is recorded and
+    a run with another scale is not continued in the same output."""
+    from safetensors.torch import load_file
+
+    flags = [f"--policy.path={SHIPPED}", "--init_states=0", "--branch_steps=16", "--num_candidates=4",
+             "--env.episode_length=24"]
+    plain, wide = tmp_path / "plain.json", tmp_path / "wide.json"
+    assert call_main(report_main, "branch", *flags, f"--output={plain}").returncode == 0
+    result = call_main(report_main, "branch", *flags, "--candidate_noise_scale=3", f"--output={wide}")
+    assert result.returncode == 0, result.stderr
+    assert json.loads(wide.read_text())["settings"]["candidate_noise_scale"] == 3.0
+    assert "candidates 1-3 from 3.0 times the base's noise" in result.stdout
+    plain_inputs, wide_inputs = (load_file(branching.branch_inputs_path(path)) for path in (plain, wide))
+    key = branching.branch_key("T-0", 0, 16)
+    np.testing.assert_array_equal(wide_inputs[f"{key}/features"], plain_inputs[f"{key}/features"])
+    plain_candidates, wide_candidates = plain_inputs[f"{key}/candidates"], wide_inputs[f"{key}/candidates"]
+    np.testing.assert_array_equal(wide_candidates[0], plain_candidates[0])
+    spread = lambda chunks: float((chunks[1:] - chunks[0]).abs().mean())  # noqa: E731
+    assert spread(wide_candidates) > spread(plain_candidates)
+    other = call_main(report_main, "branch", *flags, "--candidate_noise_scale=2", f"--output={wide}")
+    assert other.returncode == 2 and "holds a branching run with other settings" in other.stderr
 
 
 def test_cli_records_the_critic_inputs_and_rescoring_them_gives_the_recorded_q(tmp_path):

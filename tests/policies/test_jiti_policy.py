@@ -67,6 +67,42 @@ def test_default_chunk_is_paired_across_modes(tiny_smolvla):
     torch.testing.assert_close(defaults[0], defaults[2])
 
 
+def test_candidate_noise_scale_widens_the_other_candidates_noise_and_keeps_the_base_chunk(tiny_smolvla):
+    """--policy.candidate_noise_scale multiplies the noise of candidates 1..N-1 after it is drawn: the same noise,
+    spread wider, while the base's own chunk (candidate 0) and its noise stay as they are."""
+    batch = smolvla_batch(tiny_smolvla)
+    runs = []
+    for scale in (1.0, 2.5):
+        policy = make_policy(tiny_smolvla, mode="full", num_candidates=4, candidate_noise_scale=scale)
+        decoded = []
+        decode, decode_default = policy.sampler.decode, policy.sampler.decode_default
+        policy.sampler.decode = lambda encoding, noise: decoded.append(("others", noise)) or decode(encoding, noise)
+        policy.sampler.decode_default = (lambda encoding, noise: decoded.append(("default", noise))
+                                         or decode_default(encoding, noise))
+        policy.reset()
+        policy.predict_action_chunk(dict(batch))
+        runs.append((dict(decoded), policy.last_decision.candidates))
+    (plain, plain_candidates), (wide, wide_candidates) = runs
+    torch.testing.assert_close(wide["default"], plain["default"], rtol=0, atol=0)
+    torch.testing.assert_close(wide["others"], 2.5 * plain["others"], rtol=0, atol=0)
+    torch.testing.assert_close(wide_candidates[:, 0], plain_candidates[:, 0], rtol=0, atol=0)
+    assert not torch.allclose(wide_candidates[:, 1:], plain_candidates[:, 1:])
+
+
+def test_the_model_card_names_a_candidate_noise_scale_that_is_not_the_bases_own():
+    from lerobot_jiti.policies.jiti.model_card import build_model_card
+
+    cards = [build_model_card(JitiConfig(base_policy_path="x", device="cpu", candidate_noise_scale=scale), None, None,
+                              None, None).content for scale in (1.0, 1.5)]
+    assert "times the base's noise" not in cards[0]
+    assert "candidates 1..N-1 from 1.5 times the base's noise" in cards[1]
+
+
+def test_candidate_noise_scale_is_refused_for_a_base_without_noise(tiny_act):
+    with pytest.raises(JitiSettingsError, match="set that instead"):
+        make_policy(tiny_act, mode="full", num_candidates=3, critic_chunk_length=8, candidate_noise_scale=2.0)
+
+
 def rows(batch: dict, start: int, stop: int) -> dict:
     return {k: v[start:stop] if isinstance(v, (torch.Tensor, list)) else v for k, v in batch.items()}
 
@@ -375,6 +411,8 @@ def test_observation_of_another_layout_is_refused_before_the_base_runs(tiny_act)
         (dict(sampler="perturbation", allow_fallback_sampler=False), "contradicts"),
         (dict(branch_ranking_temperature=0.0), "must be > 0"),
         (dict(branch_ranking_batch_size=0), "branch_ranking_batch_size >= 1"),
+        (dict(candidate_noise_scale=0.0), "candidate_noise_scale must be a positive, finite"),
+        (dict(candidate_noise_scale=float("nan")), "candidate_noise_scale must be a positive, finite"),
     ],
 )
 def test_contradictory_settings_are_refused_when_the_config_is_built(settings, message):
@@ -387,6 +425,8 @@ def test_contradictory_settings_are_refused_when_the_config_is_built(settings, m
     [
         (dict(mode="off", num_candidates=8), {"mode", "num_candidates"}, "num_candidates=8 would be silently ignored"),
         (dict(mode="off", selection="worst"), {"mode", "selection"}, "has no effect with --policy.mode=off"),
+        (dict(mode="off", candidate_noise_scale=1.5), {"mode", "candidate_noise_scale"},
+         "candidate_noise_scale=1.5 would be silently ignored"),
         (dict(base_policy_path="no/such/folder/here"), {"base_policy_path"}, "no such folder"),
         (dict(critic_path="owner/critic"), {"critic_path"}, "the Hugging Face Hub is offline"),
         (dict(push_to_hub=True, repo_id="me/critic"), {"repo_id"}, "needs the Hugging Face Hub, but HF_HUB_OFFLINE=1"),

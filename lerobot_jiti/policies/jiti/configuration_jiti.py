@@ -12,6 +12,7 @@ never refused for being unused.
 
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -187,6 +188,11 @@ class JitiConfig(PreTrainedConfig):
     perturbation_scale: float = 0.05
     # N, the number of candidate chunks sampled when intervening (candidate 0 = the base's own chunk).
     num_candidates: int = 8
+    # Standard deviation of the other N-1 candidates' initial noise (diffusion / flow matching), relative to
+    # the base's own (1 = the base's distribution; > 1 spreads the candidates farther from its typical chunk,
+    # < 1 keeps them closer). Candidate 0, the base's own chunk, always keeps the base's noise. Training only
+    # reads it where it proposes candidates (stage 4c's branching); the fallback sampler has perturbation_scale.
+    candidate_noise_scale: float = 1.0
 
     # [Just-in-Time Intervention]
     # "off": base policy only; "full": select among N candidates at every decision (Full-Guidance);
@@ -327,6 +333,11 @@ class JitiConfig(PreTrainedConfig):
                 f"--policy.mode=off never samples candidates, so --policy.num_candidates={self.num_candidates} "
                 "would be silently ignored: remove it, or use mode full/jiti"
             )
+        if self.mode == JitiMode.OFF and "candidate_noise_scale" in typed and self.candidate_noise_scale != 1.0:
+            raise JitiSettingsError(
+                f"--policy.mode=off executes the base's own chunk only, so --policy.candidate_noise_scale="
+                f"{self.candidate_noise_scale} would be silently ignored: remove it, or use mode full/jiti"
+            )
         if self.mode == JitiMode.OFF and "selection" in typed and self.selection != SelectionRule.BEST:
             raise JitiSettingsError(
                 f"--policy.selection={self.selection} has no effect with --policy.mode=off; remove it"
@@ -399,6 +410,11 @@ class JitiConfig(PreTrainedConfig):
             raise JitiSettingsError(
                 f"--policy.mode={self.mode} selects among candidates and needs --policy.num_candidates >= 2 "
                 "(or use --policy.mode=off to run the base policy alone)"
+            )
+        if not (math.isfinite(self.candidate_noise_scale) and self.candidate_noise_scale > 0):
+            raise JitiSettingsError(
+                f"--policy.candidate_noise_scale must be a positive, finite multiple of the base's noise (1 = the "
+                f"base's own distribution), got {self.candidate_noise_scale}"
             )
         if self.critic_chunk_length < 1:
             raise JitiSettingsError(f"--policy.critic_chunk_length (K) must be >= 1, got {self.critic_chunk_length}")

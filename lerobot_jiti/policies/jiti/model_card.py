@@ -34,6 +34,13 @@ def find_eval_results(output_dir: str | Path | None) -> dict | None:
     return None
 
 
+def _noise_scale_note(config: JitiConfig) -> str:
+    """The candidates' noise spread, where it is not the base's own (a reader of the card must know it)."""
+    if config.candidate_noise_scale == 1.0:
+        return ""
+    return f", candidates 1..N-1 from {config.candidate_noise_scale} times the base's noise"
+
+
 def _ranking_row(config: JitiConfig) -> str:
     """The card's row for the ranking loss on branching data: its files (by name, not this machine's paths) and
     weights, or none."""
@@ -113,7 +120,7 @@ Intervention* (CVPR 2026).
 ## JITI defaults of this checkpoint
 
 mode `{config.mode}`, N = {config.num_candidates}, history window k = {config.history_window},
-threshold tau = {config.threshold}, selection `{config.selection}`, sampler `{config.sampler}`.
+threshold tau = {config.threshold}, selection `{config.selection}`, sampler `{config.sampler}`{_noise_scale_note(config)}.
 
 ## Evaluation
 

@@ -56,6 +56,7 @@ from lerobot_jiti.policies.jiti.episode_log import EpisodeLog
 from lerobot_jiti.policies.jiti.model_card import build_model_card, find_eval_results
 from lerobot_jiti.policies.jiti.training_data import CriticTrainingData
 from lerobot_jiti.sampling import CandidateSampler, make_sampler
+from lerobot_jiti.sampling.fallback import PerturbationSampler
 from lerobot_jiti.sampling.noise_streams import EpisodeNoiseStreams
 
 logger = logging.getLogger(__name__)
@@ -80,6 +81,12 @@ class JitiPolicy(PreTrainedPolicy):
         self.sampler: CandidateSampler = make_sampler(
             base, config.sampler, config.allow_fallback_sampler, config.perturbation_scale
         )
+        if isinstance(self.sampler, PerturbationSampler) and config.candidate_noise_scale != 1.0:
+            raise JitiSettingsError(
+                f"--policy.candidate_noise_scale={config.candidate_noise_scale} scales the initial noise of a "
+                f"stochastic base, but this {base.config.type} base has none: its candidates are the base chunk plus "
+                "Gaussian perturbations, whose size is --policy.perturbation_scale; set that instead"
+            )
         self.features = CriticFeatures(base, self.sampler, config.critic_feature_source, config.critic_time_scale)
         self._fill_in_from_base()
         self.critic = EleganceCritic(
@@ -347,7 +354,8 @@ class JitiPolicy(PreTrainedPolicy):
             self._noise.start_episodes(_episode_tasks(batch, batch_size))
         num_candidates = self.config.num_candidates
         default = self._noise.default_noise(device)  # (B, H_model, D_model)
-        candidates = self._noise.candidate_noise(num_candidates - 1, device)  # drawn at every decision
+        # drawn at every decision; scaled after the draw, so a scale changes the spread, never which noise is drawn
+        candidates = self.config.candidate_noise_scale * self._noise.candidate_noise(num_candidates - 1, device)
         random_indices = (
             self._noise.random_indices(num_candidates, device)
             if selection is SelectionRule.RANDOM else None
