@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import pytest
@@ -258,8 +259,6 @@ def test_save_and_reload_gives_identical_actions(tiny_smolvla, tmp_path):
 
 
 def test_embedded_base_makes_the_checkpoint_portable(tiny_smolvla, tmp_path):
-    import shutil
-
     base_copy = shutil.copytree(tiny_smolvla, tmp_path / "base")
     base_config = json.loads((base_copy / "config.json").read_text())
     base_config["pretrained_path"] = str(tmp_path / "run" / "checkpoints" / "last")  # as a resumed lerobot-train writes
@@ -301,6 +300,27 @@ def test_critic_path_loads_weights_and_checks_the_base(tiny_smolvla, tiny_smolvl
                              (dict(critic_feature_source="observation"), "critic_feature_dim: critic 64 vs this policy 104")):
         with pytest.raises(JitiSettingsError, match=message):
             make_policy(tiny_smolvla, critic_path=str(tmp_path / "critic"), mode="full", num_candidates=2, **setting)
+
+
+def test_a_checkpoint_loads_its_own_critic_after_the_one_its_training_started_from_is_gone(tiny_smolvla, tmp_path):
+    """A critic trained on from --policy.critic_path saves that path as a record; loading the checkpoint reads its
+    own weights, not the path's (which may name a folder of another machine), and a --policy.critic_path given
+    with --policy.path, which those weights would replace, is refused."""
+    make_policy(tiny_smolvla, mode="full", num_candidates=2).save_pretrained(tmp_path / "start")
+    trained = make_policy(tiny_smolvla, critic_path=str(tmp_path / "start"), mode="full", num_candidates=2)
+    with torch.no_grad():
+        for param in trained.critic.parameters():
+            param.add_(0.5)
+    trained.save_pretrained(tmp_path / "trained")
+    shutil.rmtree(tmp_path / "start")
+    loaded = JitiPolicy.from_pretrained(tmp_path / "trained")
+    for a, b in zip(trained.critic.state_dict().values(), loaded.critic.state_dict().values(), strict=True):
+        torch.testing.assert_close(a, b)
+    assert loaded.config.critic_path == str(tmp_path / "start")  # kept as the record of where training started
+    config = JitiConfig.from_pretrained(tmp_path / "trained")
+    config.critic_path = str(tmp_path / "trained")
+    with pytest.raises(JitiSettingsError, match="--policy.critic_path=.* would be silently ignored"):
+        JitiPolicy.from_pretrained(tmp_path / "trained", config=config)
 
 
 def test_a_checkpoint_is_read_with_the_time_input_it_was_trained_with(tiny_smolvla, tmp_path):

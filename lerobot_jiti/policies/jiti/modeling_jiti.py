@@ -436,15 +436,28 @@ class JitiPolicy(PreTrainedPolicy):
         """Load a jiti checkpoint (local folder or Hub id); an embedded base policy takes precedence."""
         revision = kwargs.get("revision")
         folder = resolve_checkpoint_folder(str(pretrained_name_or_path), revision, what="jiti checkpoint")
+        saved = read_jiti_config(folder)
         if config is None:
-            config = read_jiti_config(folder)
+            config = saved
         else:  # LeRobot's scripts pass the checkpoint's config with the command line's overrides applied
-            check_same_critic_definition(read_jiti_config(folder), config, folder)
+            check_same_critic_definition(saved, config, folder)
+            if config.critic_path != saved.critic_path:
+                raise JitiSettingsError(
+                    f"--policy.critic_path={config.critic_path} would be silently ignored: {folder} holds critic "
+                    "weights of its own, which replace any critic_path's. Remove --policy.critic_path, or wrap the "
+                    "base with it instead (--policy.type=jiti --policy.base_policy_path=... --policy.critic_path=...)"
+                )
         check_safetensors(folder / SAFETENSORS_SINGLE_FILE)  # a clear error for bad weights before building anything
         if (folder / EMBEDDED_BASE_DIR).is_dir():
             config.base_policy_path = str(folder / EMBEDDED_BASE_DIR)
         kwargs = {k: v for k, v in kwargs.items() if k not in ("revision", "pretrained_name_or_path")}
-        return super().from_pretrained(folder, config=config, strict=True, **kwargs)
+        # A saved critic_path records where the critic's training started; the checkpoint's own weights replace
+        # what it would load, so it is not read (it may name a folder of the machine that trained it) and is kept
+        # in the config as that record.
+        started_from, config.critic_path = config.critic_path, None
+        policy = super().from_pretrained(folder, config=config, strict=True, **kwargs)
+        policy.config.critic_path = started_from
+        return policy
 
     @classmethod
     def _load_as_safetensor(cls, model, model_file: str, map_location: str, strict: bool):
