@@ -10,7 +10,8 @@
 # over-estimates) and with the segment critic that also reads the elapsed time (segment_time: the time left
 # under the step limit, against Full-Guidance's hold-on time-outs), and Full-Guidance / JITI with the segment
 # critic trained on with the within-state ranking loss (segment_ranked: stage 4c's branching data), also on the
-# unseen objects (jiti_ranked_unseen, paired with base_unseen). The ablations run on the first ABLATION_EPISODES
+# unseen objects (jiti_ranked_unseen, paired with base_unseen), and JITI with that critic choosing among wider
+# candidates (jiti_ranked_wide: --policy.candidate_noise_scale=$WIDE_NOISE_SCALE). The ablations run on the first ABLATION_EPISODES
 # init states of each task (by default 20, a subset of the main episodes, still paired). Each
 # task of a variant is its own lerobot-eval run (eval_jiti_per_task in common.sh), so a stopped stage resumes
 # at the task it was on. VARIANTS (comma-separated names of ALL_VARIANTS, default all; another name is refused
@@ -25,7 +26,7 @@ done
 evaluate() {  # name, suite, episodes per task, checkpoint, extra policy flags...
     local name="$1" suite="$2" episodes="$3" checkpoint="$4"; shift 4
     [ -z "$VARIANTS" ] || [[ ",$VARIANTS," == *",$name,"* ]] || return 0
-    if [[ "$name" == *_ranked ]] && [ ! -f "$checkpoint/config.json" ]; then
+    if [[ "$name" == *_ranked* ]] && [ ! -f "$checkpoint/config.json" ]; then
         # a second pass (stage 4c's data, then CRITICS=segment_ranked stages 3-4): left out of a first full run
         # with a notice; refused when VARIANTS names it
         local notice="$name needs $checkpoint: run stage 4c, then CRITICS=segment_ranked stages 3 and 4"
@@ -54,3 +55,4 @@ evaluate jiti_time "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_TIME"
 evaluate full_ranked "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_RANKED" --policy.mode=full
 evaluate jiti_ranked "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_RANKED"
 evaluate jiti_ranked_unseen libero_elegant_unseen "$ABLATION_EPISODES" "$JITI_SEGMENT_RANKED"
+evaluate jiti_ranked_wide "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_RANKED" --policy.candidate_noise_scale="$WIDE_NOISE_SCALE"
