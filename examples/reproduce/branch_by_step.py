@@ -37,7 +37,8 @@ from lerobot_jiti.critic.branching import (
 )
 
 #: the `--group_by spread` bins of `candidate_spread` (normalized action units): (label, low, high)
-SPREAD_BINS = (("< 0.001", 0.0, 1e-3), ("0.001-0.01", 1e-3, 1e-2), ("0.01-0.05", 1e-2, 5e-2), (">= 0.05", 5e-2, np.inf))
+SPREAD_BINS = (("< 0.001", 0.0, 1e-3), ("0.001-0.01", 1e-3, 1e-2), ("0.01-0.05", 1e-2, 5e-2),
+               (">= 0.05", 5e-2, np.inf))
 
 
 def read_folders(folders: list[Path]) -> tuple[list[Branch], list[float | None]]:
@@ -127,12 +128,13 @@ def step_rows(branches: list[Branch], verdict: str = "elegant_success", resample
 
 def to_markdown(rows: list[dict], group_by: str = "step") -> str:
     cell = lambda value, spec: "-" if value is None else format(value, spec)  # noqa: E731
-    lines = [f"| {'step' if group_by == 'step' else 'candidate spread'} | branches | median spread | mixed | variance share | critic | random | base's chunk | other draws | gain over "
-             "random (95 %) | gain over the base's chunk (95 %) | AUC within state |",
+    lines = [f"| {'step' if group_by == 'step' else 'candidate spread'} | branches | median spread | mixed | variance "
+             "share | critic | random | base's chunk | other draws | gain over random (95 %) | gain over the base's "
+             "chunk (95 %) | AUC within state |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['group']} | {r['branches']} | {cell(r['spread_median'], '.4f')} | {r['mixed']} | {cell(r['variance_share'], '.2f')} | "
-                     f"{r['critic']:.3f} | {r['random']:.3f} | {r['base_chunk']:.3f} | {r['other_draws']:.3f} | "
+        lines.append(f"| {r['group']} | {r['branches']} | {cell(r['spread_median'], '.4f')} | {r['mixed']} | "
+                     f"{cell(r['variance_share'], '.2f')} | {r['critic']:.3f} | {r['random']:.3f} | {r['base_chunk']:.3f} | {r['other_draws']:.3f} | "
                      f"{r['gain']:+.3f} [{r['gain_low']:+.3f}, {r['gain_high']:+.3f}] | {r['gain_over_base']:+.3f} "
                      f"[{r['gain_over_base_low']:+.3f}, {r['gain_over_base_high']:+.3f}] | "
                      f"{cell(r['auc_within_state'], '.2f')} |")

@@ -207,7 +207,8 @@ def _candidate_variance_share(branches: list[Branch], verdict: str) -> float | N
 def branch_statistics(branches: list[Branch]) -> dict[str, Any]:
     """Per task and overall, for each verdict: the outcome rate of the critic's choice, of a random candidate,
     of the base's own chunk (candidate 0: what the base executes there, JITI's reference; a random candidate's
-    equal in expectation unless the others' noise is scaled), of the worst-Q one and of the best reachable (oracle), the branches whose candidates ended differently, and
+    equal in expectation unless the others' noise is scaled), of the worst-Q one and of the best reachable
+    (oracle), the branches whose candidates ended differently, and
     the within-state AUC over them (pooled over every elegant / inelegant pair of the same branch; also the mean
     of the branches' own AUCs, and its two-sided permutation p against a Q that carries no information on the
     outcome); where candidates were continued several times, `auc_of_other_draws` (`_auc_of_other_draws`: how far
@@ -521,7 +522,8 @@ def to_markdown(result: dict[str, Any]) -> str:
     draws = settings.get("repeats", 1)
     continued = f", each continued {draws} times (rates over the draws)" if draws > 1 else ""
     if "candidate_noise_scale" in settings:
-        continued += f", candidates 1-{result['candidates'] - 1} from {settings['candidate_noise_scale']} times the base's noise"
+        continued += (f", candidates 1-{result['candidates'] - 1} from {settings['candidate_noise_scale']} times the "
+                      "base's noise")
     lines = [f"Branching check: {result['candidates']} candidates per branch{continued}, {len(result['trunks'])} "
              f"trunks (task, init state), branch steps {settings['branch_steps']}, seed {settings['seed']}.", ""]
     for verdict in VERDICTS:
@@ -534,8 +536,8 @@ def to_markdown(result: dict[str, Any]) -> str:
             f = figures[verdict]
             cell = lambda value: "-" if value is None else f"{value:.2f}"  # noqa: E731
             lines.append(f"| {task} | {figures['branches']} | {cell(f['critic_choice'])} | {cell(f['random_choice'])} | "
-                         f"{cell(f.get('base_chunk'))} | {cell(f['worst_choice'])} | {cell(f['oracle'])} | {f['mixed_branches']} | "
-                         f"{cell(f['auc_within_state'])} ({cell(f['auc_within_state_p'])}) |")
+                         f"{cell(f.get('base_chunk'))} | {cell(f['worst_choice'])} | {cell(f['oracle'])} | "
+                         f"{f['mixed_branches']} | {cell(f['auc_within_state'])} ({cell(f['auc_within_state_p'])}) |")
         lines.append("")
         for key, text in (("auc_of_other_draws", "Within-state AUC of each candidate's rate over its other draws, "
                             "against one draw (how far one draw's outcomes can be ordered at all)"),
