@@ -190,8 +190,9 @@ class JitiConfig(PreTrainedConfig):
     num_candidates: int = 8
     # Standard deviation of the other N-1 candidates' initial noise (diffusion / flow matching), relative to
     # the base's own (1 = the base's distribution; > 1 spreads the candidates farther from its typical chunk,
-    # < 1 keeps them closer). Candidate 0, the base's own chunk, always keeps the base's noise. Training only
-    # reads it where it proposes candidates (stage 4c's branching); the fallback sampler has perturbation_scale.
+    # < 1 keeps them closer). Candidate 0, the base's own chunk, always keeps the base's noise. It applies where
+    # the policy decides (lerobot-eval, lerobot-rollout, lerobot-jiti-report branch); critic training samples
+    # the base's candidates at its own noise. The fallback sampler's spread is perturbation_scale instead.
     candidate_noise_scale: float = 1.0
 
     # [Just-in-Time Intervention]
