@@ -134,7 +134,8 @@ def to_markdown(rows: list[dict], group_by: str = "step") -> str:
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['group']} | {r['branches']} | {cell(r['spread_median'], '.4f')} | {r['mixed']} | "
-                     f"{cell(r['variance_share'], '.2f')} | {r['critic']:.3f} | {r['random']:.3f} | {r['base_chunk']:.3f} | {r['other_draws']:.3f} | "
+                     f"{cell(r['variance_share'], '.2f')} | {r['critic']:.3f} | {r['random']:.3f} | "
+                     f"{r['base_chunk']:.3f} | {r['other_draws']:.3f} | "
                      f"{r['gain']:+.3f} [{r['gain_low']:+.3f}, {r['gain_high']:+.3f}] | {r['gain_over_base']:+.3f} "
                      f"[{r['gain_over_base_low']:+.3f}, {r['gain_over_base_high']:+.3f}] | "
                      f"{cell(r['auc_within_state'], '.2f')} |")
