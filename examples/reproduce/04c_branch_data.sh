@@ -20,6 +20,8 @@
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
 policy="$(calibrated_checkpoint "${BRANCH_DATA_CRITIC:-segment}")"
 out="$BRANCH_DATA_DIR"
+[[ "$out" != *,* ]] || { echo "stage 4c writes one folder, and BRANCH_DATA_DIR lists several ($out): name the one" \
+    "to write (a list is for stages 3 and 4d, which read them all)" >&2; exit 2; }
 layouts="${BRANCH_DATA_LAYOUTS:-100}" every="${BRANCH_HELDOUT_EVERY:-4}"
 mkdir -p "$out/logs"
 flags=(--policy.path="$policy" --env.task=libero_elegant --env.init_states=false

@@ -1,23 +1,24 @@
 #!/usr/bin/env bash
 # Stage 5: every variant on the 8 LIBERO-Elegant tasks (suite libero_elegant) and the unseen objects, on the SAME
-# episodes (LIBERO's init states, one seed: jiti's per-episode noise streams
-# give episode e of a task the same noise in every run, whatever its batch size or episode count), with
-# the unchanged lerobot-eval. Variants: base (jiti checkpoint, mode off: exactly the base), random choice
-# among N, Full-Guidance (best of N every decision), JITI (the calibrated checkpoint of stage 4, no flags),
-# JITI with the binary-reward critic (its own calibration), JITI with N = 16 candidates (same tau / k), JITI
-# with median / worst Q (case study), base / JITI on the unseen objects, and Full-Guidance / JITI with the
-# 10-head segment critic (segment_ensemble10 of CRITICS: its minimum over more heads against the argmax's
-# over-estimates) and with the segment critic that also reads the elapsed time (segment_time: the time left
-# under the step limit, against Full-Guidance's hold-on time-outs), and Full-Guidance / JITI with the segment
-# critic trained on with the within-state ranking loss (segment_ranked: stage 4c's branching data), also on the
-# unseen objects (jiti_ranked_unseen, paired with base_unseen), and JITI with that critic choosing among wider
-# candidates (jiti_ranked_wide: --policy.candidate_noise_scale=$WIDE_NOISE_SCALE). The ablations run on the first ABLATION_EPISODES
-# init states of each task (by default 20, a subset of the main episodes, still paired). Each
-# task of a variant is its own lerobot-eval run (eval_jiti_per_task in common.sh), so a stopped stage resumes
-# at the task it was on. VARIANTS (comma-separated names of ALL_VARIANTS, default all; another name is refused
-# before anything runs) runs some of them; a quick first look goes to a folder of its own, e.g.
-# `EVAL_DIR=$WORK/eval_quick10 EVAL_EPISODES=10 VARIANTS=base,jiti,full`, so it is never taken for the full
-# run's tasks (06_results.sh reads the same EVAL_DIR).
+# episodes (LIBERO's init states, one seed: jiti's per-episode noise streams give episode e of a task the same noise
+# in every run, whatever its batch size or episode count), with the unchanged lerobot-eval. Variants: base (jiti
+# checkpoint, mode off: exactly the base), random choice among N, Full-Guidance (best of N every decision), JITI
+# (the calibrated checkpoint of stage 4, no flags), JITI with the binary-reward critic (its own calibration), JITI
+# with N = 16 candidates (same tau / k), JITI with median / worst Q (case study), base / JITI on the unseen objects,
+# and Full-Guidance / JITI with the 10-head segment critic (segment_ensemble10 of CRITICS: its minimum over more
+# heads against the argmax's over-estimates) and with the segment critic that also reads the elapsed time
+# (segment_time: the time left under the step limit, against Full-Guidance's hold-on time-outs), and Full-Guidance /
+# JITI with the segment critic trained on with the within-state ranking loss (segment_ranked: stage 4c's branching
+# data), also on the unseen objects (jiti_ranked_unseen, paired with base_unseen), and JITI with that critic
+# choosing among wider candidates (jiti_ranked_wide: --policy.candidate_noise_scale=$WIDE_NOISE_SCALE), and its JITI
+# triggered at other rates than stage 4's TARGET_RATE (jiti_ranked_rate10 / _rate50: the tau that intervenes at 10 %
+# / 50 % of its calibration episodes' decisions, `rate_threshold` in common.sh; 0 % is the base, 100 %
+# Full-Guidance). The ablations run on the first ABLATION_EPISODES init states of each task (by default 20, a subset
+# of the main episodes, still paired). Each task of a variant is its own lerobot-eval run (eval_jiti_per_task in
+# common.sh), so a stopped stage resumes at the task it was on. VARIANTS (comma-separated names of ALL_VARIANTS,
+# default all; another name is refused before anything runs) runs some of them; a quick first look goes to a folder
+# of its own, e.g. `EVAL_DIR=$WORK/eval_quick10 EVAL_EPISODES=10 VARIANTS=base,jiti,full`, so it is never taken for
+# the full run's tasks (06_results.sh reads the same EVAL_DIR).
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
 VARIANTS="${VARIANTS:-}"
 for name in ${VARIANTS//,/ }; do
@@ -36,6 +37,14 @@ evaluate() {  # name, suite, episodes per task, checkpoint, extra policy flags..
     fi
     eval_jiti_per_task "$EVAL_DIR/$name" "$suite" "$episodes" --policy.path="$checkpoint" \
         --policy.device="${DEVICE:-cpu}" "$@" --seed="$EVAL_SEED"
+}
+# evaluate_at_rate NAME CRITIC RATE: JITI with CRITIC's calibrated checkpoint and the tau for intervention rate RATE
+evaluate_at_rate() {
+    local name="$1" checkpoint; checkpoint="$(calibrated_checkpoint "$2")"
+    [ -z "$VARIANTS" ] || [[ ",$VARIANTS," == *",$name,"* ]] || return 0
+    [ -f "$checkpoint/config.json" ] || { evaluate "$name" "$suite" "$ABLATION_EPISODES" "$checkpoint"; return 0; }
+    local threshold; threshold="$(rate_threshold "$2" "$3")" || exit 2
+    evaluate "$name" "$suite" "$ABLATION_EPISODES" "$checkpoint" --policy.threshold="$threshold"
 }
 suite=libero_elegant
 evaluate base "$suite" "$EVAL_EPISODES" "$JITI_SEGMENT" --policy.mode=off --policy.num_candidates=1
@@ -56,3 +65,5 @@ evaluate full_ranked "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_RANKED" --poli
 evaluate jiti_ranked "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_RANKED"
 evaluate jiti_ranked_unseen libero_elegant_unseen "$ABLATION_EPISODES" "$JITI_SEGMENT_RANKED"
 evaluate jiti_ranked_wide "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_RANKED" --policy.candidate_noise_scale="$WIDE_NOISE_SCALE"
+evaluate_at_rate jiti_ranked_rate10 segment_ranked 0.1
+evaluate_at_rate jiti_ranked_rate50 segment_ranked 0.5

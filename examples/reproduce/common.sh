@@ -30,7 +30,7 @@ EVAL_EPISODES="${EVAL_EPISODES:-50}"           # per task: LIBERO's 50 init stat
 ABLATION_EPISODES="${ABLATION_EPISODES:-$((EVAL_EPISODES < 20 ? EVAL_EPISODES : 20))}"  # per task, the first init states
 EVAL_DIR="${EVAL_DIR:-$WORK/eval}"          # stage 5 writes eval/<variant>/, stage 6 reads it
 # Stage 5's variants (the names of its eval/<variant>/ folders), in the order stage 6 reports them.
-ALL_VARIANTS="base random full jiti jiti_binary jiti_n16 jiti_median jiti_worst base_unseen jiti_unseen full_ensemble10 jiti_ensemble10 full_time jiti_time full_ranked jiti_ranked jiti_ranked_unseen jiti_ranked_wide"
+ALL_VARIANTS="base random full jiti jiti_binary jiti_n16 jiti_median jiti_worst base_unseen jiti_unseen full_ensemble10 jiti_ensemble10 full_time jiti_time full_ranked jiti_ranked jiti_ranked_unseen jiti_ranked_wide jiti_ranked_rate10 jiti_ranked_rate50"
 # jiti_ranked_wide's --policy.candidate_noise_scale: candidates 1..N-1 from this many times the base's noise
 # (stage 4c with BRANCH_NOISE_SCALE=3 at step 152: the median state's candidates 10x as far from the base's chunk)
 WIDE_NOISE_SCALE="${WIDE_NOISE_SCALE:-3}"
@@ -73,12 +73,37 @@ critic_ranked_from() {  # the critic a _ranked critic is trained on from (its na
     local ranked; ranked="$(critic_name_part "$1" 5)" || return 2; [ -z "$ranked" ] || echo "${1%_ranked}"
 }
 for _critic in $CRITICS; do critic_scheme "$_critic" >/dev/null || exit 2; done
-BRANCH_DATA_DIR="${BRANCH_DATA_DIR:-$WORK/branch_data}"  # stage 4c writes, stages 3 and 4d read its results
-# branch_data_files KIND: stage 4c's KIND (train or heldout) results, comma-separated (--policy.branch_data)
+# Stage 4c writes its results into this folder; stages 3 and 4d read them from it, or from several folders given
+# comma-separated, e.g. BRANCH_DATA_DIR=$WORK/branch_data,$WORK/branch_data_mid_r3_noise3 for a _ranked critic
+# trained on the base's own candidates and on wider ones (stage 4c refuses a list: it writes one folder).
+BRANCH_DATA_DIR="${BRANCH_DATA_DIR:-$WORK/branch_data}"
+# branch_data_files KIND: stage 4c's KIND (train or heldout) results in every folder of BRANCH_DATA_DIR,
+# comma-separated (--policy.branch_data); nothing when there are none (the stages then say to run stage 4c). In a
+# list, a folder that does not exist is refused and one without KIND results is named on stderr and skipped (a
+# wide-candidate run may have no held-out layouts).
 branch_data_files() {
-    local files=("$BRANCH_DATA_DIR/$1"_*.json)
-    [ -f "${files[0]}" ] || return 0
+    local folder found files=()
+    for folder in ${BRANCH_DATA_DIR//,/ }; do
+        [[ -d "$folder" || "$BRANCH_DATA_DIR" != *,* ]] || { echo "BRANCH_DATA_DIR names $folder, which does not" \
+            "exist: list stage 4c's output folders (comma-separated)" >&2; return 2; }
+        found=("$folder/$1"_*.json)
+        if [ -f "${found[0]}" ]; then files+=("${found[@]}")
+        elif [[ "$BRANCH_DATA_DIR" == *,* ]]; then echo "no $1 branches in $folder" >&2; fi
+    done
+    [ "${#files[@]}" -gt 0 ] || return 0
     local IFS=,; echo "${files[*]}"
+}
+# rate_threshold NAME RATE: the tau at which critic NAME's JITI (with its calibrated k) intervenes at RATE of the
+# decisions of its stage-4 calibration episodes ($WORK/calibration/NAME): JITI at another target rate than
+# TARGET_RATE's without running the calibration episodes again (stage 5's jiti_ranked_rate* variants).
+rate_threshold() {
+    local logs="$WORK/calibration/$1" k
+    [ -f "$logs/jiti_episodes.jsonl" ] || { echo "no calibration episodes of critic $1 in $logs: run stage 4 with" \
+        "CRITICS=$1 (or restore_progress.sh) first" >&2; return 2; }
+    k="$(python -c 'import json, sys; print(json.load(open(sys.argv[1]))["history_window"])' \
+        "$(calibrated_checkpoint "$1")/config.json")" || return 2
+    lerobot-jiti-calibrate "$logs" --target_rate "$2" --history_windows "$k" |
+        python -c 'import json, sys; print(repr(json.load(sys.stdin)["windows"][0]["threshold"]))'
 }
 EVAL_TASK_IDS="${EVAL_TASK_IDS:-}"              # e.g. [0] to evaluate only the suites' first task (smoke runs)
 TASK_FLAG=()

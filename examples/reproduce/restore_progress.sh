@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
 # The inverse of save_progress.sh: rebuild in $WORK what examples/reproduce/progress/ keeps, so a run on a fresh
-# machine (or after $WORK was lost) goes on from where the committed one stopped instead of from stage 1: the
-# base's kept checkpoint as base/checkpoints/<step>/ (and last), the curve's per-episode logs (stage 2b then
-# skips those steps), each critic's calibrated JITI checkpoint, tau.json and ranking checks (stage 5 needs nothing
-# else), stage 4c's branching data (stage 4c goes on after its trunks), and every stage-5 task already evaluated (eval*/<variant>/tasks/<id>/: stage 5 skips it). Only what
-# $WORK lacks is written; nothing there is replaced. Not restorable: the datasets (stage 1 re-collects them from
-# their seeds) and the optimizer state (stage 2 continued from the kept weights starts a fresh optimizer).
+# machine (or after $WORK was lost) goes on from where the committed one stopped instead of from stage 1: the base's
+# kept checkpoint as base/checkpoints/<step>/ (and last), the curve's per-episode logs (stage 2b then skips those
+# steps), each critic's calibrated JITI checkpoint, tau.json, calibration q sequences and ranking checks (stage 5
+# needs nothing else), stage 4c's branching data (stage 4c goes on after its trunks), and every stage-5 task already
+# evaluated (eval*/<variant>/tasks/<id>/: stage 5 skips it). Only what $WORK lacks is written; nothing there is
+# replaced. Not restorable: the datasets (stage 1 re-collects them from their seeds) and the optimizer state (stage
+# 2 continued from the kept weights starts a fresh optimizer).
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
 progress="${PROGRESS:-$repo/examples/reproduce/progress}"
 [ -d "$progress" ] || { echo "no progress folder at $progress: nothing to restore (set PROGRESS=)" >&2; exit 1; }
@@ -45,6 +46,10 @@ for kept in "$progress"/critic_*; do
     [ -d "$kept/jiti" ] && copy_missing "$kept/jiti" "$(calibrated_checkpoint "$name")"
     [ -f "$kept/tau.json" ] && [ ! -f "$WORK/calibration/$name/tau.json" ] &&
         mkdir -p "$WORK/calibration/$name" && cp "$kept/tau.json" "$WORK/calibration/$name/tau.json"
+    [ -f "$kept/calibration_jiti_episodes.jsonl.gz" ] && [ ! -f "$WORK/calibration/$name/jiti_episodes.jsonl" ] &&
+        mkdir -p "$WORK/calibration/$name" && gunzip -c "$kept/calibration_jiti_episodes.jsonl.gz" \
+        > "$WORK/calibration/$name/jiti_episodes.jsonl.partial" &&
+        mv "$WORK/calibration/$name/jiti_episodes.jsonl.partial" "$WORK/calibration/$name/jiti_episodes.jsonl"
     for file in "$kept/rank_$name.json" "$kept/rank_$name.md" "$kept/branch_$name.json" "$kept/branch_$name.md" \
         "$kept/branch_heldout_$name.json" "$kept/branch_heldout_$name.md"; do
         [ -f "$file" ] && [ ! -f "$WORK/$(basename "$file")" ] && cp "$file" "$WORK/"

@@ -1,15 +1,15 @@
 #!/usr/bin/env bash
-# Keep what a long reproduction run has reached in the repository, so a stopped run loses nothing that took
-# hours: the base's newest checkpoint (weights, config and normalizer stats, no optimizer state: <= 10 MB),
-# the learning curve (JSON, table, plot) and every checkpoint's per-episode evaluation log, gzipped; after
-# stages 3-4, per critic: its training diagnostics (the logged lines), its ranking checks (stages 3b, 4b, 4d) and the
-# calibrated, self-contained JITI checkpoint (critic + embedded base, ~9 MB; the base is the same file as
-# base/ when both are the newest, one blob in git; none over KEEP_CHECKPOINT_MB) with its tau.json, which is all
-# stage 5 needs; stage 4c's branching data; after stage 5, every finished task of every variant (logs gzipped). restore_progress.sh puts
-# it back into a fresh $WORK. Goes to examples/reproduce/progress/ (PROGRESS= to change); run it after any stage from 2 on,
-# commit the folder.
-# What is not kept: the datasets (stage 1 re-collects them exactly: seeded, resumable) and the optimizer state
-# (a run continued from the kept weights starts a fresh optimizer; with $WORK kept, stage 2 resumes exactly).
+# Keep what a long reproduction run has reached in the repository, so a stopped run loses nothing that took hours:
+# the base's newest checkpoint (weights, config and normalizer stats, no optimizer state: <= 10 MB), the learning
+# curve (JSON, table, plot) and every checkpoint's per-episode evaluation log, gzipped; after stages 3-4, per
+# critic: its training diagnostics (the logged lines), its ranking checks (stages 3b, 4b, 4d) and the calibrated,
+# self-contained JITI checkpoint (critic + embedded base, ~9 MB; the base is the same file as base/ when both are
+# the newest, one blob in git; none over KEEP_CHECKPOINT_MB) with its tau.json, which is all stage 5 needs, and its
+# calibration episodes' q sequences (gzipped: tau for other rates); stage 4c's branching data; after stage 5, every
+# finished task of every variant (logs gzipped). restore_progress.sh puts it back into a fresh $WORK. Goes to
+# examples/reproduce/progress/ (PROGRESS= to change); run it after any stage from 2 on, commit the folder.
+# What is not kept: the datasets (stage 1 re-collects them exactly: seeded, resumable) and the optimizer state (a
+# run continued from the kept weights starts a fresh optimizer; with $WORK kept, stage 2 resumes exactly).
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
 progress="${PROGRESS:-$repo/examples/reproduce/progress}"
 # the largest calibrated checkpoint kept in git (MB, the folder without its train_config.json): the 2-head critics
@@ -60,6 +60,10 @@ for name in $CRITICS; do
         "$WORK/branch_heldout_$name.json" "$WORK/branch_heldout_$name.md" "$WORK/calibration/$name/tau.json"; do
         [ -f "$file" ] && cp "$file" "$kept.partial/"
     done
+    # the calibration episodes' q sequences (what lerobot-jiti-calibrate reads), so tau for another target rate
+    # (common.sh's rate_threshold) needs no calibration run after a restore
+    calibration_log="$WORK/calibration/$name/jiti_episodes.jsonl"
+    [ -f "$calibration_log" ] && gzip -9 -n -c "$calibration_log" > "$kept.partial/calibration_jiti_episodes.jsonl.gz"
     jiti="$(calibrated_checkpoint "$name")"
     if [ -f "$jiti/model.safetensors" ]; then
         size="$(du -sb --exclude=train_config.json "$jiti" | cut -f1)"
@@ -83,7 +87,9 @@ for folder in "$WORK"/branch_data*/; do
     name="$(basename "$folder")"
     ls "$folder"*.json >/dev/null 2>&1 || continue
     rm -rf "$progress/$name.partial" && mkdir -p "$progress/$name.partial"
-    cp "$folder"*.json "$folder"*.md "$folder"*.inputs.safetensors "$progress/$name.partial/"
+    for file in "$folder"*.json "$folder"*.md "$folder"*.inputs.safetensors; do  # each kind where there is one
+        [ -f "$file" ] && cp "$file" "$progress/$name.partial/"
+    done
     rm -rf "${progress:?}/$name" && mv "$progress/$name.partial" "$progress/$name"
 done
 # stage 5 (and any EVAL_DIR under $WORK named eval*): every task a variant has finished, its eval_info.json,

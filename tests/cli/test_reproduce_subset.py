@@ -102,6 +102,67 @@ def test_a_ranked_critic_needs_its_plain_critic_and_the_branching_data(tmp_path)
     assert not (tmp_path / "work" / "critic_segment_ranked").exists()
     named = _stage("05_evaluate.sh", tmp_path, VARIANTS="jiti_ranked", EVAL_DIR=str(tmp_path / "eval"))
     assert named.returncode == 2 and "jiti_ranked needs" in named.stderr and not (tmp_path / "eval").exists()
+    at_rate = _stage("05_evaluate.sh", tmp_path, VARIANTS="jiti_ranked_rate50", EVAL_DIR=str(tmp_path / "eval"))
+    assert at_rate.returncode == 2 and "jiti_ranked_rate50 needs" in at_rate.stderr and not (tmp_path / "eval").exists()
+    (tmp_path / "work" / "jiti_segment_ranked").mkdir(parents=True)  # calibrated, but its episodes not restored
+    (tmp_path / "work" / "jiti_segment_ranked" / "config.json").write_text('{"history_window": 5}')
+    no_logs = _stage("05_evaluate.sh", tmp_path, VARIANTS="jiti_ranked_rate50", EVAL_DIR=str(tmp_path / "eval"))
+    assert no_logs.returncode == 2 and "no calibration episodes of critic segment_ranked" in no_logs.stderr
+    assert not (tmp_path / "eval").exists()
+
+
+def _common(script: str, tmp_path: Path, **settings: str) -> subprocess.CompletedProcess:
+    """`script` run in bash after sourcing common.sh, with WORK in tmp_path."""
+    env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}",
+               WORK=str(tmp_path / "work"))
+    env.update(settings)
+    return subprocess.run(["bash", "-c", f"source {STAGES / 'common.sh'}; {script}"], capture_output=True, text=True,
+                          env=env, timeout=300, check=False)
+
+
+def test_the_branch_data_of_several_folders_reaches_the_critic_and_stage_4c_writes_one(tmp_path):
+    """BRANCH_DATA_DIR as a comma-separated list: stages 3 and 4d read every folder's results of the kind asked
+    for (a folder without them is named, not an error), a folder that does not exist is refused, and stage 4c,
+    which writes, refuses a list before it starts."""
+    one, wide = tmp_path / "work" / "branch_data", tmp_path / "work" / "branch_data_wide"
+    for folder, files in ((one, ("train_0", "train_1", "heldout_0")), (wide, ("train_0",))):
+        folder.mkdir(parents=True)
+        for name in files:
+            (folder / f"{name}.json").write_text("{}")
+    result = _common("branch_data_files train; branch_data_files heldout", tmp_path,
+                     BRANCH_DATA_DIR=f"{one},{wide}")
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert result.stdout.splitlines() == [f"{one}/train_0.json,{one}/train_1.json,{wide}/train_0.json",
+                                          f"{one}/heldout_0.json"]
+    assert f"no heldout branches in {wide}" in result.stderr
+    missing = _common("branch_data_files train", tmp_path, BRANCH_DATA_DIR=f"{one},{tmp_path / 'typo'}")
+    assert missing.returncode == 2 and f"BRANCH_DATA_DIR names {tmp_path / 'typo'}, which does not exist" in missing.stderr
+    refused = _stage("04c_branch_data.sh", tmp_path, BRANCH_DATA_DIR=f"{one},{wide}")
+    assert refused.returncode == 2 and "stage 4c writes one folder" in refused.stderr, refused.stderr[-2000:]
+    assert not (one / "logs").exists() and not (wide / "logs").exists()
+
+
+def test_a_threshold_for_another_rate_comes_from_the_critics_calibration_episodes(tmp_path):
+    """rate_threshold: lerobot-jiti-calibrate's tau for the rate asked, with the calibrated checkpoint's own k,
+    on the q sequences stage 4 recorded; refused with what to run when those episodes are not there."""
+    from lerobot_jiti.calibration import calibrate
+
+    work = tmp_path / "work"
+    (work / "jiti_segment_ranked").mkdir(parents=True)
+    (work / "jiti_segment_ranked" / "config.json").write_text(json.dumps({"history_window": 3, "threshold": 1.0}))
+    absent = _common("rate_threshold segment_ranked 0.5", tmp_path)
+    assert absent.returncode == 2 and "no calibration episodes of critic segment_ranked" in absent.stderr
+    generator = __import__("random").Random(0)
+    sequences = [[generator.gauss(4.0, 1.5) for _ in range(40)] for _ in range(6)]
+    (work / "calibration" / "segment_ranked").mkdir(parents=True)
+    (work / "calibration" / "segment_ranked" / "jiti_episodes.jsonl").write_text(
+        "".join(json.dumps({"q": q}) + "\n" for q in sequences))
+    for rate in (0.1, 0.5):
+        result = _common(f"rate_threshold segment_ranked {rate}", tmp_path)
+        assert result.returncode == 0, result.stderr[-2000:]
+        expected = calibrate(sequences, rate, [3])["windows"][0]["threshold"]
+        assert float(result.stdout) == expected
+        assert expected != calibrate(sequences, rate, [5])["windows"][0]["threshold"]  # k read from the checkpoint
 
 
 def test_a_subset_resumes_in_its_own_folder_and_stage_6_tests_only_its_pairs(tmp_path):
@@ -233,6 +294,8 @@ def test_save_then_restore_carries_evaluated_tasks_and_the_critic_to_a_fresh_wor
     (jiti / "config.json").write_text("{}")
     (work / "calibration" / "segment").mkdir(parents=True)
     (work / "calibration" / "segment" / "tau.json").write_text('{"tau": 1.5}')
+    calibration_q = b'{"q": [4.1, 3.9, 4.5]}\n{"q": [2.0, 2.2]}\n'
+    (work / "calibration" / "segment" / "jiti_episodes.jsonl").write_bytes(calibration_q)
     (progress / "critic_segment").mkdir(parents=True)
     (progress / "critic_segment" / "training_log.txt").write_text("INFO step: 2000 td_loss 4.97")
     (progress / "eval" / "full" / "tasks" / "0").mkdir(parents=True)
@@ -244,6 +307,9 @@ def test_save_then_restore_carries_evaluated_tasks_and_the_critic_to_a_fresh_wor
         for suffix in (".json", ".md", ".inputs.safetensors"):
             branching[f"{folder}/train_0{suffix}"] = f"{folder} {suffix}".encode()
             (work / folder / f"train_0{suffix}").write_bytes(branching[f"{folder}/train_0{suffix}"])
+    (work / "branch_data_links").mkdir()  # results without tables (e.g. gathered from other folders)
+    branching["branch_data_links/train_0.json"] = b"{}"
+    (work / "branch_data_links" / "train_0.json").write_bytes(b"{}")
 
     settings = dict(PROGRESS=str(progress), CRITICS="segment")
     saved = _stage("save_progress.sh", tmp_path, **settings)
@@ -266,6 +332,7 @@ def test_save_then_restore_carries_evaluated_tasks_and_the_critic_to_a_fresh_wor
     assert (fresh / "eval" / "full" / "tasks" / "0" / "eval_info.json").exists()
     assert (fresh / "jiti_segment" / "model.safetensors").read_bytes() == b"weights"
     assert (fresh / "calibration" / "segment" / "tau.json").read_text() == '{"tau": 1.5}'
+    assert (fresh / "calibration" / "segment" / "jiti_episodes.jsonl").read_bytes() == calibration_q
     assert {name: (fresh / name).read_bytes() for name in branching} == branching
     assert not list(fresh.rglob("*.partial"))
 
