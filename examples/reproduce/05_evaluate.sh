@@ -4,21 +4,23 @@
 # in every run, whatever its batch size or episode count), with the unchanged lerobot-eval. Variants: base (jiti
 # checkpoint, mode off: exactly the base), random choice among N, Full-Guidance (best of N every decision), JITI
 # (the calibrated checkpoint of stage 4, no flags), JITI with the binary-reward critic (its own calibration), JITI
-# with N = 16 candidates (same tau / k), JITI with median / worst Q (case study), base / JITI on the unseen objects,
-# and Full-Guidance / JITI with the 10-head segment critic (segment_ensemble10 of CRITICS: its minimum over more
-# heads against the argmax's over-estimates) and with the segment critic that also reads the elapsed time
-# (segment_time: the time left under the step limit, against Full-Guidance's hold-on time-outs), and Full-Guidance /
-# JITI with the segment critic trained on with the within-state ranking loss (segment_ranked: stage 4c's branching
-# data), also on the unseen objects (jiti_ranked_unseen, paired with base_unseen), and JITI with that critic
-# choosing among wider candidates (jiti_ranked_wide: --policy.candidate_noise_scale=$WIDE_NOISE_SCALE), and its JITI
-# triggered at other rates than stage 4's TARGET_RATE (jiti_ranked_rate10 / _rate50: the tau that intervenes at 10 %
-# / 50 % of its calibration episodes' decisions, `rate_threshold` in common.sh; 0 % is the base, 100 %
-# Full-Guidance). The ablations run on the first ABLATION_EPISODES init states of each task (by default 20, a subset
-# of the main episodes, still paired). Each task of a variant is its own lerobot-eval run (eval_jiti_per_task in
-# common.sh), so a stopped stage resumes at the task it was on. VARIANTS (comma-separated names of ALL_VARIANTS,
-# default all; another name is refused before anything runs) runs some of them; a quick first look goes to a folder
-# of its own, e.g. `EVAL_DIR=$WORK/eval_quick10 EVAL_EPISODES=10 VARIANTS=base,jiti,full`, so it is never taken for
-# the full run's tasks (06_results.sh reads the same EVAL_DIR).
+# with N = 16 candidates (same tau / k), JITI with median / worst Q (case study) and with a random candidate when it
+# intervenes (jiti_random: the trigger without the critic's choice), base / JITI on the unseen objects, and
+# Full-Guidance / JITI with the 10-head segment critic (segment_ensemble10 of CRITICS: its minimum over more heads
+# against the argmax's over-estimates) and with the segment critic that also reads the elapsed time (segment_time:
+# the time left under the step limit, against Full-Guidance's hold-on time-outs), and Full-Guidance / JITI with the
+# segment critic trained on with the within-state ranking loss (segment_ranked: stage 4c's branching data), with a
+# random candidate when it intervenes (jiti_ranked_random), with N = 16 (jiti_ranked_n16), also on the unseen
+# objects (jiti_ranked_unseen, paired with base_unseen), and JITI with that critic choosing among wider candidates
+# (jiti_ranked_wide: --policy.candidate_noise_scale=$WIDE_NOISE_SCALE), and its JITI triggered at other rates than
+# stage 4's TARGET_RATE (jiti_ranked_rate10 / _rate50: the tau that intervenes at 10 % / 50 % of its calibration
+# episodes' decisions, `rate_threshold` in common.sh; 0 % is the base, 100 % Full-Guidance). The ablations run on
+# the first ABLATION_EPISODES init states of each task (by default 20, a subset of the main episodes, still paired).
+# Each task of a variant is its own lerobot-eval run (eval_jiti_per_task in common.sh), so a stopped stage resumes
+# at the task it was on. VARIANTS (comma-separated names of ALL_VARIANTS, default all; another name is refused
+# before anything runs) runs some of them; a quick first look goes to a folder of its own, e.g.
+# `EVAL_DIR=$WORK/eval_quick10 EVAL_EPISODES=10 VARIANTS=base,jiti,full`, so it is never taken for the full run's
+# tasks (06_results.sh reads the same EVAL_DIR).
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
 VARIANTS="${VARIANTS:-}"
 for name in ${VARIANTS//,/ }; do
@@ -56,6 +58,7 @@ evaluate jiti_n16 "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT" --policy.num_can
 evaluate base_unseen libero_elegant_unseen "$ABLATION_EPISODES" "$JITI_SEGMENT" --policy.mode=off --policy.num_candidates=1
 evaluate jiti_unseen libero_elegant_unseen "$ABLATION_EPISODES" "$JITI_SEGMENT"
 evaluate jiti_median "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT" --policy.selection=median
+evaluate jiti_random "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT" --policy.selection=random
 evaluate jiti_worst "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT" --policy.selection=worst
 evaluate full_ensemble10 "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_ENSEMBLE10" --policy.mode=full
 evaluate jiti_ensemble10 "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_ENSEMBLE10"
@@ -63,6 +66,8 @@ evaluate full_time "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_TIME" --policy.m
 evaluate jiti_time "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_TIME"
 evaluate full_ranked "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_RANKED" --policy.mode=full
 evaluate jiti_ranked "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_RANKED"
+evaluate jiti_ranked_random "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_RANKED" --policy.selection=random
+evaluate jiti_ranked_n16 "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_RANKED" --policy.num_candidates=16
 evaluate jiti_ranked_unseen libero_elegant_unseen "$ABLATION_EPISODES" "$JITI_SEGMENT_RANKED"
 evaluate jiti_ranked_wide "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_RANKED" --policy.candidate_noise_scale="$WIDE_NOISE_SCALE"
 evaluate_at_rate jiti_ranked_rate10 segment_ranked 0.1

@@ -5,7 +5,8 @@
 # every decision: a random candidate against the critic's best), JITI with N = 16 vs N = 8, JITI vs base on
 # the unseen objects, and the 10-head, elapsed-time and ranking-trained critics' Full-Guidance / JITI against the
 # segment critic's, the ranking-trained critic's JITI among wider candidates against its JITI and the base, and
-# its JITI at 10 % and 50 % intervention rates against its JITI (30 %), the base and (50 %) Full-Guidance.
+# its JITI at 10 % and 50 % intervention rates against its JITI (30 %), the base and (50 %) Full-Guidance, and
+# each JITI against the same trigger executing a random candidate (the critic's choice alone).
 # Reads the variants stage 5 completed in EVAL_DIR; a pair is tested when both of its variants are there (a
 # subset run with VARIANTS, e.g. base, jiti and full, gets the pairs among them).
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
@@ -21,7 +22,8 @@ for pair in jiti:base jiti:full jiti:jiti_binary jiti:random random:full jiti_n1
     full_ranked:random jiti_ranked:jiti jiti_ranked:base \
     jiti_ranked_unseen:base_unseen jiti_ranked_unseen:jiti_unseen jiti_ranked_wide:jiti_ranked jiti_ranked_wide:base \
     jiti_ranked_rate10:jiti_ranked jiti_ranked_rate10:base jiti_ranked_rate50:jiti_ranked jiti_ranked_rate50:base \
-    jiti_ranked_rate50:full_ranked; do
+    jiti_ranked_rate50:full_ranked jiti:jiti_random jiti_random:base jiti_ranked:jiti_ranked_random \
+    jiti_ranked_random:base jiti_ranked_n16:jiti_ranked; do
     completed "${pair%%:*}" && completed "${pair#*:}" && pairs+=("--pair=$pair")
 done
 lerobot-jiti-report compare "${variants[@]}" "${pairs[@]}" --output="${RESULTS:-$repo/examples/reproduce/results.json}"

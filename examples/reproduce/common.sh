@@ -30,7 +30,7 @@ EVAL_EPISODES="${EVAL_EPISODES:-50}"           # per task: LIBERO's 50 init stat
 ABLATION_EPISODES="${ABLATION_EPISODES:-$((EVAL_EPISODES < 20 ? EVAL_EPISODES : 20))}"  # per task, the first init states
 EVAL_DIR="${EVAL_DIR:-$WORK/eval}"          # stage 5 writes eval/<variant>/, stage 6 reads it
 # Stage 5's variants (the names of its eval/<variant>/ folders), in the order stage 6 reports them.
-ALL_VARIANTS="base random full jiti jiti_binary jiti_n16 jiti_median jiti_worst base_unseen jiti_unseen full_ensemble10 jiti_ensemble10 full_time jiti_time full_ranked jiti_ranked jiti_ranked_unseen jiti_ranked_wide jiti_ranked_rate10 jiti_ranked_rate50"
+ALL_VARIANTS="base random full jiti jiti_binary jiti_n16 jiti_median jiti_worst jiti_random base_unseen jiti_unseen full_ensemble10 jiti_ensemble10 full_time jiti_time full_ranked jiti_ranked jiti_ranked_random jiti_ranked_n16 jiti_ranked_unseen jiti_ranked_wide jiti_ranked_rate10 jiti_ranked_rate50"
 # jiti_ranked_wide's --policy.candidate_noise_scale: candidates 1..N-1 from this many times the base's noise
 # (stage 4c with BRANCH_NOISE_SCALE=3 at step 152: the median state's candidates 10x as far from the base's chunk)
 WIDE_NOISE_SCALE="${WIDE_NOISE_SCALE:-3}"
