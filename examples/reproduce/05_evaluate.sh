@@ -26,9 +26,10 @@ VARIANTS="${VARIANTS:-}"
 for name in ${VARIANTS//,/ }; do
     [[ " $ALL_VARIANTS " == *" $name "* ]] || { echo "VARIANTS names '$name', which is not a stage-5 variant; use some of: ${ALL_VARIANTS// /,}" >&2; exit 2; }
 done
+selected() { [ -z "$VARIANTS" ] || [[ ",$VARIANTS," == *",$1,"* ]]; }  # selected NAME: does this run evaluate NAME?
 evaluate() {  # name, suite, episodes per task, checkpoint, extra policy flags...
     local name="$1" suite="$2" episodes="$3" checkpoint="$4"; shift 4
-    [ -z "$VARIANTS" ] || [[ ",$VARIANTS," == *",$name,"* ]] || return 0
+    selected "$name" || return 0
     if [[ "$name" == *_ranked* ]] && [ ! -f "$checkpoint/config.json" ]; then
         # a second pass (stage 4c's data, then CRITICS=segment_ranked stages 3-4): left out of a first full run
         # with a notice; refused when VARIANTS names it
@@ -43,7 +44,7 @@ evaluate() {  # name, suite, episodes per task, checkpoint, extra policy flags..
 # evaluate_at_rate NAME CRITIC RATE: JITI with CRITIC's calibrated checkpoint and the tau for intervention rate RATE
 evaluate_at_rate() {
     local name="$1" checkpoint; checkpoint="$(calibrated_checkpoint "$2")"
-    [ -z "$VARIANTS" ] || [[ ",$VARIANTS," == *",$name,"* ]] || return 0
+    selected "$name" || return 0  # before rate_threshold: a run that leaves NAME out needs no calibration episodes
     [ -f "$checkpoint/config.json" ] || { evaluate "$name" "$suite" "$ABLATION_EPISODES" "$checkpoint"; return 0; }
     local threshold; threshold="$(rate_threshold "$2" "$3")" || exit 2
     evaluate "$name" "$suite" "$ABLATION_EPISODES" "$checkpoint" --policy.threshold="$threshold"

@@ -7,6 +7,7 @@ from __future__ import annotations
 import gzip
 import json
 import os
+import random
 import subprocess
 import sys
 from pathlib import Path
@@ -152,7 +153,7 @@ def test_a_threshold_for_another_rate_comes_from_the_critics_calibration_episode
     (work / "jiti_segment_ranked" / "config.json").write_text(json.dumps({"history_window": 3, "threshold": 1.0}))
     absent = _common("rate_threshold segment_ranked 0.5", tmp_path)
     assert absent.returncode == 2 and "no calibration episodes of critic segment_ranked" in absent.stderr
-    generator = __import__("random").Random(0)
+    generator = random.Random(0)
     sequences = [[generator.gauss(4.0, 1.5) for _ in range(40)] for _ in range(6)]
     (work / "calibration" / "segment_ranked").mkdir(parents=True)
     (work / "calibration" / "segment_ranked" / "jiti_episodes.jsonl").write_text(
