@@ -9,16 +9,20 @@ q_t = Q(s_t, A0), and asks :meth:`InterventionController.decide` whether to inte
     intervene  <=>  dq_t > tau                          (mode "jiti")
 
 With an empty history (first decision of an episode) there is nothing to fluctuate against: dq = 0.
-The history holds q of the *default* chunk, the signal being monitored, whatever was executed.
+The history holds q of the *default* chunk, the signal being monitored, whatever was executed: the base
+policy's own chunk, or with `DefaultChunk.MEDOID` the medoid of the N candidates.
 Mode "full" intervenes at every decision (Full-Guidance), mode "off" never does.
 
 When intervening, :func:`select_candidates` picks among the N scored candidates by the selection rule
-(best / median / worst Q, or uniformly at random as a baseline), NaN-safe: non-finite scores never win,
-and a row whose scores are all non-finite falls back to candidate 0 (the base policy's own chunk).
+(best / median / worst Q; a draw from softmax(Q / beta), V-GPS's rule; or, ignoring Q, uniformly at random
+or the medoid chunk, OpenTau's best-of-N heuristic, as baselines), NaN-safe: non-finite scores (for the
+medoid: non-finite chunks) never win, and a row where none can win falls back to candidate 0 (the base
+policy's own chunk).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from enum import StrEnum
 
@@ -41,10 +45,30 @@ class SelectionRule(StrEnum):
     MEDIAN = "median"  # the candidate with the median Q (case study)
     WORST = "worst"  # argmin Q (case study: shows the critic's ranking matters)
     RANDOM = "random"  # uniform among the N candidates, ignoring Q (baseline)
+    SOFTMAX = "softmax"  # drawn with probability softmax(Q / beta) (V-GPS's rule; beta = selection_temperature)
+    MEDOID = "medoid"  # the chunk closest to all the others, ignoring Q (OpenTau's best-of-N heuristic)
+
+    @property
+    def reads_scores(self) -> bool:
+        """Whether the rule uses the critic's values (random and medoid choose without them)."""
+        return self not in (SelectionRule.RANDOM, SelectionRule.MEDOID)
+
+
+class DefaultChunk(StrEnum):
+    """Which chunk a decision executes when it does not intervene."""
+
+    BASE = "base"  # the base policy's own sample, candidate 0 (the paper's JITI)
+    MEDOID = "medoid"  # the medoid of the N candidates, decoded at every decision
 
 
 def select_candidates(
-    scores: Tensor, rule: SelectionRule, random_indices: Tensor | None = None
+    scores: Tensor,
+    rule: SelectionRule,
+    random_indices: Tensor | None = None,
+    *,
+    uniforms: Tensor | None = None,
+    temperature: float = 1.0,
+    candidates: Tensor | None = None,
 ) -> tuple[Tensor, Tensor]:
     """Pick one candidate per row.
 
@@ -53,23 +77,33 @@ def select_candidates(
         rule: the selection rule.
         random_indices: (B,) the uniform draws ``SelectionRule.RANDOM`` returns (the caller draws them from
             its per-episode streams, so they do not depend on the other rows); required for that rule.
+        uniforms: (B, N) draws in [0, 1), one per candidate, from the same streams; required for
+            ``SelectionRule.SOFTMAX``, which turns them into Gumbel noise: argmax(Q + beta * Gumbel) is an exact
+            draw from softmax(Q / beta), and never overflows however small beta is.
+        temperature: beta of ``SelectionRule.SOFTMAX`` (> 0, in the critic's value units): the Q difference that
+            makes one candidate e times likelier than another.
+        candidates: (B, N, H, D) the candidate chunks; required for ``SelectionRule.MEDOID``, which takes the
+            chunk with the least summed Euclidean distance to the row's other finite chunks.
 
     Returns:
         indices: (B,) long, index of the chosen candidate in [0, N).
-        fell_back: (B,) bool, True where every score of the row was non-finite and candidate 0 was taken.
+        fell_back: (B,) bool, True where the rule had nothing to choose from (every score non-finite; for the
+            medoid every chunk non-finite) and candidate 0 was taken.
     """
     if scores.ndim != 2:
         raise ValueError(f"scores must be (B, N), got shape {tuple(scores.shape)}")
     batch_size, num_candidates = scores.shape
-    finite = torch.isfinite(scores)
-    fell_back = ~finite.any(dim=1)
     if rule is SelectionRule.RANDOM:
         if random_indices is None or random_indices.shape != (batch_size,):
             raise ValueError(f"the random rule needs random_indices shaped ({batch_size},), one per row")
         if bool(((random_indices < 0) | (random_indices >= num_candidates)).any()):
             raise ValueError(f"random_indices must lie in [0, {num_candidates})")
-        return random_indices.to(scores.device), torch.zeros_like(fell_back)
+        return random_indices.to(scores.device), torch.zeros(batch_size, dtype=torch.bool, device=scores.device)
+    if rule is SelectionRule.MEDOID:
+        return _medoid(scores, candidates)
 
+    finite = torch.isfinite(scores)
+    fell_back = ~finite.any(dim=1)
     if rule is SelectionRule.BEST:
         masked = torch.where(finite, scores, torch.full_like(scores, -torch.inf))
         indices = masked.argmax(dim=1)
@@ -83,10 +117,40 @@ def select_candidates(
         num_finite = finite.sum(dim=1)
         median_rank = ((num_finite - 1).clamp(min=0) // 2).unsqueeze(1)
         indices = order.gather(1, median_rank).squeeze(1)
+    elif rule is SelectionRule.SOFTMAX:
+        if uniforms is None or uniforms.shape != (batch_size, num_candidates):
+            raise ValueError(
+                f"the softmax rule needs uniforms shaped ({batch_size}, {num_candidates}), one per candidate"
+            )
+        if not (math.isfinite(temperature) and temperature > 0):
+            raise ValueError(f"the softmax rule's temperature (beta) must be a finite number > 0, got {temperature}")
+        gumbel = -torch.log(-torch.log(uniforms.to(scores.device).clamp(min=torch.finfo(scores.dtype).tiny)))
+        masked = torch.where(finite, scores + temperature * gumbel, torch.full_like(scores, -torch.inf))
+        indices = masked.argmax(dim=1)
     else:  # pragma: no cover - StrEnum exhausts the cases
         raise ValueError(f"unknown selection rule {rule!r}")
     indices = torch.where(fell_back, torch.zeros_like(indices), indices)
     return indices, fell_back
+
+
+def _medoid(scores: Tensor, candidates: Tensor | None) -> tuple[Tensor, Tensor]:
+    """(B,) index of each row's medoid chunk among its finite candidates, and (B,) where none is finite."""
+    batch_size, num_candidates = scores.shape
+    if candidates is None or candidates.ndim != 4 or candidates.shape[:2] != (batch_size, num_candidates):
+        raise ValueError(
+            f"the medoid rule needs the candidate chunks shaped ({batch_size}, {num_candidates}, H, D), got "
+            f"{None if candidates is None else tuple(candidates.shape)}"
+        )
+    flat = candidates.flatten(start_dim=2).to(torch.float64)  # (B, N, H * D)
+    finite = torch.isfinite(flat).all(dim=2)  # (B, N)
+    flat = torch.where(finite.unsqueeze(2), flat, torch.zeros_like(flat))
+    distances = torch.cdist(flat, flat, compute_mode="donot_use_mm_for_euclid_dist")  # (B, N, N), exact differences
+    distances = torch.where(finite.unsqueeze(1), distances, torch.zeros_like(distances))  # only finite others count
+    total = torch.where(finite, distances.sum(dim=2), torch.full_like(distances[..., 0], torch.inf))
+    fell_back = ~finite.any(dim=1)
+    indices = torch.where(fell_back, torch.zeros(batch_size, dtype=torch.long, device=scores.device),
+                          total.argmin(dim=1).to(scores.device))
+    return indices, fell_back.to(scores.device)
 
 
 @dataclass

@@ -134,3 +134,51 @@ def test_invalid_controller_settings():
         InterventionController(JitiMode.JITI, 0, 0.1)
     with pytest.raises(ValueError, match="threshold"):
         InterventionController(JitiMode.JITI, 2, -1.0)
+
+
+def test_softmax_selection_draws_from_softmax_of_q_over_beta():
+    """Gumbel-max with the caller's uniforms is an exact draw from softmax(Q / beta): frequencies over many rows
+    match it, at V-GPS's beta = 1 and at a small beta where it approaches argmax."""
+    generator = torch.Generator().manual_seed(0)
+    scores = torch.tensor([0.0, 0.5, 1.0, -1.0]).expand(20000, 4)
+    for beta in (1.0, 0.2):
+        uniforms = torch.rand((20000, 4), generator=generator)
+        index, fell_back = select_candidates(scores, SelectionRule.SOFTMAX, uniforms=uniforms, temperature=beta)
+        frequencies = torch.bincount(index, minlength=4).float() / 20000
+        assert torch.allclose(frequencies, torch.softmax(scores[0] / beta, dim=0), atol=0.015)
+        assert not fell_back.any()
+
+
+def test_softmax_selection_is_nan_safe_and_needs_its_draws():
+    scores = torch.tensor([[math.nan, 0.2, math.inf, -0.5], [math.nan] * 4, [1e30, -math.inf, 0.0, 0.0]])
+    uniforms = torch.tensor([[0.99, 0.5, 0.99, 0.99], [0.5] * 4, [0.0, 0.999, 0.999, 0.999]])
+    index, fell_back = select_candidates(scores, SelectionRule.SOFTMAX, uniforms=uniforms, temperature=1e-12)
+    assert fell_back.tolist() == [False, True, False]
+    assert index[1] == 0
+    for row in (0, 2):
+        assert math.isfinite(scores[row, index[row]])
+    assert index[2] == 0  # a huge Q with a tiny beta does not overflow into another candidate
+    with pytest.raises(ValueError, match="uniforms shaped"):
+        select_candidates(scores, SelectionRule.SOFTMAX)
+    with pytest.raises(ValueError, match="temperature"):
+        select_candidates(scores, SelectionRule.SOFTMAX, uniforms=uniforms, temperature=0.0)
+
+
+def test_medoid_selection_takes_the_central_chunk_and_ignores_q():
+    # Row 0: chunks on a line at 0, 1, 2, 3, 10 -> summed distances 16, 13, 12, 13, 34 (x sqrt(6)): index 2.
+    # Row 1: NaN chunks never win and do not count in the others' distances: 5, 6, 7 -> 6 (index 2), not the 5
+    # that the two NaN chunks, read as 0, would make central (13 against 14).
+    line = torch.tensor([[0.0, 1.0, 2.0, 3.0, 10.0], [math.nan, 5.0, 6.0, 7.0, math.nan]])
+    candidates = line[:, :, None, None].expand(2, 5, 3, 2).clone()  # (B, N, H, D)
+    scores = torch.tensor([[9.0, -9.0, -9.0, 0.0, 0.0], [0.0, 0.0, -9.0, 0.0, 9.0]])  # Q is not read
+    index, fell_back = select_candidates(scores, SelectionRule.MEDOID, candidates=candidates)
+    assert index.tolist() == [2, 2] and not fell_back.any()
+    index, fell_back = select_candidates(torch.zeros(1, 3), SelectionRule.MEDOID,
+                                         candidates=torch.full((1, 3, 2, 2), math.nan))
+    assert index.tolist() == [0] and fell_back.tolist() == [True]
+    with pytest.raises(ValueError, match="candidate chunks"):
+        select_candidates(scores, SelectionRule.MEDOID)
+
+
+def test_which_rules_read_the_critic():
+    assert {rule for rule in SelectionRule if not rule.reads_scores} == {SelectionRule.RANDOM, SelectionRule.MEDOID}

@@ -14,8 +14,15 @@
 # objects (jiti_ranked_unseen, paired with base_unseen), and JITI with that critic choosing among wider candidates
 # (jiti_ranked_wide: --policy.candidate_noise_scale=$WIDE_NOISE_SCALE), and its JITI triggered at other rates than
 # stage 4's TARGET_RATE (jiti_ranked_rate10 / _rate50: the tau that intervenes at 10 % / 50 % of its calibration
-# episodes' decisions, `rate_threshold` in common.sh; 0 % is the base, 100 % Full-Guidance). The ablations run on
-# the first ABLATION_EPISODES init states of each task (by default 20, a subset of the main episodes, still paired).
+# episodes' decisions, `rate_threshold` in common.sh; 0 % is the base, 100 % Full-Guidance), and two peers' rules:
+# OpenTau's best-of-N heuristic, the medoid candidate at every decision (full_medoid: Q not read) and when the
+# ranking-trained critic's JITI intervenes (jiti_ranked_medoid: its trigger, not its choice), and V-GPS's draw from
+# softmax(Q / beta) when that JITI intervenes (jiti_ranked_softmax, beta = $SOFTMAX_TEMPERATURE), and that JITI on top
+# of the medoid (jiti_ranked_on_medoid: --policy.default_chunk=medoid, the medoid where it does not intervene). The
+# ablations run on
+# the first ABLATION_EPISODES init states of each task (by default 20, a subset of the main episodes, still paired);
+# the comparisons the conclusions rest on run on all EVAL_EPISODES, as base, JITI and Full-Guidance do: jiti_random,
+# the ranking-trained critic's jiti_ranked, jiti_ranked_random and jiti_ranked_wide, full_medoid and jiti_ranked_on_medoid.
 # Each task of a variant is its own lerobot-eval run (eval_jiti_per_task in common.sh), so a stopped stage resumes
 # at the task it was on. VARIANTS (comma-separated names of ALL_VARIANTS, default all; another name is refused
 # before anything runs) runs some of them; a quick first look goes to a folder of its own, e.g.
@@ -59,17 +66,22 @@ evaluate jiti_n16 "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT" --policy.num_can
 evaluate base_unseen libero_elegant_unseen "$ABLATION_EPISODES" "$JITI_SEGMENT" --policy.mode=off --policy.num_candidates=1
 evaluate jiti_unseen libero_elegant_unseen "$ABLATION_EPISODES" "$JITI_SEGMENT"
 evaluate jiti_median "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT" --policy.selection=median
-evaluate jiti_random "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT" --policy.selection=random
+evaluate jiti_random "$suite" "$EVAL_EPISODES" "$JITI_SEGMENT" --policy.selection=random
 evaluate jiti_worst "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT" --policy.selection=worst
 evaluate full_ensemble10 "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_ENSEMBLE10" --policy.mode=full
 evaluate jiti_ensemble10 "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_ENSEMBLE10"
 evaluate full_time "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_TIME" --policy.mode=full
 evaluate jiti_time "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_TIME"
 evaluate full_ranked "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_RANKED" --policy.mode=full
-evaluate jiti_ranked "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_RANKED"
-evaluate jiti_ranked_random "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_RANKED" --policy.selection=random
+evaluate jiti_ranked "$suite" "$EVAL_EPISODES" "$JITI_SEGMENT_RANKED"
+evaluate jiti_ranked_random "$suite" "$EVAL_EPISODES" "$JITI_SEGMENT_RANKED" --policy.selection=random
 evaluate jiti_ranked_n16 "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_RANKED" --policy.num_candidates=16
 evaluate jiti_ranked_unseen libero_elegant_unseen "$ABLATION_EPISODES" "$JITI_SEGMENT_RANKED"
-evaluate jiti_ranked_wide "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_RANKED" --policy.candidate_noise_scale="$WIDE_NOISE_SCALE"
+evaluate jiti_ranked_wide "$suite" "$EVAL_EPISODES" "$JITI_SEGMENT_RANKED" --policy.candidate_noise_scale="$WIDE_NOISE_SCALE"
 evaluate_at_rate jiti_ranked_rate10 segment_ranked 0.1
 evaluate_at_rate jiti_ranked_rate50 segment_ranked 0.5
+evaluate full_medoid "$suite" "$EVAL_EPISODES" "$JITI_SEGMENT" --policy.mode=full --policy.selection=medoid
+evaluate jiti_ranked_medoid "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_RANKED" --policy.selection=medoid
+evaluate jiti_ranked_on_medoid "$suite" "$EVAL_EPISODES" "$JITI_SEGMENT_RANKED" --policy.default_chunk=medoid
+evaluate jiti_ranked_softmax "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_RANKED" --policy.selection=softmax \
+    --policy.selection_temperature="$SOFTMAX_TEMPERATURE"

@@ -6,7 +6,12 @@
 # the unseen objects, and the 10-head, elapsed-time and ranking-trained critics' Full-Guidance / JITI against the
 # segment critic's, the ranking-trained critic's JITI among wider candidates against its JITI and the base, and
 # its JITI at 10 % and 50 % intervention rates against its JITI (30 %), the base and (50 %) Full-Guidance, and
-# each JITI against the same trigger executing a random candidate (the critic's choice alone).
+# each JITI against the same trigger executing a random candidate (the critic's choice alone), and the peers' rules:
+# the medoid at every decision (OpenTau) against Full-Guidance, random choice, the base and the ranking-trained
+# critic's JITI, that JITI executing the medoid when it intervenes against its argmax, the medoid at every decision
+# and the base, and drawing from softmax(Q / beta) (V-GPS) against its argmax, its random candidate and the base,
+# and that JITI on top of the medoid (the medoid where it does not intervene) against the medoid alone, its JITI and
+# the base.
 # Reads the variants stage 5 completed in EVAL_DIR; a pair is tested when both of its variants are there (a
 # subset run with VARIANTS, e.g. base, jiti and full, gets the pairs among them).
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
@@ -23,7 +28,10 @@ for pair in jiti:base jiti:full jiti:jiti_binary jiti:random random:full jiti_n1
     jiti_ranked_unseen:base_unseen jiti_ranked_unseen:jiti_unseen jiti_ranked_wide:jiti_ranked jiti_ranked_wide:base \
     jiti_ranked_rate10:jiti_ranked jiti_ranked_rate10:base jiti_ranked_rate50:jiti_ranked jiti_ranked_rate50:base \
     jiti_ranked_rate50:full_ranked jiti:jiti_random jiti_random:base jiti_ranked:jiti_ranked_random \
-    jiti_ranked_random:base jiti_ranked_n16:jiti_ranked; do
+    jiti_ranked_random:base jiti_ranked_n16:jiti_ranked full_medoid:full full_medoid:random full_medoid:base \
+    jiti_ranked:full_medoid jiti_ranked_medoid:jiti_ranked jiti_ranked_medoid:full_medoid jiti_ranked_medoid:base \
+    jiti_ranked_softmax:jiti_ranked jiti_ranked_softmax:jiti_ranked_random jiti_ranked_softmax:base \
+    jiti_ranked_on_medoid:full_medoid jiti_ranked_on_medoid:jiti_ranked jiti_ranked_on_medoid:base; do
     completed "${pair%%:*}" && completed "${pair#*:}" && pairs+=("--pair=$pair")
 done
 lerobot-jiti-report compare "${variants[@]}" "${pairs[@]}" --output="${RESULTS:-$repo/examples/reproduce/results.json}"

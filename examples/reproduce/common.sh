@@ -30,10 +30,15 @@ EVAL_EPISODES="${EVAL_EPISODES:-50}"           # per task: LIBERO's 50 init stat
 ABLATION_EPISODES="${ABLATION_EPISODES:-$((EVAL_EPISODES < 20 ? EVAL_EPISODES : 20))}"  # per task, the first init states
 EVAL_DIR="${EVAL_DIR:-$WORK/eval}"          # stage 5 writes eval/<variant>/, stage 6 reads it
 # Stage 5's variants (the names of its eval/<variant>/ folders), in the order stage 6 reports them.
-ALL_VARIANTS="base random full jiti jiti_binary jiti_n16 jiti_median jiti_worst jiti_random base_unseen jiti_unseen full_ensemble10 jiti_ensemble10 full_time jiti_time full_ranked jiti_ranked jiti_ranked_random jiti_ranked_n16 jiti_ranked_unseen jiti_ranked_wide jiti_ranked_rate10 jiti_ranked_rate50"
+ALL_VARIANTS="base random full jiti jiti_binary jiti_n16 jiti_median jiti_worst jiti_random base_unseen jiti_unseen full_ensemble10 jiti_ensemble10 full_time jiti_time full_ranked jiti_ranked jiti_ranked_random jiti_ranked_n16 jiti_ranked_unseen jiti_ranked_wide jiti_ranked_rate10 jiti_ranked_rate50 full_medoid jiti_ranked_medoid jiti_ranked_softmax jiti_ranked_on_medoid"
 # jiti_ranked_wide's --policy.candidate_noise_scale: candidates 1..N-1 from this many times the base's noise
 # (stage 4c with BRANCH_NOISE_SCALE=3 at step 152: the median state's candidates 10x as far from the base's chunk)
 WIDE_NOISE_SCALE="${WIDE_NOISE_SCALE:-3}"
+# jiti_ranked_softmax's --policy.selection_temperature (beta of V-GPS's softmax(Q / beta) draw), in the critic's value
+# units: a quarter of the ranked critic's median range of Q among one state's 8 candidates (r = 0.119 on the held-out
+# branches, branch_heldout_segment_ranked.json). The best candidate's probability is at most e^(r/beta) / (e^(r/beta)
+# + 7): 0.88 here; at V-GPS's own beta = 1 it is 0.14, next to a uniform draw's 0.125
+SOFTMAX_TEMPERATURE="${SOFTMAX_TEMPERATURE:-0.03}"
 EVAL_BATCH="${EVAL_BATCH:-10}"                 # parallel envs per lerobot-eval
 # Step the batch's envs in subprocesses? On the 2-core CPU one process is twice as fast (10 episodes of one
 # task: 64 s vs 129 s; the 10 subprocesses spend the difference importing and building LIBERO); with many cores
@@ -196,16 +201,16 @@ folder_digest() {
 # weights or calibration under the same --policy.path) is refused, never taken for this run's episodes. Tasks
 # finished before run keys existed (no run_key.txt) are resumed with a notice.
 eval_jiti_per_task() {
-    local out="$1" suite="$2" episodes="$3" ids id part log key
+    local out="$1" suite="$2" episodes="$3" ids all_ids id part log key
     shift 3
     key="$(eval_run_key "$episodes" "$@")"
-    ids="${EVAL_TASK_IDS:-}"
     # the suite's task ids from tasks.py alone (stdlib only; importing the package takes ~20 s)
-    [ -n "$ids" ] || ids="$(python -c 'import importlib.util, sys
+    all_ids="$(python -c 'import importlib.util, sys
 spec = importlib.util.spec_from_file_location("libero_elegant_tasks", sys.argv[1])
 tasks = sys.modules[spec.name] = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(tasks)
 print(",".join(str(i) for i in range(len(tasks.SUITES[sys.argv[2]]))))' "$repo/lerobot_jiti/envs/libero_elegant/tasks.py" "$suite")"
+    ids="${EVAL_TASK_IDS:-$all_ids}"
     ids="${ids//[][ ]/}"
     for id in ${ids//,/ }; do
         part="$out/tasks/$id"
@@ -238,6 +243,9 @@ print(",".join(str(i) for i in range(len(tasks.SUITES[sys.argv[2]]))))' "$repo/l
         done > "$out/$log"
     done
     echo "$ids" > "$out/complete"
+    # a split run (one process per task group) joins only its own tasks: stage 6 would read them as the variant
+    [ "$ids" = "$all_ids" ] || echo "$out: joined tasks $ids of $suite's $all_ids only (EVAL_TASK_IDS); once the" \
+        "other tasks are evaluated, run stage 5 again without EVAL_TASK_IDS to join them all" >&2
 }
 
 BASE="$WORK/base/checkpoints/last/pretrained_model"

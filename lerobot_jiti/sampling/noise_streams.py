@@ -5,9 +5,9 @@ Every episode (one batch row between two `reset()`s) gets two private generators
 
 - the *default* stream gives the base policy's own chunk at every decision, so that chunk is the same
   whatever the mode, N, or the interventions so far;
-- the *candidate* stream gives the other N-1 candidates and the random-choice index. It is drawn at every
-  decision, whether or not that row intervenes, so a row's candidates never depend on what the other rows of
-  the batch did.
+- the *candidate* stream gives the other N-1 candidates and the random rules' draws (the random-choice index,
+  the softmax rule's uniforms). It is drawn at every decision, whether or not that row intervenes, so a row's
+  candidates never depend on what the other rows of the batch did.
 
 An episode's noise therefore depends neither on the batch size nor on how many episodes of other tasks ran
 before it: `lerobot-eval` runs that differ in `--eval.batch_size` or `--eval.n_episodes` still give the same
@@ -71,6 +71,11 @@ class EpisodeNoiseStreams:
     def random_indices(self, num_candidates: int, device: torch.device) -> Tensor:
         """(B,) uniform candidate indices in [0, N), for the random-choice baseline."""
         drawn = [torch.randint(num_candidates, (1,), generator=g) for g in self._require(self._candidates)]
+        return torch.cat(drawn).to(device)
+
+    def selection_uniforms(self, num_candidates: int, device: torch.device) -> Tensor:
+        """(B, N) draws in [0, 1), one per candidate, for the softmax rule's Gumbel noise."""
+        drawn = [torch.rand((1, num_candidates), generator=g) for g in self._require(self._candidates)]
         return torch.cat(drawn).to(device)
 
     def _draw(self, generators: list[torch.Generator], count: int, device: torch.device) -> Tensor:

@@ -3,19 +3,23 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+import torch
 from lerobot.scripts.lerobot_eval import main as lerobot_eval_main
 
 from lerobot_jiti.policies.jiti.configuration_jiti import JitiConfig
 from lerobot_jiti.policies.jiti.modeling_jiti import JitiPolicy
+from lerobot_jiti.sampling.noise_streams import EpisodeNoiseStreams
 from tests.cli_calls import call_lerobot_script
 
 LEROBOT_EVAL = str(Path(sys.executable).with_name("lerobot-eval"))
+CPU = torch.device("cpu")
 
 
 def lerobot_eval(output_dir: Path, *policy_args: str, seed: int = 1000, in_process: bool = True
@@ -72,6 +76,38 @@ def test_eval_runs_every_mode(tiny_smolvla, tmp_path, mode_args, check):
         else:
             assert episode["intervened"] == [dq > 0.0 for dq in episode["dq"]]
             assert episode["intervened"][0] is False
+
+
+def test_eval_selects_by_softmax_from_each_episodes_stream_and_by_medoid(tiny_smolvla, tmp_path):
+    """The V-GPS and OpenTau rules through lerobot-eval. At a huge beta a softmax draw is the largest of the
+    candidate stream's uniforms, drawn after the candidates' noise: recomputed here from (seed, episode) alone.
+    The medoid ignores Q: with two candidates both are equally central and the base's own chunk (0) is kept."""
+    policy = JitiPolicy(JitiConfig(base_policy_path=str(tiny_smolvla), device="cpu", push_to_hub=False))
+    streams = EpisodeNoiseStreams(1000, policy.sampler.noise_shape)  # lerobot-eval --seed=1000
+    streams.start_episodes(["reach the red target"] * 2)  # jiti_reach's task, episodes 0 and 1
+    expected = []
+    for _ in range(2):  # two decisions per 20-step episode
+        streams.default_noise(CPU), streams.candidate_noise(3, CPU)
+        expected.append(streams.selection_uniforms(4, CPU).argmax(dim=1).tolist())
+    _, episodes = lerobot_eval(tmp_path / "softmax", "--policy.type=jiti", f"--policy.base_policy_path={tiny_smolvla}",
+                               "--policy.mode=full", "--policy.num_candidates=4", "--policy.selection=softmax",
+                               "--policy.selection_temperature=1e9")
+    assert [e["chosen_index"] for e in episodes] == [list(row) for row in zip(*expected, strict=True)]
+    assert len({i for e in episodes for i in e["chosen_index"]}) > 1  # not a constant that happens to match
+    _, episodes = lerobot_eval(tmp_path / "medoid", "--policy.type=jiti", f"--policy.base_policy_path={tiny_smolvla}",
+                               "--policy.mode=full", "--policy.num_candidates=2", "--policy.selection=medoid")
+    assert [(e["interventions"], e["chosen_index"]) for e in episodes] == [(2, [0, 0])] * 2
+
+
+def test_eval_runs_jiti_on_top_of_the_medoid(tiny_smolvla, tmp_path):
+    """--policy.default_chunk=medoid: where JITI does not intervene (here nowhere: tau = 1e9) each decision executes
+    the medoid of the N candidates, which is not always the base's own chunk, and its Q is what the trigger logs."""
+    _, episodes = lerobot_eval(tmp_path, "--policy.type=jiti", f"--policy.base_policy_path={tiny_smolvla}",
+                               "--policy.mode=jiti", "--policy.default_chunk=medoid", "--policy.num_candidates=4",
+                               "--policy.threshold=1e9")
+    assert all(e["interventions"] == 0 and len(e["chosen_index"]) == 2 for e in episodes)
+    assert any(index != 0 for e in episodes for index in e["chosen_index"])
+    assert all(e["chosen_q"] == e["q"] and all(math.isfinite(q) for q in e["q"]) for e in episodes)
 
 
 def test_saved_checkpoint_reloads_through_policy_path(tiny_smolvla, tmp_path):

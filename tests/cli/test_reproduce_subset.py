@@ -191,12 +191,14 @@ def test_a_run_over_more_tasks_joins_them_all_after_a_one_task_run(tmp_path):
     assert first.returncode == 0, first.stderr[-2000:]
     assert (eval_dir / "base" / "libero_elegant_episodes.jsonl").read_bytes() == per_task[0]
     assert (eval_dir / "base" / "complete").read_text().strip() == "0"
+    assert "joined tasks 0 of libero_elegant's 0,1,2,3,4,5,6,7 only (EVAL_TASK_IDS)" in first.stderr
 
     second = _stage("05_evaluate.sh", tmp_path, VARIANTS="base", EVAL_DIR=str(eval_dir))
     assert second.returncode == 0, second.stderr[-2000:]
     joined = (eval_dir / "base" / "libero_elegant_episodes.jsonl").read_bytes()
     assert joined == b"".join(per_task[task] for task in range(8))
     assert (eval_dir / "base" / "complete").read_text().strip() == ALL_TASKS
+    assert "joined tasks" not in second.stderr
 
 
 FAKE_LEROBOT_EVAL = """#!/usr/bin/env bash

@@ -99,6 +99,16 @@ def test_the_model_card_names_a_candidate_noise_scale_that_is_not_the_bases_own(
     assert "candidates 1..N-1 from 1.5 times the base's noise" in cards[1]
 
 
+def test_the_model_card_names_the_softmax_rules_temperature():
+    from lerobot_jiti.policies.jiti.model_card import build_model_card
+
+    cards = [build_model_card(JitiConfig(base_policy_path="x", device="cpu", selection=rule,
+                                         selection_temperature=0.03), None, None, None, None).content
+             for rule in ("best", "softmax")]
+    assert "selection `best`, sampler" in cards[0]
+    assert "selection `softmax` (beta = 0.03), sampler" in cards[1]
+
+
 def test_candidate_noise_scale_is_refused_for_a_base_without_noise(tiny_act):
     with pytest.raises(JitiSettingsError, match="set that instead"):
         make_policy(tiny_act, mode="full", num_candidates=3, critic_chunk_length=8, candidate_noise_scale=2.0)
@@ -108,7 +118,73 @@ def rows(batch: dict, start: int, stop: int) -> dict:
     return {k: v[start:stop] if isinstance(v, (torch.Tensor, list)) else v for k, v in batch.items()}
 
 
-@pytest.mark.parametrize("selection", ["best", "random"])
+def _medoid_indices(candidates: torch.Tensor) -> list[int]:
+    """(B, N, H, D) -> each row's medoid by a plain loop: the least summed distance to the row's other chunks."""
+    candidates = candidates.double()
+    count = candidates.shape[1]
+    return [min(range(count), key=lambda i, row=row: sum(float((candidates[row, i] - candidates[row, j]).norm())
+                                                          for j in range(count))) for row in range(len(candidates))]
+
+
+def test_full_mode_executes_the_medoid_candidate(tiny_smolvla):
+    """selection=medoid executes the chunk with the least summed distance to the others (computed here by a plain
+    loop over the executed rows), whatever the critic says."""
+    policy = make_policy(tiny_smolvla, mode="full", num_candidates=6, selection="medoid")
+    chunk = policy.predict_action_chunk(smolvla_batch(tiny_smolvla))
+    medoids = _medoid_indices(policy.last_decision.candidates)  # (2, 6, 10, 7)
+    assert [s["chosen_index"][0] for s in policy.episode_statistics] == medoids
+    torch.testing.assert_close(chunk, policy.last_decision.candidates[torch.arange(2), torch.tensor(medoids)])
+
+
+def test_jiti_with_the_medoid_as_default_chunk_watches_and_executes_it(tiny_smolvla):
+    """default_chunk=medoid: every decision decodes and scores the N candidates; a row that does not intervene
+    executes their medoid, and the trigger's q is the medoid's Q; one that does executes the best-scored."""
+    batch = smolvla_batch(tiny_smolvla)
+    never = make_policy(tiny_smolvla, mode="jiti", num_candidates=6, threshold=1e9, default_chunk="medoid")
+    chunk = never.predict_action_chunk(dict(batch))
+    decision = never.last_decision
+    medoids = _medoid_indices(decision.candidates)
+    assert decision.candidates.shape == (2, 6, 10, 7) and not decision.intervene.any()
+    assert decision.chosen_index.tolist() == medoids == decision.default_index.tolist()
+    torch.testing.assert_close(chunk, decision.candidates[torch.arange(2), torch.tensor(medoids)])
+    torch.testing.assert_close(decision.q_default, decision.scores[torch.arange(2), torch.tensor(medoids)])
+    assert [s["q"][0] for s in never.episode_statistics] == pytest.approx(decision.q_default.tolist())
+    assert medoids != [0, 0]  # here the medoid is not the base's own chunk, so the test tells them apart
+
+    always = make_policy(tiny_smolvla, mode="jiti", num_candidates=6, threshold=0.0, default_chunk="medoid")
+    always.critic.load_state_dict(never.critic.state_dict())
+    run_decisions(always, batch, 11)  # the second decision has a history: dq > 0 intervenes
+    decision = always.last_decision
+    assert decision.intervene.all()
+    assert decision.chosen_index.tolist() == decision.scores.argmax(dim=1).tolist()
+
+
+def test_a_saved_medoid_default_leaves_mode_off_the_base_alone(tiny_smolvla):
+    """A checkpoint saved with default_chunk=medoid and run with mode off executes the base's own chunk."""
+    batch = smolvla_batch(tiny_smolvla)
+    off = make_policy(tiny_smolvla, mode="off", num_candidates=1, default_chunk="medoid")
+    reference = make_policy(tiny_smolvla, mode="off", num_candidates=1)
+    torch.testing.assert_close(off.predict_action_chunk(dict(batch)), reference.predict_action_chunk(dict(batch)))
+    assert off.last_decision.candidates.shape[1] == 1
+
+
+@pytest.mark.parametrize(("temperature", "expected"), [(1e-9, "argmax of Q"), (1e9, "argmax of the uniforms")])
+def test_softmax_selection_draws_from_each_episodes_candidate_stream(tiny_smolvla, temperature, expected):
+    """selection=softmax turns the candidate stream's uniforms, drawn after the candidates' noise, into a draw
+    from softmax(Q / beta): a tiny beta takes the best-scored candidate, a huge one the largest uniform."""
+    policy = make_policy(tiny_smolvla, mode="full", num_candidates=5, selection="softmax",
+                         selection_temperature=temperature)
+    batch = smolvla_batch(tiny_smolvla)
+    policy.predict_action_chunk(dict(batch))
+    streams = EpisodeNoiseStreams(0, policy.sampler.noise_shape)
+    streams.start_episodes(batch["task"])
+    streams.default_noise(torch.device("cpu")), streams.candidate_noise(4, torch.device("cpu"))
+    uniforms = streams.selection_uniforms(5, torch.device("cpu"))
+    reference = policy.last_decision.scores if expected == "argmax of Q" else uniforms
+    assert policy.last_decision.chosen_index.tolist() == reference.argmax(dim=1).tolist()
+
+
+@pytest.mark.parametrize("selection", ["best", "random", "softmax", "medoid"])
 def test_an_episode_decides_alike_in_any_batch(tiny_smolvla, selection):
     """The second episode of a task gets the same chunks whether it runs as row 1 of a batch of two or alone
     after the first: lerobot-eval runs with other batch sizes or episode counts stay paired."""
@@ -195,10 +271,16 @@ def test_an_untrained_critic_is_warned_about_once_when_it_chooses_and_a_loaded_o
                      JitiPolicy.from_pretrained(tmp_path / "ckpt", config=PreTrainedConfig.from_pretrained(
                          tmp_path / "ckpt")),  # a config given (pretrained_path unset): the weights still load
                      make_policy(tiny_smolvla, mode="off", num_candidates=1),  # the base alone: no choice
-                     make_policy(tiny_smolvla, mode="full", num_candidates=2, selection="random")):  # Q unused
+                     make_policy(tiny_smolvla, mode="full", num_candidates=2, selection="random"),  # Q unused
+                     make_policy(tiny_smolvla, mode="full", num_candidates=2, selection="medoid")):
         with caplog.at_level("WARNING"):
             run_decisions(reloaded, batch, 11)
     assert untrained not in caplog.text
+    for chooses_without_q in ("random", "medoid"):  # JITI's trigger still reads the untrained critic's values
+        caplog.clear()
+        with caplog.at_level("WARNING"):
+            run_decisions(make_policy(tiny_smolvla, mode="jiti", selection=chooses_without_q), batch, 11)
+        assert caplog.text.count(untrained) == 1
 
 
 def test_nan_critic_falls_back_to_the_base_chunk(tiny_smolvla, caplog):
@@ -433,6 +515,9 @@ def test_observation_of_another_layout_is_refused_before_the_base_runs(tiny_act)
         (dict(branch_ranking_batch_size=0), "branch_ranking_batch_size >= 1"),
         (dict(candidate_noise_scale=0.0), "candidate_noise_scale must be a positive, finite"),
         (dict(candidate_noise_scale=float("nan")), "candidate_noise_scale must be a positive, finite"),
+        (dict(default_chunk="mean"), "default_chunk='mean' is not one of"),
+        (dict(selection="softmax", selection_temperature=0.0), "selection_temperature must be a finite number > 0"),
+        (dict(selection="softmax", selection_temperature=float("inf")), "selection_temperature must be a finite"),
     ],
 )
 def test_contradictory_settings_are_refused_when_the_config_is_built(settings, message):
@@ -452,6 +537,10 @@ def test_contradictory_settings_are_refused_when_the_config_is_built(settings, m
         (dict(push_to_hub=True, repo_id="me/critic"), {"repo_id"}, "needs the Hugging Face Hub, but HF_HUB_OFFLINE=1"),
         (dict(branch_ranking_weight=3.0), {"branch_ranking_weight"},
          "only shapes the ranking loss on --policy.branch_data, which is not set"),
+        (dict(mode="full", default_chunk="medoid"), {"mode", "default_chunk"},
+         "never happens with --policy.mode=full, so it would be silently ignored"),
+        (dict(selection="medoid", selection_temperature=0.05), {"selection", "selection_temperature"},
+         "only shapes --policy.selection=softmax, not medoid, so it would be silently ignored"),
     ],
 )
 def test_what_the_user_typed_and_the_run_cannot_use_is_refused(settings, typed, message, monkeypatch):

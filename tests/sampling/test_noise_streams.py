@@ -12,8 +12,8 @@ CPU = torch.device("cpu")
 
 
 def draws(streams: EpisodeNoiseStreams, decisions: int) -> list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]]:
-    return [(streams.default_noise(CPU), streams.candidate_noise(5, CPU), streams.random_indices(6, CPU))
-            for _ in range(decisions)]
+    return [(streams.default_noise(CPU), streams.candidate_noise(5, CPU), streams.random_indices(6, CPU),
+             streams.selection_uniforms(6, CPU)) for _ in range(decisions)]
 
 
 def test_an_episodes_noise_does_not_depend_on_the_batch_size():
@@ -26,7 +26,7 @@ def test_an_episodes_noise_does_not_depend_on_the_batch_size():
         two_batches.start_episodes(["pick"] * 2)
         halves.append(draws(two_batches, 3))
     for decision in range(3):
-        for part in range(3):
+        for part in range(4):
             joined = torch.cat([halves[0][decision][part], halves[1][decision][part]])
             torch.testing.assert_close(together[decision][part], joined, rtol=0, atol=0)
     assert together[0][0].shape == (4, *SHAPE) and together[0][1].shape == (4, 5, *SHAPE)
@@ -73,3 +73,11 @@ def test_drawing_before_episodes_start_is_refused():
     assert streams.batch_size == 0
     with pytest.raises(RuntimeError, match="start_episodes"):
         streams.default_noise(CPU)
+
+
+def test_selection_uniforms_lie_in_the_unit_interval_one_per_candidate():
+    streams = EpisodeNoiseStreams(0, SHAPE)
+    streams.start_episodes([""] * 500)
+    uniforms = streams.selection_uniforms(8, CPU)
+    assert uniforms.shape == (500, 8) and float(uniforms.min()) >= 0.0 and float(uniforms.max()) < 1.0
+    assert abs(float(uniforms.mean()) - 0.5) < 0.02

@@ -28,7 +28,7 @@ from lerobot.optim import AdamWConfig
 
 from lerobot_jiti.critic.calql import CalQLSettings, check_policy_samples
 from lerobot_jiti.critic.returns import DEFAULT_DISCOUNT
-from lerobot_jiti.intervention import JitiMode, SelectionRule, check_trigger_settings
+from lerobot_jiti.intervention import DefaultChunk, JitiMode, SelectionRule, check_trigger_settings
 from lerobot_jiti.sampling.fallback import check_perturbation_scale
 
 SAMPLER_CHOICES = ("auto", "shared_prefix", "naive", "diffusion", "perturbation")
@@ -203,9 +203,20 @@ class JitiConfig(PreTrainedConfig):
     history_window: int = 5
     # tau, the fluctuation threshold (in critic value units) above which JITI intervenes.
     threshold: float = 0.1
-    # Which candidate to execute when intervening: "best" (argmax Q), "median", "worst" (case study) or
-    # "random" (uniform, ignores Q: the random-choice baseline).
+    # Which candidate to execute when intervening: "best" (argmax Q), "median", "worst" (case study), "softmax" (a
+    # draw with probability softmax(Q / selection_temperature): V-GPS's rule), or, ignoring Q, "random" (uniform:
+    # the random-choice baseline) or "medoid" (the chunk with the least summed distance to the others over the
+    # executed rows: OpenTau's best-of-N heuristic).
     selection: str = "best"
+    # beta of selection "softmax", in the critic's value units: a candidate whose Q is beta higher is e times
+    # likelier. V-GPS uses 1; with a critic whose candidates differ by a few hundredths that is a uniform draw, so
+    # set it to a fraction of the range of Q among one state's candidates (`lerobot-jiti-report branch` reports its median).
+    selection_temperature: float = 1.0
+    # Which chunk a decision executes when it does not intervene (mode "jiti"): "base" (the base policy's own sample,
+    # candidate 0: the paper's JITI, one chunk decoded and scored per decision) or "medoid" (the medoid of the N
+    # candidates, decoded at every decision at Full-Guidance's cost: the trigger watches Q of that chunk and, when it
+    # fires, `selection` chooses among the same N).
+    default_chunk: str = "base"
     # What a critic exception at a decision does: "fall_back" executes the base's own chunk and warns once (a
     # robot never stops for a critic fault; the episode statistics count it), "raise" stops with the error
     # (tests, benchmarks, debugging: a broken critic never passes for the base policy).
@@ -343,6 +354,18 @@ class JitiConfig(PreTrainedConfig):
             raise JitiSettingsError(
                 f"--policy.selection={self.selection} has no effect with --policy.mode=off; remove it"
             )
+        if "default_chunk" in typed and self.mode != JitiMode.JITI and self.default_chunk != DefaultChunk.BASE:
+            raise JitiSettingsError(
+                f"--policy.default_chunk={self.default_chunk} names what a decision executes when it does not "
+                f"intervene, which never happens with --policy.mode={self.mode}, so it would be silently ignored: "
+                "remove it, or use --policy.mode=jiti (for the medoid at every decision: --policy.mode=full "
+                "--policy.selection=medoid)"
+            )
+        if "selection_temperature" in typed and self.selection != SelectionRule.SOFTMAX:
+            raise JitiSettingsError(
+                f"--policy.selection_temperature only shapes --policy.selection=softmax, not {self.selection}, so it "
+                "would be silently ignored: add --policy.selection=softmax or remove it"
+            )
         if "base_policy_path" in typed and self.base_policy_path:
             check_checkpoint_reference("--policy.base_policy_path", self.base_policy_path, self.base_policy_revision)
         if "critic_path" in typed and self.critic_path:
@@ -379,6 +402,14 @@ class JitiConfig(PreTrainedConfig):
         if self.selection not in SelectionRule._value2member_map_:
             raise JitiSettingsError(
                 f"--policy.selection={self.selection!r} is not one of {[s.value for s in SelectionRule]}"
+            )
+        if self.default_chunk not in DefaultChunk._value2member_map_:
+            raise JitiSettingsError(
+                f"--policy.default_chunk={self.default_chunk!r} is not one of {[d.value for d in DefaultChunk]}"
+            )
+        if not (math.isfinite(self.selection_temperature) and self.selection_temperature > 0):
+            raise JitiSettingsError(
+                f"--policy.selection_temperature must be a finite number > 0, got {self.selection_temperature}"
             )
         if self.critic_errors not in CRITIC_ERROR_HANDLING:
             raise JitiSettingsError(

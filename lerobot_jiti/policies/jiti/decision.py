@@ -5,8 +5,12 @@
     intervene, dq = controller.decide(q_default)                       # the trigger
     if any(intervene):
         candidates = [default, sampler.decode(encoding, noise.candidates)]   # (B, N, H, D)
-        chosen     = select(score(features, candidates), selection)          # rows that intervene
+        chosen     = select(score(features, candidates), selection)          # rows that intervene (medoid: by
+                                                                             # the candidates themselves)
     else: chosen = 0                                                         # nothing else decoded
+
+With `default_chunk="medoid"` the N candidates are decoded and scored first, at every decision; the medoid among
+them takes candidate 0's place as the chunk the trigger watches and a row that does not intervene executes.
 
 The policy (`modeling_jiti.py`) draws the noise, records the `Decision` once in its episode statistics and keeps
 the latest one for inspection (`JitiPolicy.last_decision`); nothing here touches LeRobot batches or streams.
@@ -21,7 +25,7 @@ from typing import Any
 import torch
 from torch import Tensor
 
-from lerobot_jiti.intervention import InterventionController, SelectionRule, select_candidates
+from lerobot_jiti.intervention import DefaultChunk, InterventionController, SelectionRule, select_candidates
 from lerobot_jiti.sampling import CandidateSampler
 
 #: `score(features (B, F), candidates (B, N, H, D)) -> (B, N)` critic values, or None when the critic failed
@@ -37,11 +41,13 @@ class DecisionNoise:
         candidates: (B, N - 1, H_model, D_model) the other candidates' noise, drawn at every decision so each
             row's stream advances alike whether it intervenes or not.
         random_indices: (B,) the uniform draws of `selection=random`; None for the other rules.
+        uniforms: (B, N) the draws in [0, 1) of `selection=softmax`, one per candidate; None for the other rules.
     """
 
     default: Tensor
     candidates: Tensor
     random_indices: Tensor | None = None
+    uniforms: Tensor | None = None
 
 
 @dataclass(frozen=True)
@@ -54,6 +60,8 @@ class Decision:
             where the critic failed.
         intervene: (B,) bool, the rows that chose among the candidates.
         chosen_index: (B,) long index into `candidates` of the executed chunk, 0 = the base's own.
+        default_index: (B,) long index into `candidates` of the chunk executed without an intervention and scored
+            as q_default: 0 (the base's own), or the medoid with `default_chunk="medoid"`.
         q_default: (B,) critic value of the default chunk (None when it was not scored).
         dq: (B,) the trigger's fluctuation |q - mean(last k)| (NaN outside jiti mode or on a critic failure).
         fell_back: (B,) bool, rows that intervened but had only non-finite scores, so took the default.
@@ -68,7 +76,8 @@ class Decision:
     q_default: Tensor | None
     dq: Tensor
     fell_back: Tensor
-    features: Tensor | None = None
+    features: Tensor | None
+    default_index: Tensor
 
     @property
     def chunk(self) -> Tensor:
@@ -92,6 +101,8 @@ def decide_chunk(
     controller: InterventionController,
     score: Scorer,
     selection: SelectionRule,
+    temperature: float = 1.0,
+    default_chunk: DefaultChunk = DefaultChunk.BASE,
 ) -> Decision:
     """Make one decision for every row of `encoding` (see the module docstring).
 
@@ -103,7 +114,11 @@ def decide_chunk(
         controller: the trigger (its q history advances here).
         score: the critic's scorer.
         selection: which scored candidate an intervening row executes.
+        temperature: beta of `selection=softmax` (unused by the other rules).
+        default_chunk: what a row executes, and the trigger scores, when it does not intervene.
     """
+    if default_chunk is DefaultChunk.MEDOID:
+        return _decide_from_the_medoid(sampler, encoding, features, noise, controller, score, selection, temperature)
     batch_size = encoding.batch_size
     default = sampler.decode_default(encoding, noise.default).unsqueeze(1)  # (B, 1, H, D)
     q_default = None
@@ -112,17 +127,47 @@ def decide_chunk(
         q_default = torch.full((batch_size,), torch.nan) if default_scores is None else default_scores[:, 0]
     intervene, dq = controller.decide(q_default, batch_size)
     no_fallback = torch.zeros(batch_size, dtype=torch.bool)
+    base_chunk = torch.zeros(batch_size, dtype=torch.long)  # candidate 0, the base's own
     if not bool(intervene.any()):
-        return Decision(default, None if q_default is None else q_default.unsqueeze(1), intervene,
-                        torch.zeros(batch_size, dtype=torch.long), q_default, dq, no_fallback, features)
+        return Decision(default, None if q_default is None else q_default.unsqueeze(1), intervene, base_chunk,
+                        q_default, dq, no_fallback, features, base_chunk)
     candidates = torch.cat([default, sampler.decode(encoding, noise.candidates)], dim=1)  # (B, N, H, D)
     scores = score(features, candidates)
     if scores is None:
         scores = torch.full((batch_size, candidates.shape[1]), torch.nan, device=candidates.device)
-    index, fell_back = select_candidates(scores, selection, noise.random_indices)
+    index, fell_back = select_candidates(scores, selection, noise.random_indices, uniforms=noise.uniforms,
+                                         temperature=temperature, candidates=candidates)
     intervening = intervene.to(index.device)
     index = torch.where(intervening, index, torch.zeros_like(index))
     if q_default is None:
         q_default = scores[:, 0]
     return Decision(candidates, scores, intervene, index.cpu(), q_default, dq, (fell_back & intervening).cpu(),
-                    features)
+                    features, base_chunk)
+
+
+def _decide_from_the_medoid(
+    sampler: CandidateSampler,
+    encoding: Any,
+    features: Tensor | None,
+    noise: DecisionNoise,
+    controller: InterventionController,
+    score: Scorer,
+    selection: SelectionRule,
+    temperature: float,
+) -> Decision:
+    """`decide_chunk` with the medoid of the N candidates as the default chunk (see the module docstring)."""
+    batch_size = encoding.batch_size
+    default = sampler.decode_default(encoding, noise.default).unsqueeze(1)  # (B, 1, H, D)
+    candidates = torch.cat([default, sampler.decode(encoding, noise.candidates)], dim=1)  # (B, N, H, D)
+    scores = score(features, candidates) if controller.needs_critic else None
+    if scores is None:
+        scores = torch.full((batch_size, candidates.shape[1]), torch.nan, device=candidates.device)
+    medoid, _ = select_candidates(scores, SelectionRule.MEDOID, candidates=candidates)
+    q_default = scores.gather(1, medoid.unsqueeze(1)).squeeze(1).cpu()
+    intervene, dq = controller.decide(q_default, batch_size)
+    index, fell_back = select_candidates(scores, selection, noise.random_indices, uniforms=noise.uniforms,
+                                         temperature=temperature, candidates=candidates)
+    intervening = intervene.to(index.device)
+    index = torch.where(intervening, index, medoid)
+    return Decision(candidates, scores, intervene, index.cpu(), q_default, dq, (fell_back & intervening).cpu(),
+                    features, medoid.cpu())

@@ -41,6 +41,11 @@ def _noise_scale_note(config: JitiConfig) -> str:
     return f", candidates 1..N-1 from {config.candidate_noise_scale} times the base's noise"
 
 
+def _temperature_note(config: JitiConfig) -> str:
+    """The softmax rule's beta (the other rules have none)."""
+    return f" (beta = {config.selection_temperature})" if config.selection == "softmax" else ""
+
+
 def _ranking_row(config: JitiConfig) -> str:
     """The card's row for the ranking loss on branching data: its files (by name, not this machine's paths) and
     weights, or none."""
@@ -120,7 +125,7 @@ Intervention* (CVPR 2026).
 ## JITI defaults of this checkpoint
 
 mode `{config.mode}`, N = {config.num_candidates}, history window k = {config.history_window},
-threshold tau = {config.threshold}, selection `{config.selection}`, sampler `{config.sampler}`{_noise_scale_note(config)}.
+threshold tau = {config.threshold}, selection `{config.selection}`{_temperature_note(config)}, sampler `{config.sampler}`{_noise_scale_note(config)}.
 
 ## Evaluation
 

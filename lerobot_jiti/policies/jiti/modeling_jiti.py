@@ -35,7 +35,7 @@ from lerobot_jiti.critic.branch_ranking import BranchGroups, ranking_loss, read_
 from lerobot_jiti.critic.calql import CalQL
 from lerobot_jiti.critic.feature_cache import weights_fingerprint
 from lerobot_jiti.critic.networks import EleganceCritic
-from lerobot_jiti.intervention import InterventionController, JitiMode, SelectionRule
+from lerobot_jiti.intervention import DefaultChunk, InterventionController, JitiMode, SelectionRule
 from lerobot_jiti.policies.jiti.base_loading import (
     EMBEDDED_BASE_DIR,
     load_base_policy,
@@ -327,8 +327,9 @@ class JitiPolicy(PreTrainedPolicy):
         """
         started = time.perf_counter()
         selection = SelectionRule(self.config.selection)
-        if (not self._critic_weights_loaded and self.controller.mode is not JitiMode.OFF
-                and selection is not SelectionRule.RANDOM):
+        critic_decides = self.controller.mode is JitiMode.JITI or (
+            self.controller.mode is JitiMode.FULL and selection.reads_scores)  # the trigger or the choice reads Q
+        if not self._critic_weights_loaded and critic_decides:
             self._warn_once("untrained", "No --policy.critic_path and no --policy.path: the Elegance Critic is "
                             "randomly initialised, so its choices are no better than chance. Train one with "
                             "`lerobot-train --policy.type=jiti`.")
@@ -338,7 +339,11 @@ class JitiPolicy(PreTrainedPolicy):
             elapsed = torch.full((encoding.batch_size,), self._step, dtype=torch.float32)
             features = self.features.critic_input(self.features.of_encoding(encoding, batch), elapsed)
         noise = self._decision_noise(batch, encoding.batch_size, selection)
-        decision = decide_chunk(self.sampler, encoding, features, noise, self.controller, self._score, selection)
+        # without the trigger every decision intervenes (full) or none does (off: the base alone, whatever was saved)
+        default_chunk = (DefaultChunk(self.config.default_chunk) if self.controller.mode is JitiMode.JITI
+                         else DefaultChunk.BASE)
+        decision = decide_chunk(self.sampler, encoding, features, noise, self.controller, self._score, selection,
+                                self.config.selection_temperature, default_chunk)
         if bool(decision.fell_back.any()):
             self._warn_once("nonfinite", "critic scores were all non-finite for some rows; executing the base "
                             "policy's own chunk")
@@ -360,7 +365,11 @@ class JitiPolicy(PreTrainedPolicy):
             self._noise.random_indices(num_candidates, device)
             if selection is SelectionRule.RANDOM else None
         )
-        return DecisionNoise(default, candidates, random_indices)
+        uniforms = (
+            self._noise.selection_uniforms(num_candidates, device)
+            if selection is SelectionRule.SOFTMAX else None
+        )
+        return DecisionNoise(default, candidates, random_indices, uniforms)
 
     def _score(self, features: Tensor, candidates: Tensor) -> Tensor | None:
         """(B, N) min-ensemble critic values, or None if the critic raised (logged once; with
