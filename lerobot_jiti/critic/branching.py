@@ -685,6 +685,16 @@ def branching_check(policy_path: Path, suite: str, task_ids: list[int], init_sta
     return save()  # also when every trunk was done before: the statistics of this release
 
 
+def recorded_critic_input(policy, features: torch.Tensor, step: int) -> torch.Tensor:
+    """(1, F') the input of `policy`'s critic at a recorded branch state from its recorded (1, F) features, the
+    proposing checkpoint's critic input. A critic that also reads the elapsed time (`critic_time_scale`) over
+    features recorded without it gets the branch step appended as at that decision (the trunk had executed `step`
+    steps since reset); any other input is the critic's own as recorded."""
+    if features.shape[1] == policy.features.dim and policy.critic.feature_dim == policy.features.dim + 1:
+        return policy.features.critic_input(features, torch.tensor([float(step)]))
+    return features
+
+
 def rescore_branches(policy_path: Path, sources: list[Path], output: Path | None = None) -> dict[str, Any]:
     """The statistics of recorded branching runs (`sources`, each with its critic inputs; run with the same
     settings, e.g. one per task group) together, under another checkpoint's critic, without simulating anything:
@@ -710,8 +720,9 @@ def rescore_branches(policy_path: Path, sources: list[Path], output: Path | None
     branches = []
     for branch in recorded:
         key = branch_key(branch.task, branch.init_state, branch.step)
+        features = recorded_critic_input(policy, inputs[f"{key}/features"][None].float(), branch.step)
         with torch.inference_mode():
-            q = policy.critic.score(inputs[f"{key}/features"][None].float(), inputs[f"{key}/candidates"][None])[0]
+            q = policy.critic.score(features, inputs[f"{key}/candidates"][None])[0]
         branches.append(Branch(branch.task, branch.init_state, branch.step, tuple(
             replace(o, q=float(value)) for o, value in zip(branch.outcomes, q.tolist(), strict=True))))
     settings = dict(settings, policy=str(Path(policy_path).resolve()),

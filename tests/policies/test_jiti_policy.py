@@ -215,6 +215,18 @@ def test_the_critic_reads_the_steps_since_reset_with_a_time_scale(tiny_smolvla, 
     torch.testing.assert_close(seen[-1][:, :-1], features)  # the observation's features themselves, unchanged
 
 
+def test_a_recorded_branch_state_gets_the_elapsed_time_a_time_reading_critic_expects(tiny_smolvla):
+    """`lerobot-jiti-report branch --rescore` with a critic that reads the elapsed time, over features recorded by a
+    checkpoint without it: the branch step is appended as t / scale; a critic without it reads them unchanged."""
+    from lerobot_jiti.critic.branching import recorded_critic_input
+
+    timed, plain = make_policy(tiny_smolvla, critic_time_scale=40.0), make_policy(tiny_smolvla)
+    recorded = torch.randn(1, plain.features.dim)
+    torch.testing.assert_close(recorded_critic_input(timed, recorded, 20), torch.cat([recorded, torch.tensor([[0.5]])], 1))
+    assert recorded_critic_input(plain, recorded, 20) is recorded
+    assert timed.critic.score(recorded_critic_input(timed, recorded, 20), torch.zeros(1, 2, 10, 7)).shape == (1, 2)
+
+
 def test_without_a_time_scale_the_critic_reads_the_features_alone(tiny_smolvla):
     policy = make_policy(tiny_smolvla, mode="full", num_candidates=3)
     assert policy.critic.feature_dim == policy.features.dim
