@@ -19,10 +19,10 @@
 # ranking-trained critic's JITI intervenes (jiti_ranked_medoid: its trigger, not its choice), and V-GPS's draw from
 # softmax(Q / beta) when that JITI intervenes (jiti_ranked_softmax, beta = $SOFTMAX_TEMPERATURE), and that JITI on top
 # of the medoid (jiti_ranked_on_medoid: --policy.default_chunk=medoid, the medoid where it does not intervene). The
-# ablations run on
-# the first ABLATION_EPISODES init states of each task (by default 20, a subset of the main episodes, still paired);
-# the comparisons the conclusions rest on run on all EVAL_EPISODES, as base, JITI and Full-Guidance do: jiti_random,
-# the ranking-trained critic's jiti_ranked, jiti_ranked_random and jiti_ranked_wide, full_medoid and jiti_ranked_on_medoid.
+# ablations run on the first ABLATION_EPISODES init states of each task (by default 20, a subset of the main
+# episodes, still paired); the comparisons the conclusions rest on run on all EVAL_EPISODES, as base, JITI and
+# Full-Guidance do: jiti_random, the ranking-trained critic's jiti_ranked, jiti_ranked_random and jiti_ranked_wide,
+# full_medoid and jiti_ranked_on_medoid.
 # Each task of a variant is its own lerobot-eval run (eval_jiti_per_task in common.sh), so a stopped stage resumes
 # at the task it was on. VARIANTS (comma-separated names of ALL_VARIANTS, default all; another name is refused
 # before anything runs) runs some of them; a quick first look goes to a folder of its own, e.g.

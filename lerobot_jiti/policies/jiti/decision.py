@@ -117,57 +117,40 @@ def decide_chunk(
         temperature: beta of `selection=softmax` (unused by the other rules).
         default_chunk: what a row executes, and the trigger scores, when it does not intervene.
     """
-    if default_chunk is DefaultChunk.MEDOID:
-        return _decide_from_the_medoid(sampler, encoding, features, noise, controller, score, selection, temperature)
     batch_size = encoding.batch_size
     default = sampler.decode_default(encoding, noise.default).unsqueeze(1)  # (B, 1, H, D)
-    q_default = None
-    if controller.needs_critic:
+    candidates = scores = q_default = None
+    default_index = torch.zeros(batch_size, dtype=torch.long)  # candidate 0, the base's own
+    if default_chunk is DefaultChunk.MEDOID:  # every candidate first: the default is chosen among them
+        candidates, scores = _scored_candidates(sampler, encoding, features, noise, default, score)
+        default_index, _ = select_candidates(scores, SelectionRule.MEDOID, candidates=candidates)
+        default_index = default_index.cpu()
+        q_default = scores.gather(1, default_index.to(scores.device).unsqueeze(1)).squeeze(1).cpu()
+    elif controller.needs_critic:
         default_scores = score(features, default)
         q_default = torch.full((batch_size,), torch.nan) if default_scores is None else default_scores[:, 0]
     intervene, dq = controller.decide(q_default, batch_size)
-    no_fallback = torch.zeros(batch_size, dtype=torch.bool)
-    base_chunk = torch.zeros(batch_size, dtype=torch.long)  # candidate 0, the base's own
-    if not bool(intervene.any()):
-        return Decision(default, None if q_default is None else q_default.unsqueeze(1), intervene, base_chunk,
-                        q_default, dq, no_fallback, features, base_chunk)
-    candidates = torch.cat([default, sampler.decode(encoding, noise.candidates)], dim=1)  # (B, N, H, D)
-    scores = score(features, candidates)
-    if scores is None:
-        scores = torch.full((batch_size, candidates.shape[1]), torch.nan, device=candidates.device)
+    if candidates is None and not bool(intervene.any()):
+        return Decision(default, None if q_default is None else q_default.unsqueeze(1), intervene, default_index,
+                        q_default, dq, torch.zeros(batch_size, dtype=torch.bool), features, default_index)
+    if candidates is None:
+        candidates, scores = _scored_candidates(sampler, encoding, features, noise, default, score)
     index, fell_back = select_candidates(scores, selection, noise.random_indices, uniforms=noise.uniforms,
                                          temperature=temperature, candidates=candidates)
-    intervening = intervene.to(index.device)
-    index = torch.where(intervening, index, torch.zeros_like(index))
+    intervening = intervene.cpu()
+    index = torch.where(intervening, index.cpu(), default_index)
     if q_default is None:
         q_default = scores[:, 0]
-    return Decision(candidates, scores, intervene, index.cpu(), q_default, dq, (fell_back & intervening).cpu(),
-                    features, base_chunk)
+    return Decision(candidates, scores, intervene, index, q_default, dq, fell_back.cpu() & intervening, features,
+                    default_index)
 
 
-def _decide_from_the_medoid(
-    sampler: CandidateSampler,
-    encoding: Any,
-    features: Tensor | None,
-    noise: DecisionNoise,
-    controller: InterventionController,
-    score: Scorer,
-    selection: SelectionRule,
-    temperature: float,
-) -> Decision:
-    """`decide_chunk` with the medoid of the N candidates as the default chunk (see the module docstring)."""
-    batch_size = encoding.batch_size
-    default = sampler.decode_default(encoding, noise.default).unsqueeze(1)  # (B, 1, H, D)
-    candidates = torch.cat([default, sampler.decode(encoding, noise.candidates)], dim=1)  # (B, N, H, D)
-    scores = score(features, candidates) if controller.needs_critic else None
+def _scored_candidates(sampler: CandidateSampler, encoding: Any, features: Tensor | None, noise: DecisionNoise,
+                       default: Tensor, score: Scorer) -> tuple[Tensor, Tensor]:
+    """(B, N, H, D) the default (B, 1, H, D) and the N - 1 other candidates, and their (B, N) scores (NaN where the
+    critic failed)."""
+    candidates = torch.cat([default, sampler.decode(encoding, noise.candidates)], dim=1)
+    scores = score(features, candidates)
     if scores is None:
-        scores = torch.full((batch_size, candidates.shape[1]), torch.nan, device=candidates.device)
-    medoid, _ = select_candidates(scores, SelectionRule.MEDOID, candidates=candidates)
-    q_default = scores.gather(1, medoid.unsqueeze(1)).squeeze(1).cpu()
-    intervene, dq = controller.decide(q_default, batch_size)
-    index, fell_back = select_candidates(scores, selection, noise.random_indices, uniforms=noise.uniforms,
-                                         temperature=temperature, candidates=candidates)
-    intervening = intervene.to(index.device)
-    index = torch.where(intervening, index, medoid)
-    return Decision(candidates, scores, intervene, index.cpu(), q_default, dq, (fell_back & intervening).cpu(),
-                    features, medoid.cpu())
+        scores = torch.full(candidates.shape[:2], torch.nan, device=candidates.device)
+    return candidates, scores
