@@ -18,11 +18,20 @@ When intervening, :func:`select_candidates` picks among the N scored candidates 
 or the medoid chunk, OpenTau's best-of-N heuristic, as baselines), NaN-safe: non-finite scores (for the
 medoid: non-finite chunks) never win, and a row where none can win falls back to candidate 0 (the base
 policy's own chunk).
+
+The medoid is a consensus: where most candidates keep a discrete command (a gripper closed) and a few change it,
+it never executes the change, and a base that releases in a minority of its samples per decision then never
+releases. With `discrete_dims` it is taken among the candidates that make candidate 0's choice on those dims
+(the side of their normalization centre, 0, on every executed row), so the base's own sampled timing of a grasp
+or release is kept and only the continuous motion is a consensus. And :func:`discrete_split` tells where the
+candidates disagree on such a choice, where a JITI run may also intervene (`trigger_on_discrete_split`) so that the
+critic, not the consensus or the base's draw, decides whether to grasp or release.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import StrEnum
 
@@ -69,6 +78,7 @@ def select_candidates(
     uniforms: Tensor | None = None,
     temperature: float = 1.0,
     candidates: Tensor | None = None,
+    discrete_dims: Sequence[int] = (),
 ) -> tuple[Tensor, Tensor]:
     """Pick one candidate per row.
 
@@ -84,6 +94,9 @@ def select_candidates(
             makes one candidate e times likelier than another.
         candidates: (B, N, H, D) the candidate chunks; required for ``SelectionRule.MEDOID``, which takes the
             chunk with the least summed Euclidean distance to the row's other finite chunks.
+        discrete_dims: action dimensions (indices into D) the medoid treats as a discrete choice: it is taken among
+            the finite candidates on the same side of 0 as candidate 0 on every executed row of these dims (all
+            finite candidates where candidate 0 is not finite). Only ``SelectionRule.MEDOID`` reads it.
 
     Returns:
         indices: (B,) long, index of the chosen candidate in [0, N).
@@ -100,7 +113,7 @@ def select_candidates(
             raise ValueError(f"random_indices must lie in [0, {num_candidates})")
         return random_indices.to(scores.device), torch.zeros(batch_size, dtype=torch.bool, device=scores.device)
     if rule is SelectionRule.MEDOID:
-        return _medoid(scores, candidates)
+        return _medoid(scores, candidates, discrete_dims)
 
     finite = torch.isfinite(scores)
     fell_back = ~finite.any(dim=1)
@@ -133,8 +146,9 @@ def select_candidates(
     return indices, fell_back
 
 
-def _medoid(scores: Tensor, candidates: Tensor | None) -> tuple[Tensor, Tensor]:
-    """(B,) index of each row's medoid chunk among its finite candidates, and (B,) where none is finite."""
+def _medoid(scores: Tensor, candidates: Tensor | None, discrete_dims: Sequence[int] = ()) -> tuple[Tensor, Tensor]:
+    """(B,) index of each row's medoid chunk among its finite candidates (those making candidate 0's choice on
+    `discrete_dims`), and (B,) where none is finite."""
     batch_size, num_candidates = scores.shape
     if candidates is None or candidates.ndim != 4 or candidates.shape[:2] != (batch_size, num_candidates):
         raise ValueError(
@@ -142,15 +156,39 @@ def _medoid(scores: Tensor, candidates: Tensor | None) -> tuple[Tensor, Tensor]:
             f"{None if candidates is None else tuple(candidates.shape)}"
         )
     flat = candidates.flatten(start_dim=2).to(torch.float64)  # (B, N, H * D)
-    finite = torch.isfinite(flat).all(dim=2)  # (B, N)
-    flat = torch.where(finite.unsqueeze(2), flat, torch.zeros_like(flat))
+    eligible = torch.isfinite(flat).all(dim=2)  # (B, N): finite chunks ...
+    if discrete_dims:  # ... making candidate 0's choice, where candidate 0 is finite and so has one to keep
+        sides = _discrete_sides(candidates, discrete_dims)
+        same_choice = (sides == sides[:, :1]).flatten(start_dim=2).all(dim=2)  # (B, N)
+        eligible = eligible & (same_choice | ~eligible[:, :1])
+    flat = torch.where(eligible.unsqueeze(2), flat, torch.zeros_like(flat))
     distances = torch.cdist(flat, flat, compute_mode="donot_use_mm_for_euclid_dist")  # (B, N, N), exact differences
-    distances = torch.where(finite.unsqueeze(1), distances, torch.zeros_like(distances))  # only finite others count
-    total = torch.where(finite, distances.sum(dim=2), torch.full_like(distances[..., 0], torch.inf))
-    fell_back = ~finite.any(dim=1)
+    distances = torch.where(eligible.unsqueeze(1), distances, torch.zeros_like(distances))  # only eligible others count
+    total = torch.where(eligible, distances.sum(dim=2), torch.full_like(distances[..., 0], torch.inf))
+    fell_back = ~eligible.any(dim=1)
     indices = torch.where(fell_back, torch.zeros(batch_size, dtype=torch.long, device=scores.device),
                           total.argmin(dim=1).to(scores.device))
     return indices, fell_back.to(scores.device)
+
+
+def discrete_split(candidates: Tensor, discrete_dims: Sequence[int]) -> Tensor:
+    """(B,) bool: rows whose finite candidates (B, N, H, D) disagree on which side of 0 some executed step of
+    `discrete_dims` lies (a grasp or release only some of them make); False without `discrete_dims`."""
+    if not discrete_dims:
+        return torch.zeros(candidates.shape[0], dtype=torch.bool, device=candidates.device)
+    sides = _discrete_sides(candidates, discrete_dims).flatten(start_dim=2)  # (B, N, H * len(discrete_dims))
+    finite = torch.isfinite(candidates).flatten(start_dim=2).all(dim=2).unsqueeze(2)  # (B, N, 1)
+    above = (sides & finite).any(dim=1)  # (B, steps): some finite candidate above 0 there
+    below = (~sides & finite).any(dim=1)
+    return (above & below).any(dim=1)
+
+
+def _discrete_sides(candidates: Tensor, discrete_dims: Sequence[int]) -> Tensor:
+    """(B, N, H, len(discrete_dims)) bool: each candidate's executed steps above 0 on `discrete_dims`."""
+    action_dim = candidates.shape[3]
+    if any(not -action_dim <= dim < action_dim for dim in discrete_dims):
+        raise ValueError(f"discrete_dims {list(discrete_dims)} must index the chunks' {action_dim} action dimensions")
+    return candidates[..., list(discrete_dims)] > 0
 
 
 @dataclass

@@ -7,7 +7,13 @@ import math
 import pytest
 import torch
 
-from lerobot_jiti.intervention import InterventionController, JitiMode, SelectionRule, select_candidates
+from lerobot_jiti.intervention import (
+    InterventionController,
+    JitiMode,
+    SelectionRule,
+    discrete_split,
+    select_candidates,
+)
 
 
 def run_sequence(mode: JitiMode, qs: list[float], k: int, tau: float) -> tuple[list[bool], list[float]]:
@@ -178,6 +184,41 @@ def test_medoid_selection_takes_the_central_chunk_and_ignores_q():
     assert index.tolist() == [0] and fell_back.tolist() == [True]
     with pytest.raises(ValueError, match="candidate chunks"):
         select_candidates(scores, SelectionRule.MEDOID)
+
+
+def test_the_medoid_keeps_candidate_0s_choice_on_discrete_dims():
+    # dim 1 a gripper (+1 closed, -1 open), dim 0 a motion. Five candidates hold at motions 0, 0.01, 0.02, 0, 0.01;
+    # candidate 0 and two others release at 0.3, 0.2 and 0.5. The plain medoid is a holder; keeping candidate
+    # 0's release it is the central releaser: summed distances 0.3 (candidate 0), 0.4 (6), 0.5 (7), x sqrt(2).
+    candidates = torch.zeros(2, 8, 2, 2)  # (B, N, H, D)
+    candidates[:, :, :, 1] = torch.tensor([-1.0, 1, 1, 1, 1, 1, -1, -1])[:, None]
+    candidates[:, :, :, 0] = torch.tensor([0.3, 0.0, 0.01, 0.02, 0.0, 0.01, 0.2, 0.5])[:, None]
+    candidates[1, 0, :, 1] = 1.0  # batch row 1: candidate 0 holds, so the medoid is one of the holders ...
+    candidates[1, 2, 1, 1] = -1.0  # ... but not candidate 2, which releases at its chunk's second step
+    scores = torch.zeros(2, 8)
+    plain, _ = select_candidates(scores, SelectionRule.MEDOID, candidates=candidates)
+    kept, fell_back = select_candidates(scores, SelectionRule.MEDOID, candidates=candidates, discrete_dims=[1])
+    assert plain[0] in (1, 2, 3, 4, 5) and kept.tolist() == [0, 5] and not fell_back.any()
+    # batch row 1's holders at motions 0.3 (0), 0, 0.02, 0, 0.01 (1, 3, 4, 5): 5 is central, 2 does not count
+    assert select_candidates(scores, SelectionRule.MEDOID, candidates=candidates, discrete_dims=[-1])[0].tolist() == [0, 5]
+    candidates[0, 0] = math.nan  # no choice of candidate 0's to keep: the plain medoid among the finite others
+    kept, _ = select_candidates(scores, SelectionRule.MEDOID, candidates=candidates, discrete_dims=[1])
+    assert kept[0] == select_candidates(scores, SelectionRule.MEDOID, candidates=candidates)[0][0] != 0
+    with pytest.raises(ValueError, match="must index the chunks' 2 action dimensions"):
+        select_candidates(scores, SelectionRule.MEDOID, candidates=candidates, discrete_dims=[2])
+
+
+def test_discrete_split_is_where_finite_candidates_disagree_on_a_discrete_dim():
+    candidates = torch.full((4, 3, 2, 2), -1.0)  # (B, N, H, D): every step of every candidate below 0
+    candidates[1, 2, 1, 1] = 1.0  # row 1: one candidate above 0 at its second step of dim 1
+    candidates[2, 2, 0, 0] = 1.0  # row 2: above 0 on dim 0 only
+    candidates[3, 2, 0, 1] = 1.0  # row 3: the only candidate above 0 is not finite, so nothing splits
+    candidates[3, 2, 1, 0] = math.nan
+    assert discrete_split(candidates, [1]).tolist() == [False, True, False, False]
+    assert discrete_split(candidates, [0, -1]).tolist() == [False, True, True, False]
+    assert discrete_split(candidates, []).tolist() == [False] * 4
+    with pytest.raises(ValueError, match="must index the chunks' 2 action dimensions"):
+        discrete_split(candidates, [-3])
 
 
 def test_which_rules_read_the_critic():

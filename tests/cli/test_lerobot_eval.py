@@ -97,6 +97,10 @@ def test_eval_selects_by_softmax_from_each_episodes_stream_and_by_medoid(tiny_sm
     _, episodes = lerobot_eval(tmp_path / "medoid", "--policy.type=jiti", f"--policy.base_policy_path={tiny_smolvla}",
                                "--policy.mode=full", "--policy.num_candidates=2", "--policy.selection=medoid")
     assert [(e["interventions"], e["chosen_index"]) for e in episodes] == [(2, [0, 0])] * 2
+    _, kept = lerobot_eval(tmp_path / "medoid_kept", "--policy.type=jiti", f"--policy.base_policy_path={tiny_smolvla}",
+                           "--policy.mode=full", "--policy.num_candidates=2", "--policy.selection=medoid",
+                           "--policy.medoid_discrete_dims=[-1]")  # parsed as a list; candidate 0 always qualifies
+    assert [(e["interventions"], e["chosen_index"]) for e in kept] == [(2, [0, 0])] * 2
 
 
 def test_eval_runs_jiti_on_top_of_the_medoid(tiny_smolvla, tmp_path):
@@ -181,8 +185,12 @@ def test_eval_of_any_env_leaves_a_jiti_summary_that_the_report_reads(tiny_smolvl
          "--policy.base_policy_path=lerobot/smolvla_base is not a local folder, and the Hugging Face Hub is offline "
          "(HF_HUB_OFFLINE=1) with no cached copy of it: pass a local checkpoint folder, or unset HF_HUB_OFFLINE to "
          "download it"),
+        (["--policy.medoid_discrete_dims=[6]"],
+         "--policy.medoid_discrete_dims=[6] only shapes the medoid, which this run never takes (--policy.mode=jiti, "
+         "--policy.selection=best, --policy.default_chunk=base), so it would be silently ignored: add "
+         "--policy.selection=medoid (mode full or jiti) or --policy.default_chunk=medoid (mode jiti), or remove it"),
     ],
-    ids=["candidates-with-mode-off", "missing-base-folder", "hub-base-offline"],
+    ids=["candidates-with-mode-off", "missing-base-folder", "hub-base-offline", "discrete-dims-without-medoid"],
 )
 def test_a_refused_setting_ends_lerobot_eval_in_one_line_before_any_env(
         tiny_smolvla, tmp_path, monkeypatch, settings, message):

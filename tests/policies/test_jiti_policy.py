@@ -109,6 +109,18 @@ def test_the_model_card_names_the_softmax_rules_temperature():
     assert "selection `softmax` (beta = 0.03), sampler" in cards[1]
 
 
+def test_the_model_card_names_the_medoid_default_and_its_discrete_dims():
+    from lerobot_jiti.policies.jiti.model_card import build_model_card
+
+    config = JitiConfig(base_policy_path="x", device="cpu", default_chunk="medoid", medoid_discrete_dims=[6])
+    card = build_model_card(config, None, None, None, None).content
+    assert ("selection `best`, the medoid of the N where JITI does not intervene, the medoid keeping the base's own "
+            "choice on action dims [6], sampler") in card
+    config.trigger_on_discrete_split = True
+    card = build_model_card(config, None, None, None, None).content
+    assert "choice on action dims [6], also intervening where the candidates disagree on those dims, sampler" in card
+
+
 def test_candidate_noise_scale_is_refused_for_a_base_without_noise(tiny_act):
     with pytest.raises(JitiSettingsError, match="set that instead"):
         make_policy(tiny_act, mode="full", num_candidates=3, critic_chunk_length=8, candidate_noise_scale=2.0)
@@ -134,6 +146,55 @@ def test_full_mode_executes_the_medoid_candidate(tiny_smolvla):
     medoids = _medoid_indices(policy.last_decision.candidates)  # (2, 6, 10, 7)
     assert [s["chosen_index"][0] for s in policy.episode_statistics] == medoids
     torch.testing.assert_close(chunk, policy.last_decision.candidates[torch.arange(2), torch.tensor(medoids)])
+
+
+def test_the_medoid_keeps_the_bases_choice_on_medoid_discrete_dims(tiny_smolvla):
+    """--policy.medoid_discrete_dims: the executed chunk is on candidate 0's side of 0 on every executed step of
+    that dim, and it is the medoid (plain loop) of the candidates that are; a dim where the plain medoid leaves
+    candidate 0's side is chosen, so the test tells the two rules apart."""
+    batch = smolvla_batch(tiny_smolvla)
+    plain = make_policy(tiny_smolvla, mode="full", num_candidates=8, selection="medoid")
+    plain.predict_action_chunk(dict(batch))
+    candidates = plain.last_decision.candidates  # (2, 8, 10, 7)
+    sides = candidates > 0
+    differs = [d for d in range(7) if not bool((sides[torch.arange(2), plain.last_decision.chosen_index, :, d]
+                                                == sides[:, 0, :, d]).all())]
+    assert differs, "no dim where the plain medoid leaves the base's side: the test would not discriminate"
+    dim = differs[0]
+    kept = make_policy(tiny_smolvla, mode="full", num_candidates=8, selection="medoid", medoid_discrete_dims=[dim])
+    chunk = kept.predict_action_chunk(dict(batch))
+    torch.testing.assert_close(kept.last_decision.candidates, candidates)  # the same noise, the same candidates
+    for row in range(2):
+        same = [i for i in range(8) if bool((sides[row, i, :, dim] == sides[row, 0, :, dim]).all())]
+        expected = same[_medoid_indices(candidates[row:row + 1, same])[0]]
+        assert kept.last_decision.chosen_index[row] == expected
+        torch.testing.assert_close(chunk[row], candidates[row, expected])
+    assert kept.last_decision.chosen_index.tolist() != plain.last_decision.chosen_index.tolist()
+
+
+def test_the_split_trigger_lets_the_critic_choose_where_candidates_disagree(tiny_smolvla):
+    """trigger_on_discrete_split with tau = 1e9: rows whose 8 candidates lie on both sides of 0 on the dim (here
+    both rows: the tiny base's chunks are near 0 everywhere) intervene and execute the critic's best; without it
+    none intervenes. Rows that do not split: tests/policies/test_decision.py."""
+    from lerobot_jiti.intervention import discrete_split
+
+    batch = smolvla_batch(tiny_smolvla)
+    settings = dict(mode="jiti", num_candidates=8, threshold=1e9, default_chunk="medoid", medoid_discrete_dims=[6])
+    triggered = make_policy(tiny_smolvla, trigger_on_discrete_split=True, **settings)
+    triggered.predict_action_chunk(dict(batch))
+    decision = triggered.last_decision
+    assert discrete_split(decision.candidates, [6]).all() and decision.intervene.all()
+    assert decision.chosen_index.tolist() == decision.scores.argmax(dim=1).tolist() != decision.default_index.tolist()
+    plain = make_policy(tiny_smolvla, **settings)
+    plain.critic.load_state_dict(triggered.critic.state_dict())
+    plain.predict_action_chunk(dict(batch))
+    assert not plain.last_decision.intervene.any()
+    assert plain.last_decision.chosen_index.tolist() == decision.default_index.tolist()
+
+
+def test_medoid_discrete_dims_outside_the_action_are_refused(tiny_smolvla):
+    with pytest.raises(JitiSettingsError, match=r"must index this smolvla base's 7 action dimensions \(0 to 6"):
+        make_policy(tiny_smolvla, mode="full", num_candidates=4, selection="medoid", medoid_discrete_dims=[7])
 
 
 def test_jiti_with_the_medoid_as_default_chunk_watches_and_executes_it(tiny_smolvla):
@@ -530,6 +591,10 @@ def test_observation_of_another_layout_is_refused_before_the_base_runs(tiny_act)
         (dict(default_chunk="mean"), "default_chunk='mean' is not one of"),
         (dict(selection="softmax", selection_temperature=0.0), "selection_temperature must be a finite number > 0"),
         (dict(selection="softmax", selection_temperature=float("inf")), "selection_temperature must be a finite"),
+        (dict(selection="medoid", mode="full", medoid_discrete_dims=[6, 6]), "must be distinct action indices"),
+        (dict(trigger_on_discrete_split=True, medoid_discrete_dims=[6]),
+         "trigger_on_discrete_split needs --policy.default_chunk=medoid"),
+        (dict(trigger_on_discrete_split=True, default_chunk="medoid"), "and --policy.medoid_discrete_dims naming"),
     ],
 )
 def test_contradictory_settings_are_refused_when_the_config_is_built(settings, message):
@@ -553,6 +618,13 @@ def test_contradictory_settings_are_refused_when_the_config_is_built(settings, m
          "never happens with --policy.mode=full, so it would be silently ignored"),
         (dict(selection="medoid", selection_temperature=0.05), {"selection", "selection_temperature"},
          "only shapes --policy.selection=softmax, not medoid, so it would be silently ignored"),
+        (dict(mode="jiti", medoid_discrete_dims=[6]), {"medoid_discrete_dims"},
+         r"only shapes the medoid, which this run never takes \(--policy.mode=jiti, --policy.selection=best, "
+         r"--policy.default_chunk=base\), so it would be silently ignored"),
+        (dict(mode="off", selection="medoid", medoid_discrete_dims=[6]), {"medoid_discrete_dims"},
+         "only shapes the medoid, which this run never takes"),
+        (dict(mode="full", selection="medoid", medoid_discrete_dims=[6], trigger_on_discrete_split=True),
+         {"mode", "trigger_on_discrete_split"}, "adds to JITI's trigger, which --policy.mode=full does not use"),
     ],
 )
 def test_what_the_user_typed_and_the_run_cannot_use_is_refused(settings, typed, message, monkeypatch):

@@ -217,6 +217,18 @@ class JitiConfig(PreTrainedConfig):
     # candidates, decoded at every decision at Full-Guidance's cost: the trigger watches Q of that chunk and, when it
     # fires, `selection` chooses among the same N).
     default_chunk: str = "base"
+    # Action dimensions (indices into the action vector, e.g. [6] for LIBERO's gripper) the base commands as a
+    # discrete choice, read as which side of its normalization centre (0 in normalized units) a row lies on. The
+    # medoid (selection "medoid" or default_chunk "medoid") is then taken among the candidates that make the base's
+    # own chunk's choice on every executed row of them: a consensus of the N would otherwise keep a gripper closed
+    # while only a minority of samples release it, at every decision, and never release (measured on unseen
+    # objects: held at the time limit, docs/results.md). Empty: the plain medoid, OpenTau's.
+    medoid_discrete_dims: list[int] = field(default_factory=list)
+    # Mode "jiti" with default_chunk "medoid" only: also intervene (the critic chooses by `selection`) wherever the N
+    # candidates disagree on a medoid_discrete_dims choice, i.e. some grasp or release at this decision and others
+    # not, whatever the fluctuation of Q. The consensus would never take such a minority choice, the base's own draw
+    # takes it at random; here the critic decides it.
+    trigger_on_discrete_split: bool = False
     # What a critic exception at a decision does: "fall_back" executes the base's own chunk and warns once (a
     # robot never stops for a critic fault; the episode statistics count it), "raise" stops with the error
     # (tests, benchmarks, debugging: a broken critic never passes for the base policy).
@@ -336,6 +348,12 @@ class JitiConfig(PreTrainedConfig):
         if not _READING_SAVED_CONFIG.get():
             self.check_typed_settings(typed_policy_fields())
 
+    @property
+    def uses_medoid(self) -> bool:
+        """Whether some decision of this run executes the medoid of the candidates."""
+        return (self.mode != JitiMode.OFF and self.selection == SelectionRule.MEDOID) or (
+            self.mode == JitiMode.JITI and self.default_chunk == DefaultChunk.MEDOID)
+
     def check_typed_settings(self, typed: set[str]) -> None:
         """Refuse what the user typed (`typed`: the `--policy.<field>` names on the command line) and the run
         would ignore or could not use: candidates or a selection rule with mode off, a checkpoint reference
@@ -360,6 +378,19 @@ class JitiConfig(PreTrainedConfig):
                 f"intervene, which never happens with --policy.mode={self.mode}, so it would be silently ignored: "
                 "remove it, or use --policy.mode=jiti (for the medoid at every decision: --policy.mode=full "
                 "--policy.selection=medoid)"
+            )
+        if "medoid_discrete_dims" in typed and self.medoid_discrete_dims and not self.uses_medoid:
+            raise JitiSettingsError(
+                f"--policy.medoid_discrete_dims={self.medoid_discrete_dims} only shapes the medoid, which this run "
+                f"never takes (--policy.mode={self.mode}, --policy.selection={self.selection}, "
+                f"--policy.default_chunk={self.default_chunk}), so it would be silently ignored: add "
+                "--policy.selection=medoid (mode full or jiti) or --policy.default_chunk=medoid (mode jiti), or "
+                "remove it"
+            )
+        if "trigger_on_discrete_split" in typed and self.trigger_on_discrete_split and self.mode != JitiMode.JITI:
+            raise JitiSettingsError(
+                f"--policy.trigger_on_discrete_split adds to JITI's trigger, which --policy.mode={self.mode} does not "
+                "use, so it would be silently ignored: use --policy.mode=jiti or remove it"
             )
         if "selection_temperature" in typed and self.selection != SelectionRule.SOFTMAX:
             raise JitiSettingsError(
@@ -410,6 +441,18 @@ class JitiConfig(PreTrainedConfig):
         if not (math.isfinite(self.selection_temperature) and self.selection_temperature > 0):
             raise JitiSettingsError(
                 f"--policy.selection_temperature must be a finite number > 0, got {self.selection_temperature}"
+            )
+        if len(set(self.medoid_discrete_dims)) != len(self.medoid_discrete_dims) or not all(
+                isinstance(dim, int) and not isinstance(dim, bool) for dim in self.medoid_discrete_dims):
+            raise JitiSettingsError(
+                f"--policy.medoid_discrete_dims must be distinct action indices, e.g. [6], got {self.medoid_discrete_dims}"
+            )
+        if self.trigger_on_discrete_split and self.mode == JitiMode.JITI and (
+                self.default_chunk != DefaultChunk.MEDOID or not self.medoid_discrete_dims):
+            raise JitiSettingsError(
+                "--policy.trigger_on_discrete_split needs --policy.default_chunk=medoid (so that every decision "
+                "decodes the N candidates) and --policy.medoid_discrete_dims naming the discrete action dims (e.g. "
+                f"[6]), got default_chunk={self.default_chunk}, medoid_discrete_dims={self.medoid_discrete_dims}"
             )
         if self.critic_errors not in CRITIC_ERROR_HANDLING:
             raise JitiSettingsError(

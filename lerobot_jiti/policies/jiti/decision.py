@@ -10,7 +10,9 @@
     else: chosen = 0                                                         # nothing else decoded
 
 With `default_chunk="medoid"` the N candidates are decoded and scored first, at every decision; the medoid among
-them takes candidate 0's place as the chunk the trigger watches and a row that does not intervene executes.
+them takes candidate 0's place as the chunk the trigger watches and a row that does not intervene executes. With
+`trigger_on_discrete_split` a row whose candidates disagree on a `medoid_discrete_dims` choice (some grasp or
+release, others not) intervenes too, whatever its fluctuation.
 
 The policy (`modeling_jiti.py`) draws the noise, records the `Decision` once in its episode statistics and keeps
 the latest one for inspection (`JitiPolicy.last_decision`); nothing here touches LeRobot batches or streams.
@@ -18,14 +20,20 @@ the latest one for inspection (`JitiPolicy.last_decision`); nothing here touches
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import torch
 from torch import Tensor
 
-from lerobot_jiti.intervention import DefaultChunk, InterventionController, SelectionRule, select_candidates
+from lerobot_jiti.intervention import (
+    DefaultChunk,
+    InterventionController,
+    SelectionRule,
+    discrete_split,
+    select_candidates,
+)
 from lerobot_jiti.sampling import CandidateSampler
 
 #: `score(features (B, F), candidates (B, N, H, D)) -> (B, N)` critic values, or None when the critic failed
@@ -103,6 +111,8 @@ def decide_chunk(
     selection: SelectionRule,
     temperature: float = 1.0,
     default_chunk: DefaultChunk = DefaultChunk.BASE,
+    medoid_discrete_dims: Sequence[int] = (),
+    trigger_on_discrete_split: bool = False,
 ) -> Decision:
     """Make one decision for every row of `encoding` (see the module docstring).
 
@@ -116,6 +126,10 @@ def decide_chunk(
         selection: which scored candidate an intervening row executes.
         temperature: beta of `selection=softmax` (unused by the other rules).
         default_chunk: what a row executes, and the trigger scores, when it does not intervene.
+        medoid_discrete_dims: action dimensions the medoid (as the default chunk or the selection) keeps at the
+            base's own choice (`intervention.select_candidates`).
+        trigger_on_discrete_split: with `default_chunk` medoid, also intervene in rows whose candidates disagree on
+            `medoid_discrete_dims` (`intervention.discrete_split`).
     """
     batch_size = encoding.batch_size
     default = sampler.decode_default(encoding, noise.default).unsqueeze(1)  # (B, 1, H, D)
@@ -123,20 +137,24 @@ def decide_chunk(
     default_index = torch.zeros(batch_size, dtype=torch.long)  # candidate 0, the base's own
     if default_chunk is DefaultChunk.MEDOID:  # every candidate first: the default is chosen among them
         candidates, scores = _scored_candidates(sampler, encoding, features, noise, default, score)
-        default_index, _ = select_candidates(scores, SelectionRule.MEDOID, candidates=candidates)
+        default_index, _ = select_candidates(scores, SelectionRule.MEDOID, candidates=candidates,
+                                             discrete_dims=medoid_discrete_dims)
         default_index = default_index.cpu()
         q_default = scores.gather(1, default_index.to(scores.device).unsqueeze(1)).squeeze(1).cpu()
     elif controller.needs_critic:
         default_scores = score(features, default)
         q_default = torch.full((batch_size,), torch.nan) if default_scores is None else default_scores[:, 0]
     intervene, dq = controller.decide(q_default, batch_size)
+    if trigger_on_discrete_split and candidates is not None:
+        intervene = intervene | discrete_split(candidates, medoid_discrete_dims).cpu()
     if candidates is None and not bool(intervene.any()):
         return Decision(default, None if q_default is None else q_default.unsqueeze(1), intervene, default_index,
                         q_default, dq, torch.zeros(batch_size, dtype=torch.bool), features, default_index)
     if candidates is None:
         candidates, scores = _scored_candidates(sampler, encoding, features, noise, default, score)
     index, fell_back = select_candidates(scores, selection, noise.random_indices, uniforms=noise.uniforms,
-                                         temperature=temperature, candidates=candidates)
+                                         temperature=temperature, candidates=candidates,
+                                         discrete_dims=medoid_discrete_dims)
     intervening = intervene.cpu()
     index = torch.where(intervening, index.cpu(), default_index)
     if q_default is None:

@@ -46,6 +46,17 @@ def _temperature_note(config: JitiConfig) -> str:
     return f" (beta = {config.selection_temperature})" if config.selection == "softmax" else ""
 
 
+def _default_chunk_note(config: JitiConfig) -> str:
+    """What runs where JITI does not intervene, when not the base's own chunk, and the dims the medoid keeps."""
+    jiti = config.mode == "jiti"
+    note = ", the medoid of the N where JITI does not intervene" if jiti and config.default_chunk == "medoid" else ""
+    if config.uses_medoid and config.medoid_discrete_dims:
+        note += f", the medoid keeping the base's own choice on action dims {config.medoid_discrete_dims}"
+    if jiti and config.trigger_on_discrete_split:
+        note += ", also intervening where the candidates disagree on those dims"
+    return note
+
+
 def _ranking_row(config: JitiConfig) -> str:
     """The card's row for the ranking loss on branching data: its files (by name, not this machine's paths) and
     weights, or none."""
@@ -125,7 +136,7 @@ Intervention* (CVPR 2026).
 ## JITI defaults of this checkpoint
 
 mode `{config.mode}`, N = {config.num_candidates}, history window k = {config.history_window},
-threshold tau = {config.threshold}, selection `{config.selection}`{_temperature_note(config)}, sampler `{config.sampler}`{_noise_scale_note(config)}.
+threshold tau = {config.threshold}, selection `{config.selection}`{_temperature_note(config)}{_default_chunk_note(config)}, sampler `{config.sampler}`{_noise_scale_note(config)}.
 
 ## Evaluation
 

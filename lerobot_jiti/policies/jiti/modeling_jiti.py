@@ -87,6 +87,12 @@ class JitiPolicy(PreTrainedPolicy):
                 f"stochastic base, but this {base.config.type} base has none: its candidates are the base chunk plus "
                 "Gaussian perturbations, whose size is --policy.perturbation_scale; set that instead"
             )
+        action_dim = self.sampler.action_dim
+        if any(not -action_dim <= dim < action_dim for dim in config.medoid_discrete_dims):
+            raise JitiSettingsError(
+                f"--policy.medoid_discrete_dims={config.medoid_discrete_dims} must index this {base.config.type} "
+                f"base's {action_dim} action dimensions (0 to {action_dim - 1}, or negative from the end)"
+            )
         self.features = CriticFeatures(base, self.sampler, config.critic_feature_source, config.critic_time_scale)
         self._fill_in_from_base()
         self.critic = EleganceCritic(
@@ -343,7 +349,8 @@ class JitiPolicy(PreTrainedPolicy):
         default_chunk = (DefaultChunk(self.config.default_chunk) if self.controller.mode is JitiMode.JITI
                          else DefaultChunk.BASE)
         decision = decide_chunk(self.sampler, encoding, features, noise, self.controller, self._score, selection,
-                                self.config.selection_temperature, default_chunk)
+                                self.config.selection_temperature, default_chunk, self.config.medoid_discrete_dims,
+                                self.config.trigger_on_discrete_split and default_chunk is DefaultChunk.MEDOID)
         if bool(decision.fell_back.any()):
             self._warn_once("nonfinite", "critic scores were all non-finite for some rows; executing the base "
                             "policy's own chunk")
