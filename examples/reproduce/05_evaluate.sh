@@ -18,8 +18,13 @@
 # OpenTau's best-of-N heuristic, the medoid candidate at every decision (full_medoid: Q not read) and when the
 # ranking-trained critic's JITI intervenes (jiti_ranked_medoid: its trigger, not its choice), and V-GPS's draw from
 # softmax(Q / beta) when that JITI intervenes (jiti_ranked_softmax, beta = $SOFTMAX_TEMPERATURE), and that JITI on top
-# of the medoid (jiti_ranked_on_medoid: --policy.default_chunk=medoid, the medoid where it does not intervene). The
-# ablations run on the first ABLATION_EPISODES init states of each task (by default 20, a subset of the main
+# of the medoid (jiti_ranked_on_medoid: --policy.default_chunk=medoid, the medoid where it does not intervene), the
+# last two also on the unseen objects (full_medoid_unseen, jiti_ranked_on_medoid_unseen), and both with the medoid
+# keeping the base's own gripper choice (full_medoid_gripper, jiti_ranked_on_medoid_gripper and their _unseen runs:
+# --policy.medoid_discrete_dims=$MEDOID_DISCRETE_DIMS), and that JITI also intervening where the candidates disagree
+# on the gripper, the critic deciding the grasp or release (jiti_ranked_split, and on the unseen objects
+# jiti_ranked_split_unseen: --policy.trigger_on_discrete_split=true), or intervening there only
+# (jiti_ranked_split_only: tau = 1e9, the critic's discrete choice alone). The ablations run on the first ABLATION_EPISODES init states of each task (by default 20, a subset of the main
 # episodes, still paired); the comparisons the conclusions rest on run on all EVAL_EPISODES, as base, JITI and
 # Full-Guidance do: jiti_random, the ranking-trained critic's jiti_ranked, jiti_ranked_random and jiti_ranked_wide,
 # full_medoid and jiti_ranked_on_medoid.
@@ -85,3 +90,19 @@ evaluate jiti_ranked_medoid "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_RANKED"
 evaluate jiti_ranked_on_medoid "$suite" "$EVAL_EPISODES" "$JITI_SEGMENT_RANKED" --policy.default_chunk=medoid
 evaluate jiti_ranked_softmax "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_RANKED" --policy.selection=softmax \
     --policy.selection_temperature="$SOFTMAX_TEMPERATURE"
+evaluate full_medoid_unseen libero_elegant_unseen "$ABLATION_EPISODES" "$JITI_SEGMENT" --policy.mode=full \
+    --policy.selection=medoid
+evaluate jiti_ranked_on_medoid_unseen libero_elegant_unseen "$ABLATION_EPISODES" "$JITI_SEGMENT_RANKED" \
+    --policy.default_chunk=medoid
+for split in "" _unseen; do
+    [ -z "$split" ] && gripper_suite="$suite" || gripper_suite=libero_elegant_unseen
+    evaluate "full_medoid_gripper$split" "$gripper_suite" "$ABLATION_EPISODES" "$JITI_SEGMENT" --policy.mode=full \
+        --policy.selection=medoid --policy.medoid_discrete_dims="$MEDOID_DISCRETE_DIMS"
+    evaluate "jiti_ranked_on_medoid_gripper$split" "$gripper_suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_RANKED" \
+        --policy.default_chunk=medoid --policy.medoid_discrete_dims="$MEDOID_DISCRETE_DIMS"
+    evaluate "jiti_ranked_split$split" "$gripper_suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_RANKED" \
+        --policy.default_chunk=medoid --policy.medoid_discrete_dims="$MEDOID_DISCRETE_DIMS" \
+        --policy.trigger_on_discrete_split=true
+done
+evaluate jiti_ranked_split_only "$suite" "$ABLATION_EPISODES" "$JITI_SEGMENT_RANKED" --policy.default_chunk=medoid \
+    --policy.medoid_discrete_dims="$MEDOID_DISCRETE_DIMS" --policy.trigger_on_discrete_split=true --policy.threshold=1e9

@@ -11,7 +11,10 @@
 # critic's JITI, that JITI executing the medoid when it intervenes against its argmax, the medoid at every decision
 # and the base, and drawing from softmax(Q / beta) (V-GPS) against its argmax, its random candidate and the base,
 # and that JITI on top of the medoid (the medoid where it does not intervene) against the medoid alone, its JITI and
-# the base.
+# the base, and both on the unseen objects against the base there (and that JITI against the medoid and its JITI
+# there), and both again with the medoid keeping the base's gripper choice against the plain medoid's and the base,
+# on the 8 tasks and the unseen objects, and that JITI also intervening where the candidates disagree on the gripper
+# (or there only) against the same JITI without it, the medoid keeping the base's gripper choice and the base.
 # Reads the variants stage 5 completed in EVAL_DIR; a pair is tested when both of its variants are there (a
 # subset run with VARIANTS, e.g. base, jiti and full, gets the pairs among them).
 source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
@@ -31,7 +34,17 @@ for pair in jiti:base jiti:full jiti:jiti_binary jiti:random random:full jiti_n1
     jiti_ranked_random:base jiti_ranked_n16:jiti_ranked full_medoid:full full_medoid:random full_medoid:base \
     jiti_ranked:full_medoid jiti_ranked_medoid:jiti_ranked jiti_ranked_medoid:full_medoid jiti_ranked_medoid:base \
     jiti_ranked_softmax:jiti_ranked jiti_ranked_softmax:jiti_ranked_random jiti_ranked_softmax:base \
-    jiti_ranked_on_medoid:full_medoid jiti_ranked_on_medoid:jiti_ranked jiti_ranked_on_medoid:base; do
+    jiti_ranked_on_medoid:full_medoid jiti_ranked_on_medoid:jiti_ranked jiti_ranked_on_medoid:base \
+    full_medoid_unseen:base_unseen jiti_ranked_on_medoid_unseen:base_unseen \
+    jiti_ranked_on_medoid_unseen:full_medoid_unseen jiti_ranked_on_medoid_unseen:jiti_ranked_unseen \
+    full_medoid_gripper:full_medoid full_medoid_gripper:base jiti_ranked_on_medoid_gripper:jiti_ranked_on_medoid \
+    jiti_ranked_on_medoid_gripper:base jiti_ranked_on_medoid_gripper:full_medoid_gripper \
+    jiti_ranked_on_medoid_gripper:jiti_ranked full_medoid_gripper_unseen:full_medoid_unseen \
+    full_medoid_gripper_unseen:base_unseen jiti_ranked_on_medoid_gripper_unseen:jiti_ranked_on_medoid_unseen \
+    jiti_ranked_on_medoid_gripper_unseen:base_unseen jiti_ranked_split:jiti_ranked_on_medoid_gripper \
+    jiti_ranked_split:jiti_ranked_on_medoid jiti_ranked_split:base jiti_ranked_split_only:full_medoid_gripper \
+    jiti_ranked_split_only:full_medoid jiti_ranked_split_only:base jiti_ranked_split_unseen:base_unseen \
+    jiti_ranked_split_unseen:jiti_ranked_on_medoid_gripper_unseen; do
     completed "${pair%%:*}" && completed "${pair#*:}" && pairs+=("--pair=$pair")
 done
 lerobot-jiti-report compare "${variants[@]}" "${pairs[@]}" --output="${RESULTS:-$repo/examples/reproduce/results.json}"

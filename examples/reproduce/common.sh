@@ -30,7 +30,7 @@ EVAL_EPISODES="${EVAL_EPISODES:-50}"           # per task: LIBERO's 50 init stat
 ABLATION_EPISODES="${ABLATION_EPISODES:-$((EVAL_EPISODES < 20 ? EVAL_EPISODES : 20))}"  # per task, the first init states
 EVAL_DIR="${EVAL_DIR:-$WORK/eval}"          # stage 5 writes eval/<variant>/, stage 6 reads it
 # Stage 5's variants (the names of its eval/<variant>/ folders), in the order stage 6 reports them.
-ALL_VARIANTS="base random full jiti jiti_binary jiti_n16 jiti_median jiti_worst jiti_random base_unseen jiti_unseen full_ensemble10 jiti_ensemble10 full_time jiti_time full_ranked jiti_ranked jiti_ranked_random jiti_ranked_n16 jiti_ranked_unseen jiti_ranked_wide jiti_ranked_rate10 jiti_ranked_rate50 full_medoid jiti_ranked_medoid jiti_ranked_softmax jiti_ranked_on_medoid"
+ALL_VARIANTS="base random full jiti jiti_binary jiti_n16 jiti_median jiti_worst jiti_random base_unseen jiti_unseen full_ensemble10 jiti_ensemble10 full_time jiti_time full_ranked jiti_ranked jiti_ranked_random jiti_ranked_n16 jiti_ranked_unseen jiti_ranked_wide jiti_ranked_rate10 jiti_ranked_rate50 full_medoid jiti_ranked_medoid jiti_ranked_softmax jiti_ranked_on_medoid full_medoid_unseen jiti_ranked_on_medoid_unseen full_medoid_gripper jiti_ranked_on_medoid_gripper full_medoid_gripper_unseen jiti_ranked_on_medoid_gripper_unseen jiti_ranked_split jiti_ranked_split_unseen jiti_ranked_split_only"
 # jiti_ranked_wide's --policy.candidate_noise_scale: candidates 1..N-1 from this many times the base's noise
 # (stage 4c with BRANCH_NOISE_SCALE=3 at step 152: the median state's candidates 10x as far from the base's chunk)
 WIDE_NOISE_SCALE="${WIDE_NOISE_SCALE:-3}"
@@ -39,6 +39,9 @@ WIDE_NOISE_SCALE="${WIDE_NOISE_SCALE:-3}"
 # branches, branch_heldout_segment_ranked.json). The best candidate's probability is at most e^(r/beta) / (e^(r/beta)
 # + 7): 0.88 here; at V-GPS's own beta = 1 it is 0.14, next to a uniform draw's 0.125
 SOFTMAX_TEMPERATURE="${SOFTMAX_TEMPERATURE:-0.03}"
+# The *_medoid_gripper variants' --policy.medoid_discrete_dims: LIBERO's 7-D action ends with the gripper (-1 open,
+# +1 closed), which the medoid then keeps at the base's own sampled choice
+MEDOID_DISCRETE_DIMS="${MEDOID_DISCRETE_DIMS:-[6]}"
 EVAL_BATCH="${EVAL_BATCH:-10}"                 # parallel envs per lerobot-eval
 # Step the batch's envs in subprocesses? On the 2-core CPU one process is twice as fast (10 episodes of one
 # task: 64 s vs 129 s; the 10 subprocesses spend the difference importing and building LIBERO); with many cores

@@ -1,7 +1,8 @@
 """examples/reproduce/: the stage scripts rerun end to end at smoke size (the stage README's smoke pass, one
 evaluation episode per variant): collection, base training, the base's learning curve, critic training, the
-critics' ranking check on held-out episodes, calibration, the branching check, paired evaluation of all fourteen variants,
-results.json and the shipped checkpoint, every stage through the project's and LeRobot's own CLIs."""
+critics' ranking check on held-out episodes, calibration, the branching check, paired evaluation of every variant
+the first pass runs, results.json and the shipped checkpoint, every stage through the project's and LeRobot's own
+CLIs."""
 
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ REPO = Path(__file__).resolve().parents[2]
 STAGES = sorted((REPO / "examples" / "reproduce").glob("0*.sh"))
 VARIANTS = {"base", "random", "full", "jiti", "jiti_binary", "jiti_n16", "jiti_median", "jiti_worst", "base_unseen",
             "jiti_unseen", "full_ensemble10", "jiti_ensemble10", "full_time", "jiti_time", "jiti_random",
-            "full_medoid"}
+            "full_medoid", "full_medoid_unseen", "full_medoid_gripper", "full_medoid_gripper_unseen"}
 CRITICS = ("segment", "binary", "segment_ensemble10", "segment_time")
 SMOKE = {"SEEN_TASKS": "T-0", "UNSEEN_TASKS": "G-bbq_sauce", "EPISODES_PER_TASK": "2", "BASE_STEPS": "20",
          "CRITIC_STEPS": "20", "CALIBRATION_EPISODES": "1", "EVAL_EPISODES": "1", "EVAL_BATCH": "1",
@@ -90,7 +91,9 @@ def test_the_stage_scripts_rerun_end_to_end(tmp_path):
         ("full_ensemble10", "full"), ("full_ensemble10", "random"), ("jiti_ensemble10", "jiti"), ("jiti_ensemble10", "base"),
         ("full_time", "full"), ("full_time", "random"), ("jiti_time", "jiti"), ("jiti_time", "base"),
         ("jiti", "jiti_random"), ("jiti_random", "base"), ("full_medoid", "full"), ("full_medoid", "random"),
-        ("full_medoid", "base")}
+        ("full_medoid", "base"), ("full_medoid_unseen", "base_unseen"), ("full_medoid_gripper", "full_medoid"),
+        ("full_medoid_gripper", "base"), ("full_medoid_gripper_unseen", "full_medoid_unseen"),
+        ("full_medoid_gripper_unseen", "base_unseen")}
     assert all(p["esr"]["pairs"] == 1 for p in results["pairs"])
     commands = results["provenance"]["commands"]
     assert set(commands) == VARIANTS and all(c.startswith("lerobot-eval ") for c in commands.values())
@@ -103,6 +106,9 @@ def test_the_stage_scripts_rerun_end_to_end(tmp_path):
     assert "jiti_segment_ensemble10" in commands["full_ensemble10"] and "--policy.mode=full" in commands["full_ensemble10"]
     assert "--policy.mode=full" in commands["full"] and "libero_elegant_unseen" in commands["jiti_unseen"]
     assert "--policy.mode=full --policy.selection=medoid" in commands["full_medoid"]
+    assert "libero_elegant_unseen" in commands["full_medoid_unseen"]
+    assert "--policy.selection=medoid" in commands["full_medoid_unseen"]
+    assert "--policy.medoid_discrete_dims=[6]" in commands["full_medoid_gripper"].replace("\\", "")
     assert all("--env.task_ids=[0]" in c.replace("\\", "") for c in commands.values())  # one lerobot-eval per task
 
     # a stage-5 run stopped after its tasks' evaluations resumes by joining them, not by evaluating again
