@@ -24,10 +24,10 @@
 # --policy.medoid_discrete_dims=$MEDOID_DISCRETE_DIMS), and that JITI also intervening where the candidates disagree
 # on the gripper, the critic deciding the grasp or release (jiti_ranked_split, and on the unseen objects
 # jiti_ranked_split_unseen: --policy.trigger_on_discrete_split=true), or intervening there only
-# (jiti_ranked_split_only: tau = 1e9, the critic's discrete choice alone). The ablations run on the first ABLATION_EPISODES init states of each task (by default 20, a subset of the main
-# episodes, still paired); the comparisons the conclusions rest on run on all EVAL_EPISODES, as base, JITI and
-# Full-Guidance do: jiti_random, the ranking-trained critic's jiti_ranked, jiti_ranked_random and jiti_ranked_wide,
-# full_medoid and jiti_ranked_on_medoid.
+# (jiti_ranked_split_only: tau = 1e9, the critic's discrete choice alone). The ablations run on the first
+# ABLATION_EPISODES init states of each task (by default 20, a subset of the main episodes, still paired); the
+# comparisons the conclusions rest on run on all EVAL_EPISODES, as base, JITI and Full-Guidance do: jiti_random, the
+# ranking-trained critic's jiti_ranked, jiti_ranked_random and jiti_ranked_wide, full_medoid and jiti_ranked_on_medoid.
 # Each task of a variant is its own lerobot-eval run (eval_jiti_per_task in common.sh), so a stopped stage resumes
 # at the task it was on. VARIANTS (comma-separated names of ALL_VARIANTS, default all; another name is refused
 # before anything runs) runs some of them; a quick first look goes to a folder of its own, e.g.

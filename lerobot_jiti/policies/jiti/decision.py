@@ -128,8 +128,9 @@ def decide_chunk(
         default_chunk: what a row executes, and the trigger scores, when it does not intervene.
         medoid_discrete_dims: action dimensions the medoid (as the default chunk or the selection) keeps at the
             base's own choice (`intervention.select_candidates`).
-        trigger_on_discrete_split: with `default_chunk` medoid, also intervene in rows whose candidates disagree on
-            `medoid_discrete_dims` (`intervention.discrete_split`).
+        trigger_on_discrete_split: also intervene in rows whose candidates disagree on `medoid_discrete_dims`
+            (`intervention.discrete_split`); only with `default_chunk` medoid, the one default that decodes the N
+            candidates before the trigger (ignored with the base's own chunk).
     """
     batch_size = encoding.batch_size
     default = sampler.decode_default(encoding, noise.default).unsqueeze(1)  # (B, 1, H, D)

@@ -350,7 +350,7 @@ class JitiPolicy(PreTrainedPolicy):
                          else DefaultChunk.BASE)
         decision = decide_chunk(self.sampler, encoding, features, noise, self.controller, self._score, selection,
                                 self.config.selection_temperature, default_chunk, self.config.medoid_discrete_dims,
-                                self.config.trigger_on_discrete_split and default_chunk is DefaultChunk.MEDOID)
+                                self.config.trigger_on_discrete_split)
         if bool(decision.fell_back.any()):
             self._warn_once("nonfinite", "critic scores were all non-finite for some rows; executing the base "
                             "policy's own chunk")
