@@ -114,6 +114,20 @@ def test_eval_runs_jiti_on_top_of_the_medoid(tiny_smolvla, tmp_path):
     assert all(e["chosen_q"] == e["q"] and all(math.isfinite(q) for q in e["q"]) for e in episodes)
 
 
+def test_eval_intervenes_where_the_candidates_split_on_a_discrete_dim(tiny_smolvla, tmp_path):
+    """--policy.trigger_on_discrete_split through lerobot-eval: with tau = 1e9 the trigger alone never fires, yet
+    every decision intervenes, because the tiny base's 4 candidates lie on both sides of 0 on dim 0 at every
+    decision (its chunks are near 0 everywhere); without the flag the same run never intervenes."""
+    settings = ["--policy.type=jiti", f"--policy.base_policy_path={tiny_smolvla}", "--policy.mode=jiti",
+                "--policy.default_chunk=medoid", "--policy.medoid_discrete_dims=[0]", "--policy.num_candidates=4",
+                "--policy.threshold=1e9"]
+    _, split = lerobot_eval(tmp_path / "split", *settings, "--policy.trigger_on_discrete_split=true")
+    assert [(e["decisions"], e["interventions"]) for e in split] == [(2, 2)] * 2
+    assert all(dq <= 1e9 for e in split for dq in e["dq"])  # not the fluctuation: the split
+    _, plain = lerobot_eval(tmp_path / "plain", *settings)
+    assert [(e["decisions"], e["interventions"]) for e in plain] == [(2, 0)] * 2
+
+
 def test_saved_checkpoint_reloads_through_policy_path(tiny_smolvla, tmp_path):
     policy = JitiPolicy(
         JitiConfig(
